@@ -1,0 +1,89 @@
+cmake_minimum_required(VERSION 3.18)
+
+# The version lives in the public header; read it from there so the two never disagree.
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/include/gyrocal/gyrocal.h" _gyrocal_version_lines
+     REGEX "^#define GYROCAL_VERSION_(MAJOR|MINOR|PATCH) [0-9]+$")
+foreach(_line IN LISTS _gyrocal_version_lines)
+  string(REGEX REPLACE "^#define GYROCAL_VERSION_([A-Z]+) ([0-9]+)$" "\\1;\\2" _pair "${_line}")
+  list(GET _pair 0 _key)
+  list(GET _pair 1 _value)
+  set(_gyrocal_${_key} ${_value})
+endforeach()
+
+project(gyrocal
+  VERSION ${_gyrocal_MAJOR}.${_gyrocal_MINOR}.${_gyrocal_PATCH}
+  DESCRIPTION "Gyro installation-error calibration by gyro-axis dither"
+  LANGUAGES C CXX)
+
+option(GYROCAL_BUILD_TESTS "Build the C tests (ctest)" ${PROJECT_IS_TOP_LEVEL})
+option(GYROCAL_BUILD_BENCH "Build the C benchmarks" OFF)
+option(GYROCAL_BUILD_PYTHON "Build the Python extension module (used by pip install .)" OFF)
+option(GYROCAL_INSTALL "Install the C library, header and CMake/pkg-config files" ${PROJECT_IS_TOP_LEVEL})
+set(GYROCAL_SANITIZE "" CACHE STRING "Sanitizers for the library and tests, e.g. address,undefined or thread")
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
+include(GNUInstallDirs)
+
+set(GYROCAL_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+if(GYROCAL_SANITIZE)
+  add_compile_options(-fsanitize=${GYROCAL_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${GYROCAL_SANITIZE})
+endif()
+
+# One set of objects, built position-independent, feeds both the shared and the static library.
+file(GLOB GYROCAL_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/src/*.cpp")
+add_library(gyrocal_objects OBJECT ${GYROCAL_SOURCES})
+set_target_properties(gyrocal_objects PROPERTIES
+  POSITION_INDEPENDENT_CODE ON
+  CXX_VISIBILITY_PRESET hidden
+  VISIBILITY_INLINES_HIDDEN ON)
+target_include_directories(gyrocal_objects
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/include>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/src)
+target_compile_definitions(gyrocal_objects PRIVATE GYROCAL_BUILDING)
+target_compile_options(gyrocal_objects PRIVATE ${GYROCAL_WARNINGS})
+target_link_libraries(gyrocal_objects PRIVATE $<BUILD_INTERFACE:Eigen3::Eigen>)
+
+add_library(gyrocal SHARED $<TARGET_OBJECTS:gyrocal_objects>)
+add_library(gyrocal_static STATIC $<TARGET_OBJECTS:gyrocal_objects>)
+foreach(_target gyrocal gyrocal_static)
+  target_include_directories(${_target} PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_libraries(${_target} PRIVATE Threads::Threads)
+endforeach()
+target_compile_definitions(gyrocal_static INTERFACE GYROCAL_STATIC_DEFINE)
+set_target_properties(gyrocal PROPERTIES
+  VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
+  CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+set_target_properties(gyrocal_static PROPERTIES OUTPUT_NAME gyrocal_static)
+add_library(gyrocal::gyrocal ALIAS gyrocal)
+add_library(gyrocal::gyrocal_static ALIAS gyrocal_static)
+
+if(GYROCAL_INSTALL)
+  include(cmake/install.cmake)
+endif()
+
+if(GYROCAL_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests/c)
+endif()
+
+if(GYROCAL_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+if(GYROCAL_BUILD_PYTHON)
+  add_subdirectory(bindings)
+endif()

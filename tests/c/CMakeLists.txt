@@ -1,0 +1,11 @@
+# One executable per concern: every tests/c/test_*.c is a test, linked against the shared
+# library the way an integrator would link it.
+file(GLOB GYROCAL_C_TESTS CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/test_*.c")
+foreach(_source IN LISTS GYROCAL_C_TESTS)
+  get_filename_component(_name ${_source} NAME_WE)
+  add_executable(${_name} ${_source} testing.c)
+  target_include_directories(${_name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_options(${_name} PRIVATE -Wall -Wextra -Wpedantic)
+  target_link_libraries(${_name} PRIVATE gyrocal::gyrocal Threads::Threads m)
+  add_test(NAME ${_name} COMMAND ${_name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+endforeach()

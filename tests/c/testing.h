@@ -1,0 +1,24 @@
+/* Minimal test harness for the C tests: checks count failures instead of aborting, so one
+ * run reports every broken expectation; gyrocal_test_finish() prints the summary and gives
+ * the process exit code ctest reads. */
+#ifndef GYROCAL_TESTING_H
+#define GYROCAL_TESTING_H
+
+#include <stdio.h>
+
+extern int gyrocal_test_failures;
+extern int gyrocal_test_checks;
+
+void gyrocal_test_check(int ok, const char *file, int line, const char *expr, const char *what);
+void gyrocal_test_close(double actual, double expected, double rtol, double atol,
+                        const char *file, int line, const char *what);
+int gyrocal_test_finish(const char *name);
+
+#define CHECK(cond, what) gyrocal_test_check((cond) ? 1 : 0, __FILE__, __LINE__, #cond, (what))
+#define CHECK_STATUS(call, expected) \
+    gyrocal_test_check((call) == (expected), __FILE__, __LINE__, #call " == " #expected, "status")
+/* |actual - expected| <= atol + rtol * |expected| */
+#define CHECK_CLOSE(actual, expected, rtol, atol, what) \
+    gyrocal_test_close((actual), (expected), (rtol), (atol), __FILE__, __LINE__, (what))
+
+#endif
