@@ -1,0 +1,251 @@
+// C API of the dither estimator: timing checks, the streaming push loop, and the assembly of
+// results from the regression (ls, and the dither angle for both methods) and the lock-in.
+#include <cmath>
+#include <complex>
+#include <cstring>
+#include <new>
+
+#include "internal/block_regression.hpp"
+#include "internal/error.hpp"
+#include "internal/estimator_setup.hpp"
+#include "internal/lockin.hpp"
+
+struct gyrocal_estimator {
+    gyrocal::ErrorSlot error;
+    gyrocal::EstimatorSetup setup;
+    gyrocal::BlockRegression regression;
+    gyrocal::LockIn lockin;
+    bool paper = false;
+    int64_t n_total = 0;    // samples accepted since create/reset
+    double t_first = 0.0;   // s
+    double t_start = 0.0;   // s, first used sample
+    int64_t n_nonfinite = 0;
+    int64_t n_saturated = 0;
+};
+
+namespace {
+
+using gyrocal::kMaxSeries;
+using cplx = std::complex<double>;
+
+void estimator_reset(gyrocal_estimator &e) {
+    e.regression.reset();
+    if (e.paper) e.lockin.reset();
+    e.n_total = 0;
+    e.t_first = 0.0;
+    e.t_start = 0.0;
+    e.n_nonfinite = 0;
+    e.n_saturated = 0;
+}
+
+double wrap_pi(double a) {
+    a = std::remainder(a, 2.0 * M_PI);
+    return a <= -M_PI ? a + 2.0 * M_PI : a;
+}
+
+void fill_nan(gyrocal_dither_result &r) {
+    for (int c = 0; c < GYROCAL_MAX_CHANNELS; ++c) {
+        r.coupling[c] = r.quadrature[c] = r.coupling_std[c] = r.quadrature_std[c] = NAN;
+        r.noise_rad_s[c] = r.bias_rad_s[c] = NAN;
+    }
+    r.dither_amplitude_rad = r.dither_frequency_hz = r.dither_phase_rad = NAN;
+}
+
+}  // namespace
+
+extern "C" {
+
+gyrocal_status gyrocal_estimator_create(const gyrocal_estimator_config *cfg, gyrocal_estimator **out) {
+    auto &slot = gyrocal::create_error_slot();
+    return gyrocal::guarded(slot, [&]() -> gyrocal_status {
+        if (!out) return slot.set(GYROCAL_E_NULL, "gyrocal_estimator_create: out is NULL");
+        *out = nullptr;
+        if (!cfg) return slot.set(GYROCAL_E_NULL, "gyrocal_estimator_create: cfg is NULL");
+        auto *e = new (std::nothrow) gyrocal_estimator();
+        if (!e) return slot.set(GYROCAL_E_NO_MEMORY, "gyrocal_estimator_create: out of memory");
+        const gyrocal_status st = gyrocal::make_setup(*cfg, e->setup, slot);
+        if (st != GYROCAL_OK) {
+            delete e;
+            return st;
+        }
+        e->paper = e->setup.cfg.method == GYROCAL_METHOD_PAPER;
+        // The regression always measures the dither angle; ls regresses the gyros too.
+        e->regression.configure(e->setup, e->paper ? 1 : 1 + e->setup.cfg.channels);
+        if (e->paper) e->lockin.configure(e->setup);
+        estimator_reset(*e);
+        *out = e;
+        slot.clear();
+        return GYROCAL_OK;
+    });
+}
+
+gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const double *t_s,
+                                      ptrdiff_t t_stride, const double *dither_rad,
+                                      ptrdiff_t dither_stride, const double *gyro_rad_s,
+                                      ptrdiff_t gyro_row_stride, ptrdiff_t gyro_channel_stride) {
+    if (!e) return GYROCAL_E_NULL;
+    if (n == 0) return GYROCAL_OK;
+    if (!t_s || !dither_rad || !gyro_rad_s)
+        return e->error.set(GYROCAL_E_NULL, "gyrocal_estimator_push: t_s, dither_rad or gyro_rad_s is NULL");
+    const int nch = e->setup.cfg.channels;
+    if (t_stride == 0 || dither_stride == 0 || gyro_row_stride == 0 ||
+        (nch > 1 && gyro_channel_stride == 0))
+        return e->error.set(GYROCAL_E_INVALID_ARG, "gyrocal_estimator_push: a stride is 0");
+
+    const gyrocal::EstimatorSetup &s = e->setup;
+    const double dt = s.dt;
+    const double tol = s.cfg.time_tol * dt;
+    const double sat = s.cfg.saturation_rad_s;
+    const bool paper = e->paper;
+    if (e->n_total == 0) {
+        e->t_first = t_s[0];
+        if (!std::isfinite(e->t_first))
+            return e->error.set(GYROCAL_E_TIME, "sample 0: time %g is not finite", e->t_first);
+        e->t_start = e->t_first + static_cast<double>(s.settle_samples) * dt;
+        if (paper) {
+            const double t_d = std::isnan(s.cfg.dither_start_s) ? e->t_start : s.cfg.dither_start_s;
+            e->lockin.set_phase_offset(s.w0 * (e->t_start - t_d));
+        }
+    }
+    const double t_first = e->t_first;
+    int64_t n_total = e->n_total;
+    double values[1 + GYROCAL_MAX_CHANNELS] = {0.0, 0.0, 0.0, 0.0};
+    for (size_t i = 0; i < n; ++i) {
+        const ptrdiff_t ii = static_cast<ptrdiff_t>(i);
+        const double t = t_s[ii * t_stride];
+        const double expected = t_first + static_cast<double>(n_total) * dt;
+        if (!(std::fabs(t - expected) <= tol)) {
+            e->n_total = n_total;
+            const char *what = !std::isfinite(t)          ? "is not finite"
+                               : t < expected - 0.5 * dt ? "goes backwards or repeats"
+                               : t > expected + 0.5 * dt ? "leaves a gap"
+                                                         : "is off the sample grid (rate differs from the configured one?)";
+            return e->error.set(GYROCAL_E_TIME,
+                                "sample %lld: time %.9g s %s (expected %.9g s at %g Hz)",
+                                static_cast<long long>(n_total), t, what, expected, s.cfg.sample_rate_hz);
+        }
+        ++n_total;
+        if (n_total <= s.settle_samples) continue;
+        values[0] = dither_rad[ii * dither_stride];
+        bool finite = std::isfinite(values[0]);
+        bool saturated = false;
+        const double *row = gyro_rad_s + ii * gyro_row_stride;
+        for (int c = 0; c < nch; ++c) {
+            const double g = row[c * gyro_channel_stride];
+            values[1 + c] = g;
+            finite = finite && std::isfinite(g);
+            saturated = saturated || (sat > 0.0 && std::fabs(g) >= sat);
+        }
+        if (!finite) ++e->n_nonfinite;
+        else if (saturated) ++e->n_saturated;
+        const bool bad = !finite || saturated;
+        if (paper) e->lockin.add(values + 1, bad);
+        e->regression.add(values, bad);
+        if (e->regression.block_full() && e->regression.close_block() && paper)
+            e->lockin.close_period(e->regression.periods(), e->regression.used_samples());
+    }
+    e->n_total = n_total;
+    return GYROCAL_OK;
+}
+
+gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_result *r) {
+    if (!e) return GYROCAL_E_NULL;
+    if (!r) return e->error.set(GYROCAL_E_NULL, "gyrocal_estimator_result: result is NULL");
+    return gyrocal::guarded(e->error, [&]() -> gyrocal_status {
+        const gyrocal::EstimatorSetup &s = e->setup;
+        const auto &cfg = s.cfg;
+        std::memset(r, 0, sizeof *r);
+        r->struct_size = sizeof *r;
+        r->channels = cfg.channels;
+        fill_nan(*r);
+        r->n_nonfinite = e->n_nonfinite;
+        r->n_saturated = e->n_saturated;
+        r->periods = e->regression.periods();
+        uint32_t flags = 0;
+        if (e->n_nonfinite) flags |= GYROCAL_FLAG_NONFINITE;
+        if (e->n_saturated) flags |= GYROCAL_FLAG_SATURATED;
+        if (r->periods < cfg.min_periods) flags |= GYROCAL_FLAG_FEW_PERIODS;
+        r->flags = flags;
+
+        static thread_local gyrocal::RegressionSolution sol;  // large: keep it off the stack
+        const gyrocal_status st = e->regression.solve(sol, e->error);
+        if (st != GYROCAL_OK) return st;
+
+        // The dither angle's centre phasor and its slope give amplitude, frequency, phase.
+        const double *xd = sol.x[0];
+        const cplx theta(xd[0] + xd[2] * sol.ubar, -(xd[1] + xd[3] * sol.ubar));
+        const cplx theta_slope(xd[2], -xd[3]);
+        const double amplitude = std::abs(theta);
+        r->dither_amplitude_rad = amplitude;
+        const double f0 = 1.0 / cfg.dither_period_s;
+        if (amplitude < 0.05 * cfg.dither_amplitude_rad) {
+            r->flags |= GYROCAL_FLAG_NO_DITHER;
+            return e->error.set(GYROCAL_E_NO_DITHER,
+                                "no dither: measured amplitude %.3g rad is below 5 %% of the nominal %.3g rad",
+                                amplitude, cfg.dither_amplitude_rad);
+        }
+        const double f_meas = f0 + (theta_slope / theta).imag() / (2.0 * M_PI * cfg.dither_period_s);
+        const double t_d = std::isnan(cfg.dither_start_s) ? e->t_start : cfg.dither_start_s;
+        r->dither_frequency_hz = f_meas;
+        r->dither_phase_rad = wrap_pi(std::arg(theta) + 0.5 * M_PI + s.w0 * (e->t_start - t_d));
+        if (std::fabs(amplitude / cfg.dither_amplitude_rad - 1.0) > cfg.amplitude_tol)
+            r->flags |= GYROCAL_FLAG_AMPLITUDE_OFF;
+        if (std::fabs(f_meas / f0 - 1.0) > cfg.frequency_tol) r->flags |= GYROCAL_FLAG_FREQUENCY_OFF;
+
+        if (!e->paper) {
+            const double w_meas = 2.0 * M_PI * f_meas;
+            const cplx kappa = 1.0 / (cplx(0.0, w_meas) * theta);
+            const double kr = kappa.real(), ki = kappa.imag();
+            auto quad = [&](double j0, double j1, double sigma2) {
+                const double v = j0 * j0 * sol.cov_unit[0][0] + 2.0 * j0 * j1 * sol.cov_unit[0][1] +
+                                 j1 * j1 * sol.cov_unit[1][1];
+                return std::sqrt(std::fmax(v, 0.0) * sigma2);
+            };
+            for (int c = 0; c < cfg.channels; ++c) {
+                const double *x = sol.x[1 + c];
+                const double pc = x[0] + x[2] * sol.ubar, ps = x[1] + x[3] * sol.ubar;
+                r->coupling[c] = kr * pc + ki * ps;
+                r->quadrature[c] = -ki * pc + kr * ps;
+                const double sigma2 = sol.sigma2[1 + c];
+                r->coupling_std[c] = quad(kr, ki, sigma2);
+                r->quadrature_std[c] = quad(-ki, kr, sigma2);
+                r->noise_rad_s[c] = std::sqrt(sigma2);
+                double bias = 0.0, upow = 1.0;
+                for (int p = 0; p < s.n_poly; ++p, upow *= sol.ubar) bias += x[s.poly_offset + p] * upow;
+                r->bias_rad_s[c] = bias;
+            }
+            r->samples_used = e->regression.samples_committed();
+            return GYROCAL_OK;
+        }
+
+        gyrocal::LockIn::Reading reading;
+        e->lockin.read(reading);
+        const double scale = 2.0 / (cfg.dither_amplitude_rad * s.w0);
+        const double t_window = static_cast<double>(reading.samples) * s.dt;
+        const double bandwidth = gyrocal::butter_noise_bandwidth(cfg.lpf_order, cfg.lpf_cutoff_hz);
+        const double to_std = reading.settled ? 1.0 / std::sqrt(2.0 * bandwidth * t_window) : NAN;
+        for (int c = 0; c < cfg.channels; ++c) {
+            r->coupling[c] = scale * reading.mean[c];
+            r->quadrature[c] = scale * reading.mean[GYROCAL_MAX_CHANNELS + c];
+            r->coupling_std[c] = scale * reading.stdev[c] * to_std;
+            r->quadrature_std[c] = scale * reading.stdev[GYROCAL_MAX_CHANNELS + c] * to_std;
+        }
+        r->samples_used = reading.samples;
+        if (!reading.settled) r->flags |= GYROCAL_FLAG_NOT_SETTLED;
+        return GYROCAL_OK;
+    });
+}
+
+int64_t gyrocal_estimator_samples(const gyrocal_estimator *e) { return e ? e->n_total : 0; }
+
+void gyrocal_estimator_reset(gyrocal_estimator *e) {
+    if (e) estimator_reset(*e);
+}
+
+void gyrocal_estimator_destroy(gyrocal_estimator *e) { delete e; }
+
+const char *gyrocal_estimator_last_error(const gyrocal_estimator *e) {
+    return e ? e->error.message : "gyrocal_estimator_last_error: estimator is NULL";
+}
+
+}  // extern "C"

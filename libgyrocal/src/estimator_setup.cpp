@@ -1,0 +1,134 @@
+// Estimator configuration: defaults, validation and derived layout.
+#include <cmath>
+#include <cstring>
+
+#include "internal/estimator_setup.hpp"
+
+namespace gyrocal {
+
+gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s, ErrorSlot &slot) {
+    if (in.struct_size != sizeof(gyrocal_estimator_config))
+        return slot.set(GYROCAL_E_INVALID_ARG,
+                        "config.struct_size is %zu, expected %zu: initialise the config with "
+                        "gyrocal_estimator_config_init()",
+                        in.struct_size, sizeof(gyrocal_estimator_config));
+    gyrocal_estimator_config c = in;
+    auto positive = [](double v) { return std::isfinite(v) && v > 0.0; };
+    if (!positive(c.sample_rate_hz))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.sample_rate_hz %g is not a positive number",
+                        c.sample_rate_hz);
+    if (c.channels < 1 || c.channels > GYROCAL_MAX_CHANNELS)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.channels %d is outside 1..%d", c.channels,
+                        GYROCAL_MAX_CHANNELS);
+    if (!positive(c.dither_amplitude_rad))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.dither_amplitude_rad %g is not positive",
+                        c.dither_amplitude_rad);
+    if (!positive(c.dither_period_s))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.dither_period_s %g is not positive",
+                        c.dither_period_s);
+    if (c.method != GYROCAL_METHOD_LS && c.method != GYROCAL_METHOD_PAPER)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.method %d is neither LS nor PAPER",
+                        static_cast<int>(c.method));
+    if (!(std::isfinite(c.settle_s) && c.settle_s >= 0.0))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.settle_s %g is not >= 0", c.settle_s);
+    if (std::isinf(c.dither_start_s))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.dither_start_s is infinite");
+    const double f0 = 1.0 / c.dither_period_s;
+    const double nyquist = 0.5 * c.sample_rate_hz;
+    if (!(c.dither_period_s * c.sample_rate_hz >= 8.0))
+        return slot.set(GYROCAL_E_INVALID_ARG,
+                        "config: %g samples per dither period; at least 8 are needed",
+                        c.dither_period_s * c.sample_rate_hz);
+    if (c.lpf_order < 1 || c.lpf_order > GYROCAL_BUTTER_MAX_ORDER)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.lpf_order %d is outside 1..%d", c.lpf_order,
+                        GYROCAL_BUTTER_MAX_ORDER);
+    if (c.lpf_cutoff_hz == 0.0) c.lpf_cutoff_hz = f0 / 10.0;
+    if (!(positive(c.lpf_cutoff_hz) && c.lpf_cutoff_hz < nyquist))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.lpf_cutoff_hz %g is outside (0, %g)",
+                        c.lpf_cutoff_hz, nyquist);
+    if (std::isnan(c.lpf_settle_s))
+        c.lpf_settle_s = 5.0 / (2.0 * M_PI * c.lpf_cutoff_hz * std::sin(M_PI / (2.0 * c.lpf_order)));
+    if (!(std::isfinite(c.lpf_settle_s) && c.lpf_settle_s >= 0.0))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.lpf_settle_s %g is not >= 0", c.lpf_settle_s);
+    if (c.harmonics < 1 || c.harmonics > kMaxHarmonics)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.harmonics %d is outside 1..%d", c.harmonics,
+                        kMaxHarmonics);
+    if (c.drift_order < 0 || c.drift_order > 2)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.drift_order %d is outside 0..2", c.drift_order);
+    if (c.n_disturbances < 0 || c.n_disturbances > GYROCAL_MAX_DISTURBANCES)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.n_disturbances %d is outside 0..%d",
+                        c.n_disturbances, GYROCAL_MAX_DISTURBANCES);
+    for (int j = 0; j < c.n_disturbances; ++j)
+        if (!(positive(c.disturbance_hz[j]) && c.disturbance_hz[j] < nyquist))
+            return slot.set(GYROCAL_E_INVALID_ARG, "config.disturbance_hz[%d] %g is outside (0, %g)", j,
+                            c.disturbance_hz[j], nyquist);
+    if (c.disturbance_sidebands < 0 || c.disturbance_sidebands > 2)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.disturbance_sidebands %d is outside 0..2",
+                        c.disturbance_sidebands);
+    if (!(std::isfinite(c.saturation_rad_s) && c.saturation_rad_s >= 0.0))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.saturation_rad_s %g is not >= 0",
+                        c.saturation_rad_s);
+    if (!positive(c.amplitude_tol) || !positive(c.frequency_tol))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.amplitude_tol / frequency_tol must be > 0");
+    if (c.min_periods < 2)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.min_periods %d is below 2", c.min_periods);
+    if (!(positive(c.time_tol) && c.time_tol < 0.5))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.time_tol %g is outside (0, 0.5) samples",
+                        c.time_tol);
+
+    s.cfg = c;
+    s.dt = 1.0 / c.sample_rate_hz;
+    s.w0 = 2.0 * M_PI * f0;
+    s.samples_per_period = c.sample_rate_hz * c.dither_period_s;
+    s.settle_samples = static_cast<int64_t>(std::ceil(c.settle_s * c.sample_rate_hz - 1e-9));
+    s.lpf_settle_samples = static_cast<int64_t>(std::ceil(c.lpf_settle_s * c.sample_rate_hz - 1e-9));
+
+    // Disturbance lines and their sidebands, dropping those that would collide with the dither
+    // line, its harmonics, DC or each other.
+    s.n_lines = 0;
+    const int S = c.disturbance_sidebands;
+    for (int j = 0; j < c.n_disturbances; ++j) {
+        for (int k = -S; k <= S; ++k) {
+            const double f = c.disturbance_hz[j] + k * f0;
+            if (!(f > 0.0 && f < nyquist)) continue;
+            bool keep = true;
+            for (int h = 0; h <= c.harmonics && keep; ++h)
+                if (std::fabs(f - h * f0) < 0.05 * f0) keep = false;
+            for (int l = 0; l < s.n_lines && keep; ++l)
+                if (std::fabs(f - s.line_hz[l]) < 0.01 * f0) keep = false;
+            if (keep) s.line_hz[s.n_lines++] = f;
+        }
+    }
+    s.n_harmonic_pairs = c.harmonics - 1;
+    s.n_poly = c.drift_order + 1;
+    s.poly_offset = 4 + 2 * s.n_harmonic_pairs;
+    s.n_regressors = s.poly_offset + s.n_poly + 2 * s.n_lines;
+
+    double f_max = c.harmonics * f0;
+    for (int l = 0; l < s.n_lines; ++l) f_max = std::fmax(f_max, s.line_hz[l]);
+    const double block_s = std::fmin(c.dither_period_s / 40.0, 1.0 / (8.0 * f_max));
+    s.block_length = static_cast<int>(std::fmax(1.0, std::floor(c.sample_rate_hz * block_s)));
+    return GYROCAL_OK;
+}
+
+}  // namespace gyrocal
+
+extern "C" void gyrocal_estimator_config_init(gyrocal_estimator_config *cfg) {
+    if (!cfg) return;
+    std::memset(cfg, 0, sizeof *cfg);
+    cfg->struct_size = sizeof *cfg;
+    cfg->channels = 3;
+    cfg->method = GYROCAL_METHOD_LS;
+    cfg->settle_s = 20.0;
+    cfg->dither_start_s = NAN;
+    cfg->lpf_order = 3;
+    cfg->lpf_cutoff_hz = 0.0;
+    cfg->lpf_settle_s = NAN;
+    cfg->harmonics = 3;
+    cfg->drift_order = 1;
+    cfg->disturbance_sidebands = 2;
+    cfg->amplitude_tol = 0.1;
+    cfg->frequency_tol = 0.01;
+    cfg->min_periods = 10;
+    cfg->time_tol = 0.25;
+}

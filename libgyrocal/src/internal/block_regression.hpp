@@ -1,0 +1,101 @@
+// The ls estimator's regression: block sums, per-period normal equations and the sums that
+// the uncertainty needs (docs/estimators.md, "Method ls"). Fixed storage, no allocation.
+#pragma once
+
+#include <complex>
+#include <cstdint>
+
+#include "internal/estimator_setup.hpp"
+
+namespace gyrocal {
+
+// Solution of the regression for every series at one moment.
+struct RegressionSolution {
+    int64_t periods = 0;
+    double ubar = 0.0;
+    double x[kMaxSeries][kMaxRegressors];
+    double cov_unit[2][2];        // W A^-1 W^T: covariance of (p_c, p_s) per unit noise variance
+    double sigma2[kMaxSeries];    // white-equivalent per-sample noise variance at f0
+};
+
+class BlockRegression {
+public:
+    using cplx = std::complex<double>;
+
+    // n_series: the dither angle plus the gyro channels that go through the regression.
+    void configure(const EstimatorSetup &setup, int n_series);
+    void reset();
+
+    int64_t periods() const { return periods_; }
+    int64_t samples_committed() const { return samples_committed_; }
+    int block_length() const { return setup_->block_length; }
+
+    // Hot path: one used sample (values[0] = dither angle, then the channels).
+    inline void add(const double *values, bool bad) {
+        for (int s = 0; s < n_series_; ++s) block_sum_[s] += values[s];
+        block_bad_ |= bad;
+        ++block_count_;
+        ++m_;
+    }
+    // True when the last add() filled the current block: the owner then calls close_block().
+    bool block_full() const { return m_ == block_end_; }
+    // Closes the block; returns true when that also completed a period.
+    bool close_block();
+    int64_t block_end() const { return block_end_; }
+    int64_t used_samples() const { return m_; }
+
+    // Solves over the complete periods; returns GYROCAL_E_INSUFFICIENT_DATA with a message
+    // when K < 2 or the equations are not separable.
+    gyrocal_status solve(RegressionSolution &out, ErrorSlot &slot) const;
+
+private:
+    void start_period();
+    void block_kernels(int length, cplx *g, cplx &g_ramp);
+    void close_period();
+
+    const EstimatorSetup *setup_ = nullptr;
+    int n_series_ = 0;
+    int P_ = 0;
+    int n_freq_ = 0;                 // f0, 2f0..Hf0, then the lines
+    double omega_[1 + kMaxHarmonics + kMaxLines] = {0};
+
+    // Sums over a block of length L of e^{i w m dt} (per frequency) and of m e^{i w0 m dt},
+    // cached for the full length and for up to two other (end-of-period) lengths.
+    struct Kernel {
+        int length = -1;
+        cplx g[1 + kMaxHarmonics + kMaxLines];
+        cplx g_ramp;
+    };
+    Kernel kernels_[3];
+    cplx full_step_[1 + kMaxHarmonics + kMaxLines];  // e^{i w D dt}
+
+    // Clock (used-sample indices m from t_start).
+    int64_t m_ = 0;
+    int64_t period_index_ = 0;
+    int64_t period_end_ = 0;
+    int64_t block_start_ = 0;
+    int64_t block_end_ = 0;
+    cplx phase_[1 + kMaxHarmonics + kMaxLines];  // e^{i w tau} at the block start
+
+    // Current block.
+    double block_sum_[kMaxSeries] = {0};
+    int block_count_ = 0;
+    bool block_bad_ = false;
+
+    // Current period.
+    double a_period_[kMaxRegressors * kMaxRegressors];
+    double b_period_[kMaxSeries][kMaxRegressors];
+    int64_t period_samples_ = 0;
+
+    // Complete periods.
+    int64_t periods_ = 0;
+    int64_t samples_committed_ = 0;
+    double a_[kMaxRegressors * kMaxRegressors];
+    double q_[kMaxRegressors * kMaxRegressors];
+    double b_[kMaxSeries][kMaxRegressors];
+    double v_[kMaxSeries][kMaxRegressors];
+    double s_[kMaxSeries];
+    double tr_f_ = 0.0;
+};
+
+}  // namespace gyrocal
