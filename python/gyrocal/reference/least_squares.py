@@ -1,0 +1,240 @@
+"""Method ``ls``: least squares over whole dither periods against the measured dither angle.
+
+Whole-array transcription of docs/estimators.md ("Method ls"): per-sample regressors, block
+sums (``np.add.reduceat``), per-period normal equations ``A_k, b_k``, their sums, the
+uncertainty sums ``Q, v, s, trF``, the equilibrated solve and the phasor read-out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .common import (
+    FLAG_AMPLITUDE_OFF, FLAG_FEW_PERIODS, FLAG_FREQUENCY_OFF, FLAG_NO_DITHER, FLAG_NONFINITE,
+    FLAG_SATURATED, EstimatorConfig, EstimatorResult, InsufficientDataError, NoDitherError,
+    bad_samples, block_length, check_inputs, check_times, period_bounds, poly_slice,
+    regressor_matrix, wrap_pi,
+)
+
+__all__ = ["estimate_ls", "fit_series", "SeriesFit", "RCOND_MIN", "NO_DITHER_FRACTION"]
+
+RCOND_MIN = 1e-12
+NO_DITHER_FRACTION = 0.05
+
+
+@dataclass(frozen=True)
+class SeriesFit:
+    """The regression of S series (columns) over K complete periods."""
+    K: int
+    P: int
+    samples_used: int          # samples in the blocks that were kept
+    x: np.ndarray              # (P, S) coefficients
+    A: np.ndarray              # (P, P)
+    A_inv: np.ndarray          # (P, P)
+    phasor: np.ndarray         # (S,) complex centre phasor X = p_c - i p_s
+    slope: np.ndarray          # (S,) complex slope phasor X1 = x2 - i x3
+    sigma2: np.ndarray         # (S,) white-equivalent per-sample variance at the dither line
+    Z: np.ndarray              # (S,) sum_k |b_k[F] - A_k[F,:] x|^2 (used for sigma2)
+    Z_expanded: np.ndarray     # (S,) the same as the doc writes it: s - 2 x.v + x.Q.x
+    dof: float                 # trF - tr(A^-1 Q)
+    cov_pc_ps: np.ndarray      # (S, 2, 2) covariance of (p_c, p_s)
+    ubar: float
+
+
+def _block_layout(bounds: np.ndarray, D: int):
+    """Blocks restart at every period boundary.  Returns block starts (in m), lengths, and the
+    index of each period's first block."""
+    lens = np.diff(bounds)
+    nb = -(-lens // D)                       # ceil(len / D), >= 1 since every period has >= 2 samples
+    first = np.cumsum(nb) - nb               # index of each period's first block
+    j = np.arange(int(nb.sum())) - np.repeat(first, nb)
+    starts = np.repeat(bounds[:-1], nb) + j * D
+    ends = np.minimum(starts + D, np.repeat(bounds[1:], nb))
+    return starts, ends - starts, first
+
+
+def fit_series(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray,
+               series: np.ndarray) -> SeriesFit:
+    """Least-squares fit of ``series`` (shape (bounds[-1], S), used samples m = 0..) over the
+    complete periods given by ``bounds``; ``bad`` flags samples whose block is dropped."""
+    K = len(bounds) - 1
+    if K < 2:
+        raise InsufficientDataError(f"{K} complete dither period(s); at least 2 are needed")
+    n = int(bounds[-1])
+    D = block_length(config)
+    starts, L, first = _block_layout(bounds, D)
+
+    # per-sample regressors and block sums
+    R = regressor_matrix(config, np.arange(n, dtype=float))          # (n, P)
+    P = R.shape[1]
+    Rb = np.add.reduceat(R, starts, axis=0)                         # (B, P)
+    with np.errstate(invalid="ignore"):
+        Yb = np.add.reduceat(series, starts, axis=0)                # (B, S)
+    good = np.add.reduceat(bad.astype(np.int64), starts) == 0       # block has no bad sample
+
+    # weights 1/L_b, applied as 1/sqrt(L_b) on both factors; dropped blocks get weight 0
+    w = np.where(good, 1.0 / np.sqrt(L), 0.0)
+    Rw = Rb * w[:, None]
+    Yw = np.where(good[:, None], Yb, 0.0) * w[:, None]
+
+    # per-period normal equations
+    A_k = np.add.reduceat(Rw[:, :, None] * Rw[:, None, :], first, axis=0)   # (K, P, P)
+    b_k = np.add.reduceat(Rw[:, :, None] * Yw[:, None, :], first, axis=0)   # (K, P, S)
+    A = A_k.sum(axis=0)
+    b = b_k.sum(axis=0)
+    F = slice(0, 2)
+    Q = np.einsum("kpf,kfq->pq", A_k[:, :, F], A_k[:, F, :])
+    v = np.einsum("kpf,kfs->ps", A_k[:, :, F], b_k[:, F, :])
+    s = np.einsum("kfs,kfs->s", b_k[:, F, :], b_k[:, F, :])
+    trF = float(np.sum(A_k[:, 0, 0] + A_k[:, 1, 1]))
+
+    # equilibrated solve
+    d = np.sqrt(np.diag(A))
+    if not np.all(np.isfinite(d)) or np.any(d <= 0):
+        raise InsufficientDataError("a regressor has no data (all its blocks were dropped)")
+    Ae = A / np.outer(d, d)
+    try:
+        Ae_inv = np.linalg.inv(Ae)
+    except np.linalg.LinAlgError:
+        raise InsufficientDataError("singular normal equations") from None
+    rcond = 1.0 / (np.linalg.norm(Ae, 1) * np.linalg.norm(Ae_inv, 1))
+    if not rcond >= RCOND_MIN:
+        raise InsufficientDataError(f"normal equations ill-conditioned (rcond {rcond:.3g} < {RCOND_MIN})")
+    x = np.linalg.solve(Ae, b / d[:, None]) / d[:, None]
+    A_inv = Ae_inv / np.outer(d, d)
+
+    # phasors at the centre
+    ubar = K / 2.0
+    p_c = x[0] + x[2] * ubar
+    p_s = x[1] + x[3] * ubar
+    phasor = p_c - 1j * p_s
+    slope = x[2] - 1j * x[3]
+
+    # noise at the dither line from the per-period residual projections.
+    # Z_expanded is the doc's constant-memory form; Z is the same quantity computed
+    # directly as sum_k |b_k[F] - A_k[F,:] x|^2 (identical in exact arithmetic, but free
+    # of the cancellation that the expanded form suffers when the signal dominates).
+    Z_expanded = s - 2.0 * np.einsum("ps,ps->s", x, v) + np.einsum("ps,pq,qs->s", x, Q, x)
+    resid = b_k[:, F, :] - np.einsum("kfp,ps->kfs", A_k[:, F, :], x)
+    Z = np.einsum("kfs,kfs->s", resid, resid)
+    dof = trF - float(np.trace(A_inv @ Q))
+    sigma2 = Z / dof
+
+    W = np.zeros((2, P))
+    W[0, 0], W[0, 2], W[1, 1], W[1, 3] = 1.0, ubar, 1.0, ubar
+    C_unit = W @ A_inv @ W.T
+    cov = sigma2[:, None, None] * C_unit[None, :, :]
+    used = int(L[good].sum())
+    return SeriesFit(K=K, P=P, samples_used=used, x=x, A=A, A_inv=A_inv, phasor=phasor,
+                     slope=slope, sigma2=sigma2, Z=Z, Z_expanded=Z_expanded, dof=dof, cov_pc_ps=cov, ubar=ubar)
+
+
+def dither_readout(config: EstimatorConfig, Theta: complex, X1: complex, t_start: float):
+    """Measured dither amplitude, frequency (Hz) and phase (rad), and their flags."""
+    amp = abs(Theta)
+    flags = 0
+    theta0 = float(config.dither_amplitude_rad)
+    if amp > 0:
+        f_m = config.f0 + (X1 / Theta).imag / (2.0 * math.pi * config.dither_period_s)
+        t_d = t_start if math.isnan(config.dither_start_s) else float(config.dither_start_s)
+        # DECISION (doc sign): theta ~ |Theta| cos(w0 (t - t_start) + arg Theta)
+        #   = |Theta| sin(w0 (t - t_d) + phi_d)  <=>  phi_d = arg Theta + pi/2 - w0 (t_start - t_d).
+        # The doc's "+ w0 (t_start - t_d)" contradicts its own parenthesis; we follow the
+        # parenthesis (the stated meaning).
+        phase = wrap_pi(math.atan2(Theta.imag, Theta.real) + math.pi / 2
+                        - config.w0 * (t_start - t_d))
+    else:
+        f_m = float("nan")
+        phase = float("nan")
+    if amp < NO_DITHER_FRACTION * theta0:
+        flags |= FLAG_NO_DITHER
+    if abs(amp / theta0 - 1.0) > config.amplitude_tol:
+        flags |= FLAG_AMPLITUDE_OFF
+    # (literal comparisons: an unmeasurable (NaN) frequency does not raise FREQUENCY_OFF;
+    # NO_DITHER says it all in that case)
+    if abs(f_m / config.f0 - 1.0) > config.frequency_tol:
+        flags |= FLAG_FREQUENCY_OFF
+    return amp, f_m, phase, flags
+
+
+def prepare(config: EstimatorConfig, t, dither, gyro):
+    """Common front end of both methods: input and time checks, settle skip, bad samples,
+    period bounds.  Returns a dict of the used-sample arrays and bookkeeping."""
+    t, dither, gyro = check_inputs(config, t, dither, gyro)
+    check_times(config, t)
+    n = t.shape[0]
+    n_s = config.settle_samples
+    if n == 0:
+        raise InsufficientDataError("no samples")
+    t_start = float(t[0]) + n_s * config.dt
+    th = dither[n_s:]
+    g = gyro[n_s:]
+    M = th.shape[0]
+    # DECISION: bad samples are counted over every used sample (m >= 0), including those of
+    # the trailing incomplete period; samples before n_s are only time-checked.
+    nonfinite, saturated = bad_samples(config, th, g)
+    bad = nonfinite | saturated
+    flags = 0
+    n_nonfinite = int(nonfinite.sum())
+    n_saturated = int(saturated.sum())
+    if n_nonfinite:
+        flags |= FLAG_NONFINITE
+    if n_saturated:
+        flags |= FLAG_SATURATED
+    bounds = period_bounds(config, M)
+    K = len(bounds) - 1
+    if K < 2:
+        raise InsufficientDataError(
+            f"{K} complete dither period(s) after the {config.settle_s} s settle time; at least 2 are needed")
+    if K < config.min_periods:
+        flags |= FLAG_FEW_PERIODS
+    return dict(t_start=t_start, dither=th, gyro=g, M=M, bad=bad, flags=flags,
+                n_nonfinite=n_nonfinite, n_saturated=n_saturated, bounds=bounds, K=K)
+
+
+def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
+    pre = prepare(config, t, dither, gyro)
+    bounds, K = pre["bounds"], pre["K"]
+    n = int(bounds[-1])
+    nch = config.channels
+    series = np.column_stack([pre["gyro"][:n], pre["dither"][:n]])
+    fit = fit_series(config, bounds, pre["bad"][:n], series)
+
+    Theta, X1 = complex(fit.phasor[nch]), complex(fit.slope[nch])
+    amp, f_m, phase, dflags = dither_readout(config, Theta, X1, pre["t_start"])
+    flags = pre["flags"] | dflags
+
+    G = fit.phasor[:nch]
+    sigma2 = fit.sigma2[:nch]
+    bias = fit.x[poly_slice(config), :nch].T @ (fit.ubar ** np.arange(config.drift_order + 1))
+    nan = np.full(nch, np.nan)
+    if flags & FLAG_NO_DITHER:
+        res = EstimatorResult(
+            coupling=nan.copy(), quadrature=nan.copy(), coupling_std=nan.copy(),
+            quadrature_std=nan.copy(), noise_rad_s=np.sqrt(sigma2), bias_rad_s=bias,
+            periods=K, samples_used=fit.samples_used, dither_amplitude_rad=amp,
+            dither_frequency_hz=f_m, dither_phase_rad=phase, flags=flags,
+            n_nonfinite=pre["n_nonfinite"], n_saturated=pre["n_saturated"])
+        raise NoDitherError(
+            f"measured dither amplitude {amp!r} rad is below {NO_DITHER_FRACTION} x nominal "
+            f"{config.dither_amplitude_rad!r} rad", res)
+
+    w_m = 2.0 * math.pi * f_m
+    kappa = 1.0 / (1j * w_m * Theta)
+    rho = G * kappa
+    coupling = rho.real
+    quadrature = -rho.imag
+    kr, ki = kappa.real, kappa.imag
+    jc = np.array([kr, ki])
+    jq = np.array([-ki, kr])
+    cov = fit.cov_pc_ps[:nch]
+    c_std = np.sqrt(np.einsum("i,sij,j->s", jc, cov, jc))
+    q_std = np.sqrt(np.einsum("i,sij,j->s", jq, cov, jq))
+    return EstimatorResult(
+        coupling=coupling, quadrature=quadrature, coupling_std=c_std, quadrature_std=q_std,
+        noise_rad_s=np.sqrt(sigma2), bias_rad_s=bias, periods=K, samples_used=fit.samples_used,
+        dither_amplitude_rad=amp, dither_frequency_hz=f_m, dither_phase_rad=phase, flags=flags,
+        n_nonfinite=pre["n_nonfinite"], n_saturated=pre["n_saturated"])
