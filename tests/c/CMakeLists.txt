@@ -3,7 +3,7 @@
 file(GLOB GYROCAL_C_TESTS CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/test_*.c")
 foreach(_source IN LISTS GYROCAL_C_TESTS)
   get_filename_component(_name ${_source} NAME_WE)
-  add_executable(${_name} ${_source} testing.c)
+  add_executable(${_name} ${_source} testing.c signals.c)
   target_include_directories(${_name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_options(${_name} PRIVATE -Wall -Wextra -Wpedantic)
   target_link_libraries(${_name} PRIVATE gyrocal::gyrocal Threads::Threads m)

@@ -1,0 +1,60 @@
+#include "signals.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+void signal_default(signal_spec *s) {
+    memset(s, 0, sizeof *s);
+    s->fs = 100.0;
+    s->duration_s = 20.0 + 600.0;
+    s->theta0 = 5.0 * M_PI / 180.0;
+    s->period_s = 20.0;
+    s->seed = 1;
+}
+
+/* xorshift32 + Box-Muller: reproducible on every platform. */
+static double uniform(unsigned *state) {
+    unsigned x = *state;
+    x ^= x << 13;
+    x ^= x >> 17;
+    x ^= x << 5;
+    *state = x;
+    return (x + 0.5) / 4294967296.0;
+}
+
+double signal_gauss(unsigned *state) {
+    double u1 = uniform(state), u2 = uniform(state);
+    return sqrt(-2.0 * log(u1)) * cos(2.0 * M_PI * u2);
+}
+
+signal_data signal_make(const signal_spec *s) {
+    signal_data d;
+    d.n = (size_t)floor(s->duration_s * s->fs + 0.5);
+    d.t = malloc(d.n * sizeof *d.t);
+    d.dither = malloc(d.n * sizeof *d.dither);
+    d.gyro = malloc(3 * d.n * sizeof *d.gyro);
+    unsigned state = s->seed ? s->seed : 1;
+    const double w = 2.0 * M_PI / s->period_s;
+    for (size_t i = 0; i < d.n; ++i) {
+        const double t = (double)i / s->fs;
+        const double theta = s->theta0 * sin(w * t);
+        const double theta_dot = s->theta0 * w * cos(w * t);
+        d.t[i] = t;
+        d.dither[i] = s->encoder_lsb > 0.0 ? s->encoder_lsb * floor(theta / s->encoder_lsb + 0.5) : theta;
+        for (int c = 0; c < 3; ++c) {
+            double g = s->coupling[c] * theta_dot + s->quadrature[c] * w * theta + s->bias[c] +
+                       s->drift[c] * t + s->dist_amp[c] * sin(2.0 * M_PI * s->dist_hz * t + 0.3);
+            if (s->noise[c] > 0.0) g += s->noise[c] * signal_gauss(&state);
+            d.gyro[3 * i + c] = g;
+        }
+    }
+    return d;
+}
+
+void signal_free(signal_data *d) {
+    free(d->t);
+    free(d->dither);
+    free(d->gyro);
+    memset(d, 0, sizeof *d);
+}

@@ -1,0 +1,34 @@
+/* Analytic test signals for the estimator tests: a sinusoidal dither and gyro channels built
+ * from known couplings, so the expected estimates are known exactly. */
+#ifndef GYROCAL_TEST_SIGNALS_H
+#define GYROCAL_TEST_SIGNALS_H
+
+#include <stddef.h>
+
+typedef struct signal_spec {
+    double fs;             /* Hz */
+    double duration_s;     /* s, whole record including settle */
+    double theta0;         /* rad */
+    double period_s;       /* s, actual dither period (may differ from nominal) */
+    double encoder_lsb;    /* rad, 0 = no quantisation */
+    double coupling[3];    /* c: g += c dtheta/dt */
+    double quadrature[3];  /* q: g += q w theta */
+    double bias[3];        /* rad/s */
+    double drift[3];       /* rad/s per s */
+    double dist_amp[3];    /* rad/s amplitude of a disturbance line */
+    double dist_hz;        /* Hz */
+    double noise[3];       /* rad/s white noise std (deterministic generator) */
+    unsigned seed;
+} signal_spec;
+
+typedef struct signal_data {
+    size_t n;
+    double *t, *dither, *gyro; /* gyro: n x 3 row-major */
+} signal_data;
+
+void signal_default(signal_spec *spec);
+signal_data signal_make(const signal_spec *spec);
+void signal_free(signal_data *data);
+double signal_gauss(unsigned *state);
+
+#endif
