@@ -1,0 +1,429 @@
+// Compensation, the navigation computer's hot path (SPEC section 5, docs/compensation.md).
+//
+// Rates: out = C (in - b); increments: out = C (in - b dt); platform-INS drift-equivalent:
+// eps = (M - I) cmd. One thread applies, any number of threads update:
+//  - the calibration the applier uses lives in a single-reader triple buffer
+//    (internal/triple_buffer.hpp): an apply call picks up the newest published slot with one
+//    acquire exchange at its start and uses that one calibration throughout, without a lock,
+//    a wait or an allocation, and never sees a half-written slot;
+//  - updaters serialise on `mutex`, which also guards `latest` (what get() returns) and the
+//    update-side error message.
+#include <atomic>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <mutex>
+#include <new>
+
+#if defined(__SSE2__) || defined(_M_X64)
+#include <emmintrin.h>
+#define GYROCAL_COMP_SSE2 1
+#endif
+
+#include "internal/error.hpp"
+#include "internal/inverse3.hpp"
+#include "internal/triple_buffer.hpp"
+
+namespace {
+
+// What the applier reads: one slot of the triple buffer. Plain doubles, row-major.
+struct AppliedCalibration {
+    double C[9];        // correction C = M^-1
+    double bias[3];     // b, rad/s
+    double MminusI[9];  // M - I, for the drift-equivalent form
+};
+
+// What create/update were given (and what get() returns).
+struct PublishedCalibration {
+    double C[9];
+    double M[9];
+    double bias[3];
+};
+
+// Output blocks at least this large (bytes) are written with non-temporal (streaming) stores:
+// far beyond the caches, they save the read-for-ownership of every output line and so reach
+// the bandwidth of memcpy, which does the same; below it, ordinary stores keep the result in
+// cache for whoever reads it next.
+constexpr std::size_t kStreamingBytes = std::size_t{64} << 20;
+
+// ---- kernels: out = K (in - beta), evaluated as (K_r0 x + K_r1 y) + K_r2 z in every path, so
+// the contiguous (SIMD), streaming and strided paths give bitwise identical results.
+
+inline void transform_one(const double *k, const double *beta, const double *p, double *q) noexcept {
+    const double x = p[0] - beta[0];
+    const double y = p[1] - beta[1];
+    const double z = p[2] - beta[2];
+    const double o0 = k[0] * x + k[1] * y + k[2] * z;
+    const double o1 = k[3] * x + k[4] * y + k[5] * z;
+    const double o2 = k[6] * x + k[7] * y + k[8] * z;
+    q[0] = o0;
+    q[1] = o1;
+    q[2] = o2;
+}
+
+void transform_strided(std::size_t n, const double *in, std::ptrdiff_t is, double *out,
+                       std::ptrdiff_t os, const double *K, const double *beta) noexcept {
+    const double k00 = K[0], k01 = K[1], k02 = K[2], k10 = K[3], k11 = K[4], k12 = K[5],
+                 k20 = K[6], k21 = K[7], k22 = K[8];
+    const double b0 = beta[0], b1 = beta[1], b2 = beta[2];
+    for (std::size_t i = 0; i < n; ++i) {
+        const std::ptrdiff_t s = static_cast<std::ptrdiff_t>(i);
+        const double *p = in + s * is;
+        double *q = out + s * os;
+        const double x = p[0] - b0;
+        const double y = p[1] - b1;
+        const double z = p[2] - b2;
+        const double o0 = k00 * x + k01 * y + k02 * z;
+        const double o1 = k10 * x + k11 * y + k12 * z;
+        const double o2 = k20 * x + k21 * y + k22 * z;
+        q[0] = o0;
+        q[1] = o1;
+        q[2] = o2;
+    }
+}
+
+#if defined(GYROCAL_COMP_SSE2)
+// Contiguous samples (stride 3), two at a time: the six doubles of a pair are transposed into
+// X = (x0, x1), Y, Z, combined with broadcast coefficients and transposed back. Each pair is
+// fully loaded before it is stored, so in == out works.
+template <bool Streaming>
+void transform_contiguous(std::size_t n, const double *in, double *out, const double *K,
+                          const double *beta) noexcept {
+    std::size_t i = 0;
+    if (Streaming) {
+        // _mm_stream_pd needs 16-byte alignment; one scalar sample fixes an 8-byte offset.
+        if ((reinterpret_cast<std::uintptr_t>(out) & 15u) != 0u && n > 0) {
+            transform_one(K, beta, in, out);
+            i = 1;
+        }
+    }
+    const __m128d k00 = _mm_set1_pd(K[0]), k01 = _mm_set1_pd(K[1]), k02 = _mm_set1_pd(K[2]);
+    const __m128d k10 = _mm_set1_pd(K[3]), k11 = _mm_set1_pd(K[4]), k12 = _mm_set1_pd(K[5]);
+    const __m128d k20 = _mm_set1_pd(K[6]), k21 = _mm_set1_pd(K[7]), k22 = _mm_set1_pd(K[8]);
+    const __m128d b0 = _mm_set1_pd(beta[0]), b1 = _mm_set1_pd(beta[1]),
+                  b2 = _mm_set1_pd(beta[2]);
+    for (; i + 2 <= n; i += 2) {
+        const double *p = in + 3 * i;
+        double *q = out + 3 * i;
+        const __m128d v0 = _mm_loadu_pd(p);      // x0 y0
+        const __m128d v1 = _mm_loadu_pd(p + 2);  // z0 x1
+        const __m128d v2 = _mm_loadu_pd(p + 4);  // y1 z1
+        const __m128d x = _mm_sub_pd(_mm_shuffle_pd(v0, v1, 2), b0);  // x0 x1
+        const __m128d y = _mm_sub_pd(_mm_shuffle_pd(v0, v2, 1), b1);  // y0 y1
+        const __m128d z = _mm_sub_pd(_mm_shuffle_pd(v1, v2, 2), b2);  // z0 z1
+        const __m128d o0 =
+            _mm_add_pd(_mm_add_pd(_mm_mul_pd(k00, x), _mm_mul_pd(k01, y)), _mm_mul_pd(k02, z));
+        const __m128d o1 =
+            _mm_add_pd(_mm_add_pd(_mm_mul_pd(k10, x), _mm_mul_pd(k11, y)), _mm_mul_pd(k12, z));
+        const __m128d o2 =
+            _mm_add_pd(_mm_add_pd(_mm_mul_pd(k20, x), _mm_mul_pd(k21, y)), _mm_mul_pd(k22, z));
+        const __m128d w0 = _mm_unpacklo_pd(o0, o1);     // ox0 oy0
+        const __m128d w1 = _mm_shuffle_pd(o2, o0, 2);   // oz0 ox1
+        const __m128d w2 = _mm_unpackhi_pd(o1, o2);     // oy1 oz1
+        if (Streaming) {
+            _mm_stream_pd(q, w0);
+            _mm_stream_pd(q + 2, w1);
+            _mm_stream_pd(q + 4, w2);
+        } else {
+            _mm_storeu_pd(q, w0);
+            _mm_storeu_pd(q + 2, w1);
+            _mm_storeu_pd(q + 4, w2);
+        }
+    }
+    if (Streaming) _mm_sfence();
+    if (i < n) transform_one(K, beta, in + 3 * i, out + 3 * i);
+}
+#endif
+
+void transform(std::size_t n, const double *in, std::ptrdiff_t is, double *out,
+               std::ptrdiff_t os, const double *K, const double *beta) noexcept {
+#if defined(GYROCAL_COMP_SSE2)
+    if (is == 3 && os == 3) {
+        if (n >= kStreamingBytes / (3 * sizeof(double)) &&
+            (reinterpret_cast<std::uintptr_t>(out) & 7u) == 0u) {
+            transform_contiguous<true>(n, in, out, K, beta);
+        } else {
+            transform_contiguous<false>(n, in, out, K, beta);
+        }
+        return;
+    }
+#endif
+    transform_strided(n, in, is, out, os, K, beta);
+}
+
+bool stride_ok(std::ptrdiff_t s) noexcept { return s >= 3 || s <= -3; }
+
+}  // namespace
+
+struct gyrocal_compensator {
+    explicit gyrocal_compensator(const AppliedCalibration &applied,
+                                 const PublishedCalibration &published) noexcept
+        : buffer(applied), latest(published) {}
+
+    // Applier side.
+    gyrocal::TripleBuffer<AppliedCalibration> buffer;
+    gyrocal::ErrorSlot apply_error;  // written only by the applying thread
+
+    // Updater side, guarded by mutex.
+    mutable std::mutex mutex;
+    PublishedCalibration latest;
+    gyrocal::ErrorSlot update_error;
+
+    // Which slot holds the newest message: 0 none, 1 apply_error, 2 update_error.
+    std::atomic<int> last_error_kind{0};
+
+    gyrocal_status fail_apply(gyrocal_status status, const char *message) noexcept {
+        apply_error.set(status, "%s", message);
+        last_error_kind.store(1, std::memory_order_release);
+        return status;
+    }
+
+    void record_update_error(const gyrocal::ErrorSlot &message) noexcept {
+        try {
+            std::lock_guard<std::mutex> lock(mutex);
+            update_error = message;
+            last_error_kind.store(2, std::memory_order_release);
+        } catch (...) {
+            // The mutex could not be locked: the status still reports the failure.
+        }
+    }
+};
+
+namespace {
+
+// Validates a calibration and completes it: from C (given_is_model false) or from M.
+// Returns OK or a failure with a message in slot.
+gyrocal_status prepare(gyrocal::ErrorSlot &slot, const char *function, const double *matrix,
+                       bool given_is_model, const double *bias, AppliedCalibration &applied,
+                       PublishedCalibration &published) noexcept {
+    const char *name = given_is_model ? "forward_model_M" : "correction_C";
+    if (matrix == nullptr) return slot.set(GYROCAL_E_NULL, "%s: %s is NULL", function, name);
+    for (int i = 0; i < 9; ++i) {
+        if (!std::isfinite(matrix[i])) {
+            return slot.set(GYROCAL_E_INVALID_ARG, "%s: %s[%d] is not finite (%g)", function,
+                            name, i, matrix[i]);
+        }
+    }
+    if (bias != nullptr) {
+        for (int i = 0; i < 3; ++i) {
+            if (!std::isfinite(bias[i])) {
+                return slot.set(GYROCAL_E_INVALID_ARG, "%s: bias_rad_s[%d] is not finite (%g)",
+                                function, i, bias[i]);
+            }
+        }
+    }
+    const double rcond = gyrocal::reciprocal_condition3(matrix);
+    if (!(rcond >= gyrocal::kMinReciprocalCondition)) {
+        return slot.set(GYROCAL_E_SINGULAR,
+                        "%s: %s is singular or ill-conditioned (reciprocal condition number %.3g "
+                        "< %.0e), it cannot be inverted",
+                        function, name, rcond, gyrocal::kMinReciprocalCondition);
+    }
+    double inverse[9];
+    gyrocal::inverse3(matrix, inverse);
+    const double *C = given_is_model ? inverse : matrix;
+    const double *M = given_is_model ? matrix : inverse;
+    for (int i = 0; i < 9; ++i) {
+        applied.C[i] = C[i];
+        published.C[i] = C[i];
+        published.M[i] = M[i];
+        // Exact for the diagonal of a near-identity M (Sterbenz), no rounding off-diagonal.
+        applied.MminusI[i] = (i % 4 == 0) ? M[i] - 1.0 : M[i];
+    }
+    for (int i = 0; i < 3; ++i) {
+        const double b = bias != nullptr ? bias[i] : 0.0;
+        applied.bias[i] = b;
+        published.bias[i] = b;
+    }
+    return GYROCAL_OK;
+}
+
+gyrocal_status create(const char *function, const double *matrix, bool given_is_model,
+                      const double *bias, gyrocal_compensator **out) noexcept {
+    gyrocal::ErrorSlot &slot = gyrocal::create_error_slot();
+    if (out == nullptr) return slot.set(GYROCAL_E_NULL, "%s: out is NULL", function);
+    *out = nullptr;
+    return gyrocal::guarded(slot, [&]() -> gyrocal_status {
+        AppliedCalibration applied;
+        PublishedCalibration published;
+        const gyrocal_status status =
+            prepare(slot, function, matrix, given_is_model, bias, applied, published);
+        if (status != GYROCAL_OK) return status;
+        gyrocal_compensator *comp = new (std::nothrow) gyrocal_compensator(applied, published);
+        if (comp == nullptr) return slot.set(GYROCAL_E_NO_MEMORY, "%s: out of memory", function);
+        *out = comp;
+        slot.clear();
+        return GYROCAL_OK;
+    });
+}
+
+gyrocal_status update(const char *function, gyrocal_compensator *comp, const double *matrix,
+                      bool given_is_model, const double *bias) noexcept {
+    if (comp == nullptr) return GYROCAL_E_NULL;
+    gyrocal::ErrorSlot message;  // filled off the lock, recorded under it on failure
+    const gyrocal_status status = gyrocal::guarded(message, [&]() -> gyrocal_status {
+        AppliedCalibration applied;
+        PublishedCalibration published;
+        const gyrocal_status st =
+            prepare(message, function, matrix, given_is_model, bias, applied, published);
+        if (st != GYROCAL_OK) return st;
+        std::lock_guard<std::mutex> lock(comp->mutex);
+        comp->buffer.back() = applied;
+        comp->buffer.publish();
+        comp->latest = published;
+        return GYROCAL_OK;
+    });
+    if (status != GYROCAL_OK) comp->record_update_error(message);
+    return status;
+}
+
+// Common checks of the block functions; on success the applier's current calibration.
+inline gyrocal_status check_block(gyrocal_compensator *comp, const char *function,
+                                  const double *in, std::ptrdiff_t in_stride, const double *out,
+                                  std::ptrdiff_t out_stride) noexcept {
+    if (in == nullptr || out == nullptr) {
+        comp->apply_error.set(GYROCAL_E_NULL, "%s: %s is NULL", function,
+                              in == nullptr ? "the input array" : "the output array");
+        comp->last_error_kind.store(1, std::memory_order_release);
+        return GYROCAL_E_NULL;
+    }
+    if (!stride_ok(in_stride) || !stride_ok(out_stride)) {
+        comp->apply_error.set(GYROCAL_E_INVALID_ARG,
+                              "%s: strides must satisfy |stride| >= 3 (in %td, out %td)",
+                              function, in_stride, out_stride);
+        comp->last_error_kind.store(1, std::memory_order_release);
+        return GYROCAL_E_INVALID_ARG;
+    }
+    if (in == out && in_stride != out_stride) {
+        comp->apply_error.set(GYROCAL_E_INVALID_ARG,
+                              "%s: in-place use (in == out) needs equal strides (in %td, out %td)",
+                              function, in_stride, out_stride);
+        comp->last_error_kind.store(1, std::memory_order_release);
+        return GYROCAL_E_INVALID_ARG;
+    }
+    return GYROCAL_OK;
+}
+
+}  // namespace
+
+extern "C" {
+
+gyrocal_status gyrocal_compensator_create_from_correction(const double correction_C[9],
+                                                          const double bias_rad_s[3],
+                                                          gyrocal_compensator **out) {
+    return create("gyrocal_compensator_create_from_correction", correction_C, false, bias_rad_s,
+                  out);
+}
+
+gyrocal_status gyrocal_compensator_create_from_model(const double forward_model_M[9],
+                                                     const double bias_rad_s[3],
+                                                     gyrocal_compensator **out) {
+    return create("gyrocal_compensator_create_from_model", forward_model_M, true, bias_rad_s,
+                  out);
+}
+
+gyrocal_status gyrocal_compensator_update_correction(gyrocal_compensator *comp,
+                                                     const double correction_C[9],
+                                                     const double bias_rad_s[3]) {
+    return update("gyrocal_compensator_update_correction", comp, correction_C, false,
+                  bias_rad_s);
+}
+
+gyrocal_status gyrocal_compensator_update_model(gyrocal_compensator *comp,
+                                                const double forward_model_M[9],
+                                                const double bias_rad_s[3]) {
+    return update("gyrocal_compensator_update_model", comp, forward_model_M, true, bias_rad_s);
+}
+
+// The apply functions cannot throw (no allocation, no locks), so they need no guarded().
+
+gyrocal_status gyrocal_compensator_apply_rate(gyrocal_compensator *comp, size_t n,
+                                              const double *in, ptrdiff_t in_stride,
+                                              double *out, ptrdiff_t out_stride) {
+    if (comp == nullptr) return GYROCAL_E_NULL;
+    const gyrocal_status status =
+        check_block(comp, "gyrocal_compensator_apply_rate", in, in_stride, out, out_stride);
+    if (status != GYROCAL_OK) return status;
+    const AppliedCalibration &cal = comp->buffer.read();
+    transform(n, in, in_stride, out, out_stride, cal.C, cal.bias);
+    return GYROCAL_OK;
+}
+
+gyrocal_status gyrocal_compensator_apply_increment(gyrocal_compensator *comp, size_t n,
+                                                   const double *in, ptrdiff_t in_stride,
+                                                   double *out, ptrdiff_t out_stride,
+                                                   double dt_s) {
+    if (comp == nullptr) return GYROCAL_E_NULL;
+    const gyrocal_status status =
+        check_block(comp, "gyrocal_compensator_apply_increment", in, in_stride, out, out_stride);
+    if (status != GYROCAL_OK) return status;
+    if (!(dt_s > 0.0) || !std::isfinite(dt_s)) {
+        return comp->fail_apply(GYROCAL_E_INVALID_ARG,
+                                "gyrocal_compensator_apply_increment: dt_s must be finite and > 0");
+    }
+    const AppliedCalibration &cal = comp->buffer.read();
+    const double beta[3] = {cal.bias[0] * dt_s, cal.bias[1] * dt_s, cal.bias[2] * dt_s};
+    transform(n, in, in_stride, out, out_stride, cal.C, beta);
+    return GYROCAL_OK;
+}
+
+void gyrocal_compensator_apply1(gyrocal_compensator *comp, const double in[3], double out[3]) {
+    const AppliedCalibration &cal = comp->buffer.read();
+    transform_one(cal.C, cal.bias, in, out);
+}
+
+gyrocal_status gyrocal_compensator_drift_equivalent(gyrocal_compensator *comp, size_t n,
+                                                    const double *cmd, ptrdiff_t cmd_stride,
+                                                    double *eps, ptrdiff_t eps_stride) {
+    if (comp == nullptr) return GYROCAL_E_NULL;
+    const gyrocal_status status = check_block(comp, "gyrocal_compensator_drift_equivalent", cmd,
+                                              cmd_stride, eps, eps_stride);
+    if (status != GYROCAL_OK) return status;
+    const AppliedCalibration &cal = comp->buffer.read();
+    static const double kZero[3] = {0.0, 0.0, 0.0};
+    transform(n, cmd, cmd_stride, eps, eps_stride, cal.MminusI, kZero);
+    return GYROCAL_OK;
+}
+
+gyrocal_status gyrocal_compensator_get(gyrocal_compensator *comp, double correction_C[9],
+                                       double forward_model_M[9], double bias_rad_s[3]) {
+    if (comp == nullptr) return GYROCAL_E_NULL;
+    gyrocal::ErrorSlot message;
+    const gyrocal_status status = gyrocal::guarded(message, [&]() -> gyrocal_status {
+        std::lock_guard<std::mutex> lock(comp->mutex);
+        if (correction_C != nullptr) std::memcpy(correction_C, comp->latest.C, sizeof comp->latest.C);
+        if (forward_model_M != nullptr) {
+            std::memcpy(forward_model_M, comp->latest.M, sizeof comp->latest.M);
+        }
+        if (bias_rad_s != nullptr) std::memcpy(bias_rad_s, comp->latest.bias, sizeof comp->latest.bias);
+        return GYROCAL_OK;
+    });
+    if (status != GYROCAL_OK) comp->record_update_error(message);
+    return status;
+}
+
+void gyrocal_compensator_destroy(gyrocal_compensator *comp) { delete comp; }
+
+const char *gyrocal_compensator_last_error(const gyrocal_compensator *comp) {
+    if (comp == nullptr) return "";
+    switch (comp->last_error_kind.load(std::memory_order_acquire)) {
+    case 1:
+        return comp->apply_error.message;
+    case 2: {
+        // Copied under the updaters' mutex, so an updater failing meanwhile cannot tear it.
+        static thread_local gyrocal::ErrorSlot copy;
+        try {
+            std::lock_guard<std::mutex> lock(comp->mutex);
+            copy = comp->update_error;
+        } catch (...) {
+            return "error message unavailable (mutex lock failed)";
+        }
+        return copy.message;
+    }
+    default:
+        return "";
+    }
+}
+
+}  // extern "C"
