@@ -1,0 +1,42 @@
+"""Result containers of the simulator (the API other modules use)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SimExperiment", "SimTruth", "SimSession"]
+
+
+@dataclass
+class SimExperiment:
+    name: str
+    dither_axis: str            # "x" or "z" (G axis)
+    psi_deg: float              # azimuth lock angle, deg
+    settle_s: float             # coarse alignment before the dither starts, s
+    dither_amplitude_deg: float  # nominal theta0, deg
+    dither_period_s: float      # nominal T0, s
+    t: np.ndarray               # (n,) s
+    dither: np.ndarray          # (n,) rad, encoder angle (quantised)
+    dither_cmd: np.ndarray      # (n,) rad, dither command
+    gyro: np.ndarray            # (n, 3) rad/s, C-contiguous float64
+    disturbance_hz: list = field(default_factory=list)  # ship-motion base frequencies, Hz
+
+
+@dataclass
+class SimTruth:
+    M: np.ndarray                   # (3, 3) forward model, omega_meas = M omega_P + b
+    misalignment_arcsec: dict       # xy, xz, yx, yz, zx, zy
+    scale_factor_ppm: dict          # x, y, z
+    bias_rad_s: np.ndarray          # (3,) constant bias (drift excluded)
+    arw_rad_rts: float              # white rate noise density used, rad/sqrt(s)
+
+
+@dataclass
+class SimSession:
+    scenario: str
+    seed: int
+    sample_rate_hz: float
+    experiments: list
+    truth: SimTruth
+    params: dict

@@ -1,0 +1,98 @@
+"""Ship motion and the residual platform motion it leaves (angles with exact rates).
+
+Ship heading (the azimuth is rotation-locked to the ship, so the platform yaws with it):
+    K(t) = K0 + K1 sin(2 pi t / T_K + phi_K)
+Ship pitch / roll, seen by the platform through the isolation ratio ``iso``:
+    p(t) = iso * P sin(2 pi t / T_p + phi_p),   r(t) = iso * R sin(2 pi t / T_r + phi_r)
+Azimuth lock control error (bounded by ``A`` in absolute value):
+    a(t) = (A / J) sum_j sin(2 pi f_j t + phi_j),  f_j log-uniform in [fmin, fmax]
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ARCSEC = np.pi / 648000.0
+DEG = np.pi / 180.0
+
+__all__ = ["ShipMotion", "Sinusoids"]
+
+
+@dataclass(frozen=True)
+class Sinusoids:
+    """offset + sum_j amp_j sin(w_j t + phase_j) with its exact derivative."""
+
+    offset: float
+    amp: np.ndarray      # (J,)
+    omega: np.ndarray    # (J,) rad/s
+    phase: np.ndarray    # (J,) rad
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        ang = np.full(t.shape, self.offset)
+        rate = np.zeros(t.shape)
+        for a, w, ph in zip(self.amp, self.omega, self.phase):
+            if a == 0.0:
+                continue
+            x = w * t + ph
+            ang += a * np.sin(x)
+            rate += a * w * np.cos(x)
+        return ang, rate
+
+    @property
+    def is_constant(self) -> bool:
+        return not np.any(self.amp != 0.0)
+
+
+def _sin1(offset, amp, period, phase):
+    return Sinusoids(float(offset), np.array([amp], float), np.array([2 * np.pi / period]),
+                     np.array([phase], float))
+
+
+@dataclass(frozen=True)
+class ShipMotion:
+    heading: Sinusoids   # K(t), rad
+    pitch: Sinusoids     # residual platform pitch iso * p_ship(t), rad
+    roll: Sinusoids      # residual platform roll iso * r_ship(t), rad
+    az_error: Sinusoids  # azimuth lock error, rad
+    disturbance_hz: tuple
+
+    @classmethod
+    def from_params(cls, p, rng: np.random.Generator) -> "ShipMotion":
+        """Draw the per-experiment phases / lock-error lines from ``rng`` (always the same
+        number of draws, so switching motion off does not shift other random streams)."""
+        ph = rng.uniform(0.0, 2 * np.pi, 3)
+        J = int(p.az_lock_error_components)
+        f = np.exp(rng.uniform(np.log(p.az_lock_error_fmin_hz), np.log(p.az_lock_error_fmax_hz), J))
+        fph = rng.uniform(0.0, 2 * np.pi, J)
+        if not p.random_phases:
+            ph = np.array([p.heading_phase_deg, p.pitch_phase_deg, p.roll_phase_deg]) * DEG
+        on = 1.0 if p.motion else 0.0
+        iso = p.isolation
+        heading = _sin1(p.heading_deg * DEG, on * p.heading_amp_deg * DEG, p.heading_period_s, ph[0])
+        pitch = _sin1(0.0, on * iso * p.pitch_amp_deg * DEG, p.pitch_period_s, ph[1])
+        roll = _sin1(0.0, on * iso * p.roll_amp_deg * DEG, p.roll_period_s, ph[2])
+        a = on * p.az_lock_error_arcsec * ARCSEC / max(J, 1)
+        az = Sinusoids(0.0, np.full(J, a), 2 * np.pi * f, fph)
+        lines = []
+        for s, period in ((heading, p.heading_period_s), (pitch, p.pitch_period_s),
+                          (roll, p.roll_period_s)):
+            if not s.is_constant:
+                lines.append(1.0 / period)
+        dist = []
+        for x in sorted(lines):
+            if not dist or abs(x - dist[-1]) > 1e-12 * x:
+                dist.append(x)
+        dist = tuple(dist)
+        return cls(heading, pitch, roll, az, dist)
+
+    def factors(self, t):
+        """Rotation factors Rz(K) Rx(p) Ry(r) Rz(a) of R_NG (N -> gimbal, before dither)."""
+        out = []
+        for axis, s in ((2, self.heading), (0, self.pitch), (1, self.roll), (2, self.az_error)):
+            if s.is_constant and s.offset == 0.0:
+                continue
+            ang, rate = s(t)
+            out.append((axis, ang, rate))
+        return out
