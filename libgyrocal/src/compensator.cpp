@@ -18,6 +18,7 @@
 
 #if defined(__SSE2__) || defined(_M_X64)
 #include <emmintrin.h>
+#include <xmmintrin.h>
 #define GYROCAL_COMP_SSE2 1
 #endif
 
@@ -41,11 +42,16 @@ struct PublishedCalibration {
     double bias[3];
 };
 
-// Output blocks at least this large (bytes) are written with non-temporal (streaming) stores:
-// far beyond the caches, they save the read-for-ownership of every output line and so reach
-// the bandwidth of memcpy, which does the same; below it, ordinary stores keep the result in
-// cache for whoever reads it next.
-constexpr std::size_t kStreamingBytes = std::size_t{64} << 20;
+// Out-of-place output blocks at least this large (bytes) are written with non-temporal
+// (streaming) stores: far beyond the caches they save the read-for-ownership of every output
+// line, as memcpy does; below it, ordinary stores keep the result in cache for whoever reads it
+// next. In place, the output lines are already owned and streaming stores would only evict
+// them. (Measured on the development machine: ordinary stores fall to ~55 % of memcpy between
+// 24 and 48 MB, streaming stores keep ~80-100 %.)
+constexpr std::size_t kStreamingBytes = std::size_t{32} << 20;
+// Contiguous kernels prefetch the input this far ahead (bytes); the hardware prefetcher alone
+// leaves the memory-bound case ~20 % slower.
+constexpr std::uintptr_t kPrefetchBytes = 3072;
 
 // ---- kernels: out = K (in - beta), evaluated as (K_r0 x + K_r1 y) + K_r2 z in every path, so
 // the contiguous (SIMD), streaming and strided paths give bitwise identical results.
@@ -106,6 +112,10 @@ void transform_contiguous(std::size_t n, const double *in, double *out, const do
     for (; i + 2 <= n; i += 2) {
         const double *p = in + 3 * i;
         double *q = out + 3 * i;
+        // Integer arithmetic: the prefetched address may lie past the end of the input.
+        _mm_prefetch(reinterpret_cast<const char *>(reinterpret_cast<std::uintptr_t>(p) +
+                                                    kPrefetchBytes),
+                     _MM_HINT_T0);
         const __m128d v0 = _mm_loadu_pd(p);      // x0 y0
         const __m128d v1 = _mm_loadu_pd(p + 2);  // z0 x1
         const __m128d v2 = _mm_loadu_pd(p + 4);  // y1 z1
@@ -140,7 +150,7 @@ void transform(std::size_t n, const double *in, std::ptrdiff_t is, double *out,
                std::ptrdiff_t os, const double *K, const double *beta) noexcept {
 #if defined(GYROCAL_COMP_SSE2)
     if (is == 3 && os == 3) {
-        if (n >= kStreamingBytes / (3 * sizeof(double)) &&
+        if (n >= kStreamingBytes / (3 * sizeof(double)) && in != out &&
             (reinterpret_cast<std::uintptr_t>(out) & 7u) == 0u) {
             transform_contiguous<true>(n, in, out, K, beta);
         } else {

@@ -104,7 +104,7 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
         e->t_start = e->t_first + static_cast<double>(s.settle_samples) * dt;
         if (paper) {
             const double t_d = std::isnan(s.cfg.dither_start_s) ? e->t_start : s.cfg.dither_start_s;
-            e->lockin.set_phase_offset(s.w0 * (e->t_start - t_d));
+            e->lockin.set_phase_offset(e->t_start - t_d);
         }
     }
     const double t_first = e->t_first;
@@ -187,7 +187,7 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
         const double f_meas = f0 + (theta_slope / theta).imag() / (2.0 * M_PI * cfg.dither_period_s);
         const double t_d = std::isnan(cfg.dither_start_s) ? e->t_start : cfg.dither_start_s;
         r->dither_frequency_hz = f_meas;
-        r->dither_phase_rad = wrap_pi(std::arg(theta) + 0.5 * M_PI + s.w0 * (e->t_start - t_d));
+        r->dither_phase_rad = wrap_pi(std::arg(theta) + 0.5 * M_PI - s.w0 * (e->t_start - t_d));
         if (std::fabs(amplitude / cfg.dither_amplitude_rad - 1.0) > cfg.amplitude_tol)
             r->flags |= GYROCAL_FLAG_AMPLITUDE_OFF;
         if (std::fabs(f_meas / f0 - 1.0) > cfg.frequency_tol) r->flags |= GYROCAL_FLAG_FREQUENCY_OFF;

@@ -107,7 +107,7 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
     double f_max = c.harmonics * f0;
     for (int l = 0; l < s.n_lines; ++l) f_max = std::fmax(f_max, s.line_hz[l]);
     const double block_s = std::fmin(c.dither_period_s / 40.0, 1.0 / (8.0 * f_max));
-    s.block_length = static_cast<int>(std::fmax(1.0, std::floor(c.sample_rate_hz * block_s)));
+    s.block_length = static_cast<int>(std::fmax(1.0, std::floor(c.sample_rate_hz * block_s + 1e-9)));
     return GYROCAL_OK;
 }
 

@@ -36,17 +36,17 @@ void LockIn::reset() {
     period_count_ = 0;
     window_active_ = (window_first_period_ == 0);
     phase_offset_ = 0.0;
-    anchor_reference(0);
+    anchor_reference(0, 0);
 }
 
-void LockIn::set_phase_offset(double offset_rad) {
-    phase_offset_ = offset_rad;
-    anchor_reference(current_start_m_);
+void LockIn::set_phase_offset(double offset_s) {
+    phase_offset_ = offset_s;
+    anchor_reference(current_start_m_, current_start_m_);
 }
 
-void LockIn::anchor_reference(int64_t start_m) {
-    current_start_m_ = start_m;
-    const double phase = setup_->w0 * (static_cast<double>(start_m) * setup_->dt) + phase_offset_;
+void LockIn::anchor_reference(int64_t m, int64_t period_start_m) {
+    current_start_m_ = period_start_m;
+    const double phase = setup_->w0 * (phase_offset_ + static_cast<double>(m) * setup_->dt);
     ref_cos_ = std::cos(phase);
     ref_sin_ = std::sin(phase);
 }
@@ -69,7 +69,7 @@ void LockIn::close_period(int64_t next_index, int64_t next_start_m) {
     std::memset(sum2_, 0, sizeof sum2_);
     period_count_ = 0;
     window_active_ = next_index >= window_first_period_;
-    anchor_reference(next_start_m);
+    anchor_reference(next_start_m, next_start_m);
 }
 
 void LockIn::read(Reading &out) const {

@@ -40,16 +40,24 @@ public:
             }
         }
         ++period_count_;
-        const double c = ref_cos_ * step_cos_ - ref_sin_ * step_sin_;
-        ref_sin_ = ref_sin_ * step_cos_ + ref_cos_ * step_sin_;
-        ref_cos_ = c;
+        // The reference rotates by one sample; every 64 samples it is recomputed exactly so
+        // the recurrence's rounding never accumulates (the filter amplifies nothing, but a
+        // tiny coupling riding on a large disturbance would feel it).
+        if ((period_count_ & 63) == 0) {
+            anchor_reference(current_start_m_ + period_count_, current_start_m_);
+        } else {
+            const double c = ref_cos_ * step_cos_ - ref_sin_ * step_sin_;
+            ref_sin_ = ref_sin_ * step_cos_ + ref_cos_ * step_sin_;
+            ref_cos_ = c;
+        }
     }
 
     // The owner calls this when a period ends; next_start_m is the first used-sample index of
     // the next period and next_index that period's number.
     void close_period(int64_t next_index, int64_t next_start_m);
-    // Reference phase at t_start, w0 (t_start - t_d); known once the first sample has come.
-    void set_phase_offset(double offset_rad);
+    // t_start - t_d (s): the reference phase at t_start is w0 times this; known once the
+    // first sample has come.
+    void set_phase_offset(double offset_s);
 
     struct Reading {
         bool settled = false;
@@ -60,12 +68,13 @@ public:
     void read(Reading &out) const;
 
 private:
-    void anchor_reference(int64_t start_m);
+    // Sets the reference to sample m exactly; period_start_m is the current period's start.
+    void anchor_reference(int64_t m, int64_t period_start_m);
 
     const EstimatorSetup *setup_ = nullptr;
     SosCascade<kLockInLanes> cascade_;
     int64_t window_first_period_ = 0;  // k_e
-    double phase_offset_ = 0.0;        // w0 (t_start - t_d)
+    double phase_offset_ = 0.0;        // t_start - t_d, s
     int64_t current_start_m_ = 0;      // first used-sample index of the current period
     double step_cos_ = 1.0, step_sin_ = 0.0;
     double ref_cos_ = 1.0, ref_sin_ = 0.0;

@@ -132,6 +132,10 @@ class EstimatorConfig:
         f0 = 1.0 / float(self.dither_period_s)
         # DECISION: the doc gives no bound here; a dither at or above Nyquist cannot be
         # regressed (and periods would be shorter than 2 samples).
+        if not float(self.sample_rate_hz) * float(self.dither_period_s) >= 8.0:
+            raise ValueError(
+                f"dither_period_s: {float(self.sample_rate_hz) * float(self.dither_period_s)!r} samples "
+                "per dither period; at least 8 are needed")
         if not f0 < fs / 2:
             raise ValueError(
                 f"dither_period_s: dither frequency {f0!r} Hz must be below fs/2 = {fs / 2!r} Hz")
@@ -303,13 +307,12 @@ def check_times(config: EstimatorConfig, t: np.ndarray) -> None:
 def bad_samples(config: EstimatorConfig, dither: np.ndarray, gyro: np.ndarray):
     """Boolean masks (nonfinite, saturated) per sample.
 
-    DECISION: ``saturated`` uses the IEEE comparison ``|g| >= saturation_rad_s`` literally, so
-    an infinite gyro value counts as both non-finite and saturated; NaN only as non-finite.
+    A non-finite sample is counted as non-finite only, never also as saturated.
     """
     nonfinite = ~np.isfinite(dither) | ~np.isfinite(gyro).all(axis=1)
     if config.saturation_rad_s > 0:
         with np.errstate(invalid="ignore"):
-            saturated = (np.abs(gyro) >= config.saturation_rad_s).any(axis=1)
+            saturated = (np.abs(gyro) >= config.saturation_rad_s).any(axis=1) & ~nonfinite
     else:
         saturated = np.zeros(dither.shape, dtype=bool)
     return nonfinite, saturated

@@ -1,0 +1,396 @@
+// gyrocal._core: a thin pybind11 layer over the C API. It converts arrays without copying
+// when they are float64 with element-aligned strides, releases the GIL around every call that
+// touches sample data, and turns status codes into the exception classes of gyrocal._errors.
+// The documented, typed Python API lives in the gyrocal package on top of this module.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cmath>
+#include <string>
+
+#include "gyrocal/gyrocal.h"
+
+namespace py = pybind11;
+
+namespace {
+
+// Raises the gyrocal._errors class that corresponds to status, with message.
+[[noreturn]] void raise_status(gyrocal_status status, const std::string &message) {
+    static const char *names[] = {
+        "GyrocalError",          "InvalidInputError",  "InvalidInputError",
+        "GyrocalError",          "TimeError",          "InsufficientDataError",
+        "NoDitherError",         "SingularMatrixError", "UnobservableError",
+        "CapacityError",         "GyrocalError"};
+    if (status == GYROCAL_E_NO_MEMORY) throw std::bad_alloc();
+    const int index = (status >= 0 && status <= GYROCAL_E_INTERNAL) ? static_cast<int>(status) : 10;
+    py::object cls = py::module_::import("gyrocal._errors").attr(names[index]);
+    PyErr_SetString(cls.ptr(), message.c_str());
+    throw py::error_already_set();
+}
+
+void check_create(gyrocal_status status) {
+    if (status != GYROCAL_OK) raise_status(status, gyrocal_create_error());
+}
+
+using Array = py::array;
+
+// A float64 view of obj: the array itself when it already is float64, else a converted copy.
+py::array_t<double> as_float64(const py::handle &obj) {
+    return py::array_t<double>::ensure(obj);
+}
+
+// Element stride of axis, or 0 when the byte stride is not a whole number of doubles.
+ptrdiff_t element_stride(const py::array &a, int axis) {
+    const ptrdiff_t bytes = a.strides(axis);
+    return bytes % static_cast<ptrdiff_t>(sizeof(double)) == 0 ? bytes / static_cast<ptrdiff_t>(sizeof(double)) : 0;
+}
+
+py::array_t<double> vector3(const py::handle &obj, const char *what) {
+    auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(obj);
+    if (!a || a.ndim() != 1 || a.shape(0) != 3) throw py::value_error(std::string(what) + " must have shape (3,)");
+    return a;
+}
+
+py::array_t<double> matrix3(const py::handle &obj, const char *what) {
+    auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(obj);
+    if (!a || a.ndim() != 2 || a.shape(0) != 3 || a.shape(1) != 3)
+        throw py::value_error(std::string(what) + " must have shape (3, 3)");
+    return a;
+}
+
+py::array_t<double> copy_matrix(const double *m) {
+    py::array_t<double> out({3, 3});
+    std::copy(m, m + 9, out.mutable_data());
+    return out;
+}
+
+py::array_t<double> copy_vector(const double *v, int n) {
+    py::array_t<double> out(n);
+    std::copy(v, v + n, out.mutable_data());
+    return out;
+}
+
+// ----------------------------------------------------------------------------- estimator
+
+class Estimator {
+public:
+    explicit Estimator(const py::dict &options) {
+        gyrocal_estimator_config cfg;
+        gyrocal_estimator_config_init(&cfg);
+        for (auto item : options) {
+            const std::string key = py::str(item.first);
+            py::handle v = item.second;
+            if (key == "sample_rate_hz") cfg.sample_rate_hz = v.cast<double>();
+            else if (key == "channels") cfg.channels = v.cast<int>();
+            else if (key == "dither_amplitude_rad") cfg.dither_amplitude_rad = v.cast<double>();
+            else if (key == "dither_period_s") cfg.dither_period_s = v.cast<double>();
+            else if (key == "method") {
+                const std::string m = py::str(v);
+                if (m == "ls") cfg.method = GYROCAL_METHOD_LS;
+                else if (m == "paper") cfg.method = GYROCAL_METHOD_PAPER;
+                else raise_status(GYROCAL_E_INVALID_ARG, "method must be 'ls' or 'paper', got '" + m + "'");
+            } else if (key == "settle_s") cfg.settle_s = v.cast<double>();
+            else if (key == "dither_start_s") cfg.dither_start_s = v.is_none() ? NAN : v.cast<double>();
+            else if (key == "lpf_order") cfg.lpf_order = v.cast<int>();
+            else if (key == "lpf_cutoff_hz") cfg.lpf_cutoff_hz = v.is_none() ? 0.0 : v.cast<double>();
+            else if (key == "lpf_settle_s") cfg.lpf_settle_s = v.is_none() ? NAN : v.cast<double>();
+            else if (key == "harmonics") cfg.harmonics = v.cast<int>();
+            else if (key == "drift_order") cfg.drift_order = v.cast<int>();
+            else if (key == "disturbance_hz") {
+                auto list = v.cast<std::vector<double>>();
+                if (list.size() > GYROCAL_MAX_DISTURBANCES)
+                    raise_status(GYROCAL_E_INVALID_ARG, "disturbance_hz: at most " +
+                                                            std::to_string(GYROCAL_MAX_DISTURBANCES) + " lines");
+                cfg.n_disturbances = static_cast<int>(list.size());
+                for (size_t i = 0; i < list.size(); ++i) cfg.disturbance_hz[i] = list[i];
+            } else if (key == "disturbance_sidebands") cfg.disturbance_sidebands = v.cast<int>();
+            else if (key == "saturation_rad_s") cfg.saturation_rad_s = v.cast<double>();
+            else if (key == "amplitude_tol") cfg.amplitude_tol = v.cast<double>();
+            else if (key == "frequency_tol") cfg.frequency_tol = v.cast<double>();
+            else if (key == "min_periods") cfg.min_periods = v.cast<int>();
+            else if (key == "time_tol") cfg.time_tol = v.cast<double>();
+            else raise_status(GYROCAL_E_INVALID_ARG, "unknown estimator option '" + key + "'");
+        }
+        channels_ = cfg.channels;
+        check_create(gyrocal_estimator_create(&cfg, &handle_));
+    }
+    ~Estimator() { gyrocal_estimator_destroy(handle_); }
+    Estimator(const Estimator &) = delete;
+    Estimator &operator=(const Estimator &) = delete;
+
+    void push(const py::handle &t_obj, const py::handle &dither_obj, const py::handle &gyro_obj) {
+        auto t = as_float64(t_obj);
+        auto dither = as_float64(dither_obj);
+        auto gyro = as_float64(gyro_obj);
+        if (!t || !dither || !gyro) raise_status(GYROCAL_E_INVALID_ARG, "t, dither and gyro must be numeric arrays");
+        if (t.ndim() != 1 || dither.ndim() != 1)
+            raise_status(GYROCAL_E_INVALID_ARG, "t and dither must be 1-D arrays");
+        const ptrdiff_t n = t.shape(0);
+        if (dither.shape(0) != n)
+            raise_status(GYROCAL_E_INVALID_ARG, "dither has " + std::to_string(dither.shape(0)) +
+                                                    " samples but t has " + std::to_string(n));
+        ptrdiff_t row_stride, channel_stride = 1;
+        if (gyro.ndim() == 1 && channels_ == 1) {
+            row_stride = element_stride(gyro, 0);
+        } else if (gyro.ndim() == 2 && gyro.shape(1) == channels_) {
+            row_stride = element_stride(gyro, 0);
+            channel_stride = element_stride(gyro, 1);
+        } else {
+            raise_status(GYROCAL_E_INVALID_ARG, "gyro must have shape (n, " + std::to_string(channels_) + ")");
+        }
+        if (gyro.shape(0) != n)
+            raise_status(GYROCAL_E_INVALID_ARG, "gyro has " + std::to_string(gyro.shape(0)) +
+                                                    " samples but t has " + std::to_string(n));
+        ptrdiff_t ts = element_stride(t, 0), ds = element_stride(dither, 0);
+        // Zero strides (broadcast views) or misaligned strides: fall back to a compact copy.
+        if (n > 1 && (ts == 0 || ds == 0 || row_stride == 0 || (channels_ > 1 && channel_stride == 0))) {
+            t = py::array_t<double, py::array::c_style>::ensure(py::module_::import("numpy").attr("ascontiguousarray")(t));
+            dither = py::array_t<double, py::array::c_style>::ensure(py::module_::import("numpy").attr("ascontiguousarray")(dither));
+            gyro = py::array_t<double, py::array::c_style>::ensure(py::module_::import("numpy").attr("ascontiguousarray")(gyro));
+            ts = ds = 1;
+            row_stride = channels_;
+            channel_stride = 1;
+        }
+        if (n == 0) return;
+        gyrocal_status st;
+        {
+            py::gil_scoped_release release;
+            st = gyrocal_estimator_push(handle_, static_cast<size_t>(n), t.data(), ts, dither.data(), ds,
+                                        gyro.data(), row_stride, channel_stride);
+        }
+        if (st != GYROCAL_OK) raise_status(st, gyrocal_estimator_last_error(handle_));
+    }
+
+    // (status, message, fields): the Python layer decides what to raise.
+    py::tuple result() {
+        gyrocal_dither_result r;
+        gyrocal_status st;
+        {
+            py::gil_scoped_release release;
+            st = gyrocal_estimator_result(handle_, &r);
+        }
+        if (st != GYROCAL_OK && st != GYROCAL_E_INSUFFICIENT_DATA && st != GYROCAL_E_NO_DITHER)
+            raise_status(st, gyrocal_estimator_last_error(handle_));
+        py::dict d;
+        const int c = r.channels;
+        d["coupling"] = copy_vector(r.coupling, c);
+        d["quadrature"] = copy_vector(r.quadrature, c);
+        d["coupling_std"] = copy_vector(r.coupling_std, c);
+        d["quadrature_std"] = copy_vector(r.quadrature_std, c);
+        d["noise_rad_s"] = copy_vector(r.noise_rad_s, c);
+        d["bias_rad_s"] = copy_vector(r.bias_rad_s, c);
+        d["periods"] = r.periods;
+        d["samples_used"] = r.samples_used;
+        d["dither_amplitude_rad"] = r.dither_amplitude_rad;
+        d["dither_frequency_hz"] = r.dither_frequency_hz;
+        d["dither_phase_rad"] = r.dither_phase_rad;
+        d["flags"] = r.flags;
+        d["n_nonfinite"] = r.n_nonfinite;
+        d["n_saturated"] = r.n_saturated;
+        const std::string message = st == GYROCAL_OK ? "" : gyrocal_estimator_last_error(handle_);
+        return py::make_tuple(static_cast<int>(st), message, d);
+    }
+
+    void reset() { gyrocal_estimator_reset(handle_); }
+    int64_t samples() const { return gyrocal_estimator_samples(handle_); }
+
+private:
+    gyrocal_estimator *handle_ = nullptr;
+    int channels_ = 3;
+};
+
+// ----------------------------------------------------------------------------- solver
+
+class Solver {
+public:
+    Solver() { check_create(gyrocal_solver_create(&handle_)); }
+    ~Solver() { gyrocal_solver_destroy(handle_); }
+    Solver(const Solver &) = delete;
+    Solver &operator=(const Solver &) = delete;
+
+    void add(const py::handle &axis, double psi_rad, const py::handle &coupling, const py::handle &std) {
+        auto a = vector3(axis, "dither_axis");
+        auto c = vector3(coupling, "coupling");
+        auto s = vector3(std, "coupling_std");
+        const gyrocal_status st = gyrocal_solver_add(handle_, a.data(), psi_rad, c.data(), s.data());
+        if (st != GYROCAL_OK) raise_status(st, gyrocal_solver_last_error(handle_));
+    }
+
+    py::dict solve() {
+        gyrocal_calibration cal;
+        const gyrocal_status st = gyrocal_solver_solve(handle_, &cal);
+        if (st != GYROCAL_OK) raise_status(st, gyrocal_solver_last_error(handle_));
+        py::dict d;
+        d["M"] = copy_matrix(cal.forward_model_M);
+        d["C"] = copy_matrix(cal.correction_C);
+        d["misalignment_rad"] = copy_vector(cal.misalignment_rad, 6);
+        d["misalignment_std_rad"] = copy_vector(cal.misalignment_std_rad, 6);
+        d["scale_factor"] = copy_vector(cal.scale_factor, 3);
+        d["scale_factor_std"] = copy_vector(cal.scale_factor_std, 3);
+        py::array_t<double> cov({3, 3, 3});
+        std::copy(&cal.row_covariance[0][0], &cal.row_covariance[0][0] + 27, cov.mutable_data());
+        d["row_covariance"] = cov;
+        d["observable"] = cal.observable;
+        d["n_experiments"] = cal.n_experiments;
+        d["n_observations"] = cal.n_observations;
+        d["chi2"] = cal.chi2;
+        d["dof"] = cal.dof;
+        const size_t n = gyrocal_solver_experiments(handle_);
+        py::array_t<double> residuals({static_cast<py::ssize_t>(n), static_cast<py::ssize_t>(3)});
+        for (size_t i = 0; i < n; ++i) gyrocal_solver_residual(handle_, i, residuals.mutable_data(static_cast<py::ssize_t>(i), 0));
+        d["residuals"] = residuals;
+        return d;
+    }
+
+    void reset() { gyrocal_solver_reset(handle_); }
+    size_t experiments() const { return gyrocal_solver_experiments(handle_); }
+
+private:
+    gyrocal_solver *handle_ = nullptr;
+};
+
+// ----------------------------------------------------------------------------- compensator
+
+class Compensator {
+public:
+    static Compensator *from_correction(const py::handle &c, const py::handle &bias) {
+        auto m = matrix3(c, "correction");
+        py::array_t<double> b;
+        if (!bias.is_none()) b = vector3(bias, "bias");
+        auto *self = new Compensator();
+        const gyrocal_status st = gyrocal_compensator_create_from_correction(m.data(), bias.is_none() ? nullptr : b.data(), &self->handle_);
+        if (st != GYROCAL_OK) {
+            delete self;
+            check_create(st);
+        }
+        return self;
+    }
+    static Compensator *from_model(const py::handle &model, const py::handle &bias) {
+        auto m = matrix3(model, "model");
+        py::array_t<double> b;
+        if (!bias.is_none()) b = vector3(bias, "bias");
+        auto *self = new Compensator();
+        const gyrocal_status st = gyrocal_compensator_create_from_model(m.data(), bias.is_none() ? nullptr : b.data(), &self->handle_);
+        if (st != GYROCAL_OK) {
+            delete self;
+            check_create(st);
+        }
+        return self;
+    }
+    ~Compensator() { gyrocal_compensator_destroy(handle_); }
+    Compensator(const Compensator &) = delete;
+    Compensator &operator=(const Compensator &) = delete;
+
+    void update(const py::handle &matrix, const py::handle &bias, bool is_model) {
+        auto m = matrix3(matrix, is_model ? "model" : "correction");
+        py::array_t<double> b;
+        if (!bias.is_none()) b = vector3(bias, "bias");
+        const double *bp = bias.is_none() ? nullptr : b.data();
+        gyrocal_status st;
+        {
+            py::gil_scoped_release release;
+            st = is_model ? gyrocal_compensator_update_model(handle_, m.data(), bp)
+                          : gyrocal_compensator_update_correction(handle_, m.data(), bp);
+        }
+        if (st != GYROCAL_OK) raise_status(st, gyrocal_compensator_last_error(handle_));
+    }
+
+    // kind: 0 rate, 1 increment, 2 drift equivalent.
+    py::array apply(const py::handle &x_obj, const py::handle &out_obj, int kind, double dt_s) {
+        auto x = as_float64(x_obj);
+        if (!x || x.ndim() != 2 || x.shape(1) != 3)
+            raise_status(GYROCAL_E_INVALID_ARG, "input must have shape (n, 3)");
+        if (x.shape(0) > 1 && (element_stride(x, 1) != 1 || element_stride(x, 0) == 0 ||
+                               std::abs(element_stride(x, 0)) < 3))
+            x = py::array_t<double, py::array::c_style>::ensure(py::module_::import("numpy").attr("ascontiguousarray")(x));
+        else if (x.shape(0) == 1 && element_stride(x, 1) != 1)
+            x = py::array_t<double, py::array::c_style>::ensure(py::module_::import("numpy").attr("ascontiguousarray")(x));
+        const ptrdiff_t n = x.shape(0);
+        py::array_t<double> out;
+        if (out_obj.is_none()) {
+            out = py::array_t<double>({n, static_cast<ptrdiff_t>(3)});
+        } else {
+            if (!py::isinstance<py::array_t<double>>(out_obj))
+                raise_status(GYROCAL_E_INVALID_ARG, "out must be a float64 array of shape (n, 3)");
+            out = py::reinterpret_borrow<py::array_t<double>>(out_obj);
+            if (out.ndim() != 2 || out.shape(0) != n || out.shape(1) != 3 || !out.writeable() ||
+                (n > 0 && (element_stride(out, 1) != 1 || std::abs(element_stride(out, 0)) < 3)))
+                raise_status(GYROCAL_E_INVALID_ARG,
+                             "out must be a writable float64 array of shape (" + std::to_string(n) +
+                                 ", 3) with contiguous rows");
+        }
+        if (n == 0) return out;
+        const ptrdiff_t xs = n > 1 ? element_stride(x, 0) : 3, os = n > 1 ? element_stride(out, 0) : 3;
+        const double *xp = x.data();
+        double *op = out.mutable_data();
+        gyrocal_status st;
+        {
+            py::gil_scoped_release release;
+            if (kind == 0) st = gyrocal_compensator_apply_rate(handle_, static_cast<size_t>(n), xp, xs, op, os);
+            else if (kind == 1) st = gyrocal_compensator_apply_increment(handle_, static_cast<size_t>(n), xp, xs, op, os, dt_s);
+            else st = gyrocal_compensator_drift_equivalent(handle_, static_cast<size_t>(n), xp, xs, op, os);
+        }
+        if (st != GYROCAL_OK) raise_status(st, gyrocal_compensator_last_error(handle_));
+        return out;
+    }
+
+    py::tuple get() {
+        double c[9], m[9], b[3];
+        const gyrocal_status st = gyrocal_compensator_get(handle_, c, m, b);
+        if (st != GYROCAL_OK) raise_status(st, gyrocal_compensator_last_error(handle_));
+        return py::make_tuple(copy_matrix(c), copy_matrix(m), copy_vector(b, 3));
+    }
+
+private:
+    Compensator() = default;
+    gyrocal_compensator *handle_ = nullptr;
+};
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+    m.doc() = "Low-level bindings of libgyrocal; use the gyrocal package instead.";
+    m.attr("VERSION_NUMBER") = gyrocal_version_number();
+    m.def("version", &gyrocal_version_string);
+    m.def(
+        "butter_sos",
+        [](int order, double cutoff_hz, double sample_rate_hz) {
+            py::array_t<double> sos({static_cast<ptrdiff_t>(GYROCAL_BUTTER_MAX_ORDER / 2), static_cast<ptrdiff_t>(6)});
+            size_t n = 0;
+            const gyrocal_status st = gyrocal_butter_sos(order, cutoff_hz, sample_rate_hz, sos.mutable_data(),
+                                                         GYROCAL_BUTTER_MAX_ORDER / 2, &n);
+            if (st != GYROCAL_OK) raise_status(st, gyrocal_create_error());
+            return py::array_t<double>(py::module_::import("numpy").attr("array")(sos[py::slice(0, static_cast<py::ssize_t>(n), 1)]));
+        },
+        py::arg("order"), py::arg("cutoff_hz"), py::arg("sample_rate_hz"));
+    m.def("plan_paper", []() {
+        gyrocal_experiment_def plan[8];
+        const size_t n = gyrocal_plan_paper(plan, 8);
+        py::list out;
+        for (size_t i = 0; i < n && i < 8; ++i)
+            out.append(py::make_tuple(plan[i].name, copy_vector(plan[i].dither_axis_g, 3), plan[i].psi_rad));
+        return out;
+    });
+
+    py::class_<Estimator>(m, "Estimator")
+        .def(py::init<const py::dict &>())
+        .def("push", &Estimator::push)
+        .def("result", &Estimator::result)
+        .def("reset", &Estimator::reset)
+        .def_property_readonly("samples", &Estimator::samples);
+
+    py::class_<Solver>(m, "Solver")
+        .def(py::init<>())
+        .def("add", &Solver::add)
+        .def("solve", &Solver::solve)
+        .def("reset", &Solver::reset)
+        .def_property_readonly("experiments", &Solver::experiments);
+
+    py::class_<Compensator>(m, "Compensator")
+        .def_static("from_correction", &Compensator::from_correction, py::return_value_policy::take_ownership)
+        .def_static("from_model", &Compensator::from_model, py::return_value_policy::take_ownership)
+        .def("update", &Compensator::update)
+        .def("apply", &Compensator::apply)
+        .def("get", &Compensator::get);
+}

@@ -1,0 +1,50 @@
+"""Exception hierarchy of gyrocal.
+
+Pure Python so that every part of the package (file readers included) can raise and catch
+these without the compiled extension. The C library's status codes map onto them one to one.
+"""
+from __future__ import annotations
+
+__all__ = [
+    "GyrocalError", "InvalidInputError", "TimeError", "InsufficientDataError", "NoDitherError",
+    "SingularMatrixError", "UnobservableError", "CapacityError",
+]
+
+
+class GyrocalError(Exception):
+    """Base class of every error raised by gyrocal."""
+
+
+class InvalidInputError(GyrocalError, ValueError):
+    """An argument, configuration value or data sample is invalid."""
+
+
+class TimeError(InvalidInputError):
+    """Timestamps off the nominal sample grid: gap, duplicate, backwards, or wrong rate."""
+
+
+class InsufficientDataError(GyrocalError):
+    """Not enough data for an estimate (fewer than two whole dither periods, ...).
+
+    ``result`` holds the partial result (counts and flags valid, estimates NaN) when one exists.
+    """
+
+    def __init__(self, message: str, result: object | None = None) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+class NoDitherError(InsufficientDataError):
+    """The measured dither is absent (below 5 % of the nominal amplitude)."""
+
+
+class SingularMatrixError(InvalidInputError):
+    """A matrix that must be inverted is singular or too ill-conditioned."""
+
+
+class UnobservableError(GyrocalError):
+    """The experiment plan cannot observe the parameters that were asked for."""
+
+
+class CapacityError(InvalidInputError):
+    """A fixed capacity of the library (e.g. experiments per solver) is exhausted."""

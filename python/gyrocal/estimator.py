@@ -1,0 +1,190 @@
+"""Dither estimators (C implementation): the paper's lock-in and the least-squares method.
+
+See docs/estimators.md for the exact definitions and ``gyrocal.reference`` for the
+independent numpy/scipy implementation.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._errors import InsufficientDataError, NoDitherError
+
+__all__ = ["DitherEstimator", "DitherResult", "butter_sos", "FLAG_NAMES"]
+
+#: Result flag bits by name, as in docs/estimators.md.
+FLAG_NAMES: dict[int, str] = {
+    0x01: "NOT_SETTLED", 0x02: "FEW_PERIODS", 0x04: "AMPLITUDE_OFF", 0x08: "FREQUENCY_OFF",
+    0x10: "NONFINITE", 0x20: "SATURATED", 0x40: "NO_DITHER",
+}
+
+_STATUS_INSUFFICIENT = 5
+_STATUS_NO_DITHER = 6
+
+
+def butter_sos(order: int, cutoff_hz: float, sample_rate_hz: float) -> NDArray[np.float64]:
+    """Digital Butterworth low-pass as second-order sections.
+
+    Parameters
+    ----------
+    order : int
+        Filter order, 1 to 8.
+    cutoff_hz : float
+        -3 dB frequency in Hz, ``0 < cutoff_hz < sample_rate_hz / 2``.
+    sample_rate_hz : float
+        Sample rate in Hz.
+
+    Returns
+    -------
+    ndarray, shape (n_sections, 6)
+        Rows ``[b0, b1, b2, 1, a1, a2]``, equal to
+        ``scipy.signal.butter(order, cutoff_hz, fs=sample_rate_hz, output='sos')``.
+    """
+    return _core.butter_sos(int(order), float(cutoff_hz), float(sample_rate_hz))
+
+
+@dataclass(frozen=True)
+class DitherResult:
+    """Estimate of one dither experiment (all per-channel arrays have shape ``(channels,)``).
+
+    Attributes
+    ----------
+    coupling, quadrature : ndarray
+        In-phase coupling ``c`` and quadrature ``q`` (dimensionless): near the record centre the
+        gyro reads ``c * dtheta/dt + q * w * theta + ...``.
+    coupling_std, quadrature_std : ndarray
+        1-sigma uncertainties (dimensionless).
+    noise_rad_s : ndarray
+        ``ls``: white-equivalent per-sample noise at the dither frequency (rad/s); NaN for paper.
+    bias_rad_s : ndarray
+        ``ls``: gyro bias at the record centre (rad/s); NaN for paper.
+    periods, samples_used : int
+        Whole dither periods used and the samples in them.
+    dither_amplitude_rad, dither_frequency_hz, dither_phase_rad : float
+        Measured dither (rad, Hz, rad relative to the dither start).
+    flags : int
+        ``GYROCAL_FLAG_*`` bits; ``flag_names`` lists them.
+    n_nonfinite, n_saturated : int
+        Samples skipped.
+    """
+
+    coupling: NDArray[np.float64]
+    quadrature: NDArray[np.float64]
+    coupling_std: NDArray[np.float64]
+    quadrature_std: NDArray[np.float64]
+    noise_rad_s: NDArray[np.float64]
+    bias_rad_s: NDArray[np.float64]
+    periods: int
+    samples_used: int
+    dither_amplitude_rad: float
+    dither_frequency_hz: float
+    dither_phase_rad: float
+    flags: int
+    n_nonfinite: int
+    n_saturated: int
+    flag_names: list[str] = field(default_factory=list)
+
+    @property
+    def std(self) -> NDArray[np.float64]:
+        """Alias of ``coupling_std``."""
+        return self.coupling_std
+
+
+class DitherEstimator:
+    """Streaming estimator of the gyro couplings of one dither experiment.
+
+    Parameters
+    ----------
+    sample_rate_hz : float
+        Sample rate (Hz); timestamps must lie on this grid.
+    dither_period_s : float
+        Nominal dither period ``T0`` (s).
+    dither_amplitude_rad : float
+        Nominal dither amplitude ``theta0`` (rad).
+    method : {"ls", "paper"}
+        ``ls`` (default): least squares over whole periods against the measured dither;
+        ``paper``: the paper's lock-in with a Butterworth low-pass.
+    channels : int
+        Gyro channels, 1 to 3.
+    settle_s : float
+        Coarse-alignment time skipped at the start (s).
+    lpf_order : int
+        ``paper``: Butterworth order.
+    lpf_cutoff_hz : float, optional
+        ``paper``: cutoff (Hz); default a decade below the dither frequency.
+    dither_start_s, lpf_settle_s, harmonics, drift_order, disturbance_hz, disturbance_sidebands,
+    saturation_rad_s, amplitude_tol, frequency_tol, min_periods, time_tol
+        See docs/estimators.md; ``disturbance_hz`` lists up to four known disturbance lines
+        (Hz), e.g. the ship's yaw and pitch/roll frequencies.
+
+    Notes
+    -----
+    ``push`` accepts float64 arrays of any layout without copying (other dtypes are converted)
+    and releases the GIL while the C library works. Memory does not grow with the record.
+    """
+
+    def __init__(self, sample_rate_hz: float, dither_period_s: float, dither_amplitude_rad: float,
+                 method: str = "ls", channels: int = 3, settle_s: float = 20.0, lpf_order: int = 3,
+                 lpf_cutoff_hz: float | None = None, *, dither_start_s: float | None = None,
+                 lpf_settle_s: float | None = None, harmonics: int = 3, drift_order: int = 1,
+                 disturbance_hz: Sequence[float] = (), disturbance_sidebands: int = 2,
+                 saturation_rad_s: float = 0.0, amplitude_tol: float = 0.1,
+                 frequency_tol: float = 0.01, min_periods: int = 10, time_tol: float = 0.25) -> None:
+        self.channels = int(channels)
+        self.method = str(method)
+        self._core = _core.Estimator(dict(
+            sample_rate_hz=float(sample_rate_hz), dither_period_s=float(dither_period_s),
+            dither_amplitude_rad=float(dither_amplitude_rad), method=self.method,
+            channels=self.channels, settle_s=float(settle_s), lpf_order=int(lpf_order),
+            lpf_cutoff_hz=lpf_cutoff_hz, dither_start_s=dither_start_s, lpf_settle_s=lpf_settle_s,
+            harmonics=int(harmonics), drift_order=int(drift_order),
+            disturbance_hz=[float(f) for f in disturbance_hz],
+            disturbance_sidebands=int(disturbance_sidebands),
+            saturation_rad_s=float(saturation_rad_s), amplitude_tol=float(amplitude_tol),
+            frequency_tol=float(frequency_tol), min_periods=int(min_periods),
+            time_tol=float(time_tol)))
+
+    def push(self, t: ArrayLike, dither: ArrayLike, gyro: ArrayLike) -> None:
+        """Add samples: times ``t`` (s, shape (n,)), measured dither angle (rad, (n,)) and gyro
+        rates (rad/s, (n, channels)). Any number of calls, any sizes.
+
+        Raises
+        ------
+        TimeError
+            A timestamp is off the sample grid; the samples before it are kept.
+        InvalidInputError
+            Shapes do not match.
+        """
+        self._core.push(t, dither, gyro)
+
+    def result(self) -> DitherResult:
+        """The estimate over the whole periods pushed so far.
+
+        Raises
+        ------
+        InsufficientDataError
+            Fewer than two whole periods; ``err.result`` holds the partial result.
+        NoDitherError
+            The dither is absent; ``err.result`` holds the partial result.
+        """
+        status, message, fields = self._core.result()
+        flags = int(fields["flags"])
+        res = DitherResult(**fields, flag_names=[n for bit, n in FLAG_NAMES.items() if flags & bit])
+        if status == _STATUS_NO_DITHER:
+            raise NoDitherError(message, res)
+        if status == _STATUS_INSUFFICIENT:
+            raise InsufficientDataError(message, res)
+        return res
+
+    def reset(self) -> None:
+        """Forget every sample; the configuration stays."""
+        self._core.reset()
+
+    @property
+    def samples(self) -> int:
+        """Samples accepted since creation or the last reset."""
+        return int(self._core.samples)

@@ -1,0 +1,109 @@
+"""Calibration solver (C implementation): all six misalignment angles and the observable
+scale-factor errors from the couplings of a plan of dither experiments. See docs/solver.md."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._errors import InvalidInputError
+
+__all__ = ["Solver", "Solution", "plan_paper", "ANGLE_NAMES", "gimbal_axis"]
+
+#: Order of the misalignment angles m_ij = u_i . e_j.
+ANGLE_NAMES: tuple[str, ...] = ("xy", "xz", "yx", "yz", "zx", "zy")
+_SCALE_NAMES = ("x", "y", "z")
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def gimbal_axis(axis: str | ArrayLike) -> NDArray[np.float64]:
+    """A dither axis in the gimbal frame G from ``"x"``, ``"y"``, ``"z"`` or a 3-vector."""
+    if isinstance(axis, str):
+        try:
+            return np.array(_AXES[axis.lower()])
+        except KeyError:
+            raise InvalidInputError(f"dither axis '{axis}' is not x, y, z or a 3-vector") from None
+    a = np.asarray(axis, dtype=float)
+    if a.shape != (3,):
+        raise InvalidInputError(f"dither axis must be x, y, z or a 3-vector, got shape {a.shape}")
+    return a
+
+
+def plan_paper() -> list[dict]:
+    """The paper's plan: east (psi = 90 deg, pitch dither), north (psi = 0, pitch dither),
+    azimuth (psi = 0, azimuth dither), as ``{"name", "dither_axis", "psi_rad"}`` dicts."""
+    return [{"name": n, "dither_axis": a, "psi_rad": p} for n, a, p in _core.plan_paper()]
+
+
+@dataclass(frozen=True)
+class Solution:
+    """Solved calibration. ``M`` is the forward model (``omega_meas = M omega_P + b``), ``C`` the
+    correction (``omega_corrected = C (omega_meas - b)``). Angles in rad, keyed ``xy`` ... ``zy``;
+    NaN std / scale factor where the plan cannot observe them."""
+
+    M: NDArray[np.float64]
+    C: NDArray[np.float64]
+    misalignment_rad: dict[str, float]
+    misalignment_std_rad: dict[str, float]
+    scale_factor: dict[str, float]
+    scale_factor_std: dict[str, float]
+    observable: dict[str, bool]
+    row_covariance: NDArray[np.float64]
+    chi2: float
+    dof: int
+    residuals: NDArray[np.float64]
+
+    @property
+    def unobservable(self) -> list[str]:
+        """Names of the parameters the plan cannot observe."""
+        return [k for k, v in self.observable.items() if not v]
+
+
+class Solver:
+    """Weighted least squares on the exact measurement model, row by row of M.
+
+    Examples
+    --------
+    >>> s = Solver()
+    >>> for exp, (c, sd) in zip(plan_paper(), measured):  # doctest: +SKIP
+    ...     s.add(exp["dither_axis"], exp["psi_rad"], c, sd)
+    >>> sol = s.solve()  # doctest: +SKIP
+    """
+
+    def __init__(self) -> None:
+        self._core = _core.Solver()
+
+    def add(self, dither_axis: str | ArrayLike, psi_rad: float, coupling: ArrayLike,
+            coupling_std: ArrayLike) -> None:
+        """Add one experiment: dither axis in G, azimuth lock angle (rad), the three gyros'
+        couplings and their 1-sigma (NaN std: that gyro was not measured)."""
+        self._core.add(gimbal_axis(dither_axis), float(psi_rad),
+                       np.asarray(coupling, dtype=float), np.asarray(coupling_std, dtype=float))
+
+    def solve(self) -> Solution:
+        """Solve; raises UnobservableError, InsufficientDataError or InvalidInputError."""
+        d = self._core.solve()
+        bits = int(d["observable"])
+        observable = {n: bool(bits >> i & 1) for i, n in enumerate(ANGLE_NAMES)}
+        observable.update({f"scale_{n}": bool(bits >> (6 + i) & 1) for i, n in enumerate(_SCALE_NAMES)})
+        m, ms = d["misalignment_rad"], d["misalignment_std_rad"]
+        k, ks = d["scale_factor"], d["scale_factor_std"]
+        return Solution(
+            M=d["M"], C=d["C"],
+            misalignment_rad={n: float(m[i]) for i, n in enumerate(ANGLE_NAMES)},
+            misalignment_std_rad={n: float(ms[i]) for i, n in enumerate(ANGLE_NAMES)},
+            scale_factor={n: float(k[i]) for i, n in enumerate(_SCALE_NAMES)},
+            scale_factor_std={n: float(ks[i]) for i, n in enumerate(_SCALE_NAMES)},
+            observable=observable, row_covariance=d["row_covariance"], chi2=float(d["chi2"]),
+            dof=int(d["dof"]), residuals=d["residuals"])
+
+    def reset(self) -> None:
+        """Remove every experiment."""
+        self._core.reset()
+
+    @property
+    def experiments(self) -> int:
+        """Number of experiments added."""
+        return int(self._core.experiments)

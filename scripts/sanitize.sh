@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Builds the C library and its tests with the given sanitizers and runs ctest.
+# Usage: bash scripts/sanitize.sh address,undefined   |   bash scripts/sanitize.sh thread
+set -euo pipefail
+cd "$(dirname "$0")/.."
+sanitizers="${1:-address,undefined}"
+build="build/sanitize-${sanitizers//,/-}"
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DGYROCAL_SANITIZE="$sanitizers" >/dev/null
+cmake --build "$build" -j "$(nproc)"
+export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+export TSAN_OPTIONS=halt_on_error=1
+ctest --test-dir "$build" --output-on-failure -j "$(nproc)"

@@ -1,0 +1,78 @@
+"""The C estimators against the independent numpy/scipy reference on simulator data.
+
+docs/estimators.md fixes the tolerances: couplings, quadratures and dither figures to 1e-10
+relative; the noise-derived quantities (stds, noise level) to 1e-6, because the streaming
+noise sum keeps fewer digits than the direct one.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import gyrocal
+from gyrocal import reference, sim
+
+
+@pytest.fixture(scope="module")
+def session() -> sim.SimSession:
+    return sim.simulate("paper2003", seed=3, duration_s=420.0)
+
+
+def run_both(exp: sim.SimExperiment, method: str, **options):
+    kwargs = dict(sample_rate_hz=100.0, dither_period_s=exp.dither_period_s,
+                  dither_amplitude_rad=np.deg2rad(exp.dither_amplitude_deg), method=method,
+                  settle_s=exp.settle_s + 1.0, dither_start_s=exp.settle_s,
+                  disturbance_hz=tuple(exp.disturbance_hz), **options)
+    est = gyrocal.DitherEstimator(**kwargs)
+    est.push(exp.t, exp.dither, exp.gyro)
+    ref = reference.estimate(reference.EstimatorConfig(**kwargs), exp.t, exp.dither, exp.gyro)
+    return est.result(), ref
+
+
+def assert_close(c, r, rtol, what, scale=None):
+    """max |c - r| / scale <= rtol, scale defaulting to |r| element-wise."""
+    c, r = np.asarray(c, float), np.asarray(r, float)
+    assert np.array_equal(np.isnan(c), np.isnan(r)), f"{what}: NaN pattern differs: {c} vs {r}"
+    c, r = np.where(np.isnan(c), 0.0, c), np.where(np.isnan(r), 0.0, r)
+    scale = np.maximum(np.abs(r) if scale is None else np.asarray(scale, float), 1e-300)
+    err = float(np.max(np.abs(c - r) / scale))
+    assert err <= rtol, f"{what}: C {c} vs reference {r}, relative error {err:.2e} > {rtol:.0e}"
+
+
+@pytest.mark.parametrize("method", ["ls", "paper"])
+@pytest.mark.parametrize("index", [0, 1, 2])
+def test_c_equals_reference(session, method, index):
+    exp = session.experiments[index]
+    c, r = run_both(exp, method)
+    # Relative per channel. The lock-in extracts a DC level of ~1e-7 rad/s from a channel that
+    # may carry the ship's 0.09 rad/s yaw: its rounding is relative to the channel's content,
+    # so for paper the scale is the larger of |c| and the channel's rms in coupling units.
+    theta0_w0 = np.deg2rad(exp.dither_amplitude_deg) * 2 * np.pi / exp.dither_period_s
+    scale = np.abs(r.coupling)
+    if method == "paper":
+        scale = np.maximum(scale, np.sqrt(np.mean(exp.gyro ** 2, axis=0)) / theta0_w0)
+    assert_close(c.coupling, r.coupling, 1e-10, "coupling", scale=scale)
+    # A quadrature is a second component of the same phasor: relative to the channel's phasor.
+    assert_close(c.quadrature, r.quadrature, 1e-10, "quadrature",
+                 scale=np.maximum(scale, np.hypot(r.coupling, r.quadrature)))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
+    for name in ("dither_amplitude_rad", "dither_frequency_hz"):
+        assert_close(getattr(c, name), getattr(r, name), 1e-10, name)
+    assert abs(c.dither_phase_rad - r.dither_phase_rad) <= 1e-10
+    assert (c.periods, c.samples_used, c.flags) == (r.periods, r.samples_used, r.flags)
+    if method == "ls":
+        assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
+        assert_close(c.bias_rad_s, r.bias_rad_s, 1e-8, "bias")
+
+
+def test_c_equals_reference_with_bad_samples(session):
+    exp = session.experiments[0]
+    gyro = exp.gyro.copy()
+    gyro[5000, 1] = np.nan
+    gyro[7000, 0] = np.inf
+    bad = sim.SimExperiment(**{**exp.__dict__, "gyro": gyro})
+    for method in ("ls", "paper"):
+        c, r = run_both(bad, method, saturation_rad_s=0.05)
+        assert (c.n_nonfinite, c.n_saturated) == (r.n_nonfinite, r.n_saturated)
+        assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with bad samples",
+                     scale=np.maximum(np.abs(r.coupling), 1e-3))
