@@ -309,6 +309,26 @@ static void test_unobservable_and_unused(void) {
     gyrocal_solver_destroy(s);
 }
 
+/* Couplings that make the x and y rows of M equal: the fit succeeds, the inversion cannot. */
+static void test_singular_model(void) {
+    gyrocal_experiment_def plan[3];
+    gyrocal_solver *s = NULL;
+    gyrocal_calibration cal;
+    double sd[3] = {1e-6, 1e-6, 1e-6};
+    double c_east[3] = {-1.0, -1.0, 0.0}, c_north[3] = {1.0, 1.0, 0.0}, c_az[3] = {0.0, 0.0, 1.0};
+    int i;
+    gyrocal_plan_paper(plan, 3);
+    CHECK_STATUS(gyrocal_solver_create(&s), GYROCAL_OK);
+    gyrocal_solver_add(s, plan[0].dither_axis_g, plan[0].psi_rad, c_east, sd);
+    gyrocal_solver_add(s, plan[1].dither_axis_g, plan[1].psi_rad, c_north, sd);
+    gyrocal_solver_add(s, plan[2].dither_axis_g, plan[2].psi_rad, c_az, sd);
+    CHECK_STATUS(gyrocal_solver_solve(s, &cal), GYROCAL_E_SINGULAR);
+    CHECK(strstr(gyrocal_solver_last_error(s), "singular") != NULL, "singular message");
+    for (i = 0; i < 9; ++i) CHECK(isnan(cal.correction_C[i]), "no C for a singular M");
+    CHECK_CLOSE(cal.forward_model_M[1], 1.0, 0.0, 1e-15, "M still reported");
+    gyrocal_solver_destroy(s);
+}
+
 static void test_errors(void) {
     gyrocal_solver *s = NULL;
     gyrocal_calibration cal;
@@ -443,6 +463,7 @@ int main(void) {
     test_east_only();
     test_mixed_row_space();
     test_unobservable_and_unused();
+    test_singular_model();
     test_errors();
     monte_carlo(kPaper, 3, "paper");
     monte_carlo(kRedundant, 6, "redundant");
