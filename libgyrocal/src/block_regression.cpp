@@ -27,6 +27,26 @@ void BlockRegression::configure(const EstimatorSetup &setup, int n_series) {
     for (int f = 0; f < n_freq_; ++f)
         full_step_[f] = std::polar(1.0, omega_[f] * (setup.block_length * setup.dt));
     for (auto &k : kernels_) k.length = -1;
+
+    // Everything the taper and the noise batches will ever need is allocated here, once.
+    taper_ = setup.cfg.taper_periods;
+    const int max_period = static_cast<int>(std::ceil(setup.samples_per_period)) + 1;
+    const int max_blocks = max_period / setup.block_length + 2;
+    auto shape = [&](PeriodStore &p) {
+        p.r.assign(static_cast<size_t>(max_blocks) * static_cast<size_t>(P_), 0.0);
+        p.y.assign(static_cast<size_t>(max_blocks) * static_cast<size_t>(n_series_), 0.0);
+        p.len.assign(static_cast<size_t>(max_blocks), 0.0);
+        p.start.assign(static_cast<size_t>(max_blocks), 0.0);
+    };
+    shape(current_);
+    first_.assign(static_cast<size_t>(taper_), PeriodStore());
+    ring_.assign(static_cast<size_t>(taper_), PeriodStore());
+    for (auto &p : first_) shape(p);
+    for (auto &p : ring_) shape(p);
+    for (auto &level : levels_) {
+        level.a_kept.assign(static_cast<size_t>(kBatchesKept * 2 * P_), 0.0);
+        level.b_kept.assign(static_cast<size_t>(kBatchesKept * n_series_ * 2), 0.0);
+    }
     reset();
 }
 
@@ -36,11 +56,13 @@ void BlockRegression::reset() {
     periods_ = 0;
     samples_committed_ = 0;
     std::memset(a_, 0, sizeof a_);
-    std::memset(q_, 0, sizeof q_);
     std::memset(b_, 0, sizeof b_);
-    std::memset(v_, 0, sizeof v_);
-    std::memset(s_, 0, sizeof s_);
-    tr_f_ = 0.0;
+    for (auto &level : levels_) {
+        level.periods_in_part = 0;
+        level.batches = 0;
+        std::memset(level.a_part, 0, sizeof level.a_part);
+        std::memset(level.b_part, 0, sizeof level.b_part);
+    }
     period_end_ = 0;
     start_period();
 }
@@ -59,6 +81,7 @@ void BlockRegression::start_period() {
     block_count_ = 0;
     block_bad_ = false;
     period_samples_ = 0;
+    current_.n_blocks = 0;
 }
 
 // g[f] = sum_{m<L} e^{i w_f m dt}, g_ramp = sum_{m<L} m e^{i w0 m dt}, by direct recurrence
@@ -138,6 +161,14 @@ bool BlockRegression::close_block() {
             for (int i = 0; i < P; ++i) b[i] += r[i] * y;
         }
         period_samples_ += L;
+        // Keep the block for the taper, which is applied when a result is asked for.
+        if (taper_ > 0) {
+            const size_t j = static_cast<size_t>(current_.n_blocks++);
+            std::copy(r, r + P, current_.r.begin() + static_cast<ptrdiff_t>(j * static_cast<size_t>(P)));
+            for (int k = 0; k < n_series_; ++k) current_.y[j * static_cast<size_t>(n_series_) + static_cast<size_t>(k)] = block_sum_[k];
+            current_.len[j] = Ld;
+            current_.start[j] = static_cast<double>(block_start_);
+        }
     }
     const bool full = (L == s.block_length);
     block_start_ = block_end_;
@@ -166,77 +197,176 @@ void BlockRegression::close_period() {
     for (int i = 0; i < P; ++i)
         for (int j = 0; j < i; ++j) a_period_[i * P + j] = a_period_[j * P + i];
     for (int i = 0; i < P * P; ++i) a_[i] += a_period_[i];
-    // Q += A_k[:,F] A_k[F,:] with F = {0, 1}.
-    for (int i = 0; i < P; ++i) {
-        const double c0 = a_period_[i * P + 0], c1 = a_period_[i * P + 1];
-        double *qrow = q_ + i * P;
-        for (int j = 0; j < P; ++j) qrow[j] += c0 * a_period_[0 * P + j] + c1 * a_period_[1 * P + j];
-    }
-    for (int k = 0; k < n_series_; ++k) {
-        const double bf0 = b_period_[k][0], bf1 = b_period_[k][1];
-        for (int i = 0; i < P; ++i) {
-            b_[k][i] += b_period_[k][i];
-            v_[k][i] += a_period_[i * P + 0] * bf0 + a_period_[i * P + 1] * bf1;
+    for (int k = 0; k < n_series_; ++k)
+        for (int i = 0; i < P; ++i) b_[k][i] += b_period_[k][i];
+
+    // Noise batches: each level collects the F rows of A and b over 2^level periods and keeps
+    // the completed batch while the level can still be chosen (fewer than 16 batches).
+    for (int l = 0; l < kNoiseLevels; ++l) {
+        NoiseLevel &level = levels_[l];
+        for (int f = 0; f < 2; ++f)
+            for (int i = 0; i < P; ++i) level.a_part[f][i] += a_period_[f * P + i];
+        for (int k = 0; k < n_series_; ++k)
+            for (int f = 0; f < 2; ++f) level.b_part[k][f] += b_period_[k][f];
+        if (++level.periods_in_part < (int64_t{1} << l)) continue;
+        if (level.batches < kBatchesKept) {
+            const size_t j = static_cast<size_t>(level.batches);
+            double *a = level.a_kept.data() + j * static_cast<size_t>(2 * P);
+            for (int f = 0; f < 2; ++f)
+                for (int i = 0; i < P; ++i) a[f * P + i] = level.a_part[f][i];
+            double *b = level.b_kept.data() + j * static_cast<size_t>(2 * n_series_);
+            for (int k = 0; k < n_series_; ++k)
+                for (int f = 0; f < 2; ++f) b[2 * k + f] = level.b_part[k][f];
         }
-        s_[k] += bf0 * bf0 + bf1 * bf1;
+        ++level.batches;
+        level.periods_in_part = 0;
+        std::memset(level.a_part, 0, sizeof level.a_part);
+        std::memset(level.b_part, 0, sizeof level.b_part);
     }
-    tr_f_ += a_period_[0] + a_period_[P + 1];
+
+    if (taper_ > 0) {
+        if (period_index_ < taper_) first_[static_cast<size_t>(period_index_)] = current_;
+        ring_[static_cast<size_t>(period_index_ % taper_)] = current_;
+    }
     samples_committed_ += period_samples_;
     ++periods_;
 }
 
+const BlockRegression::PeriodStore *BlockRegression::stored_period(int64_t k) const {
+    if (k < taper_) return &first_[static_cast<size_t>(k)];
+    if (k >= periods_ - taper_) return &ring_[static_cast<size_t>(k % taper_)];
+    return nullptr;
+}
+
 gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) const {
     const int P = P_;
-    out.periods = periods_;
-    if (periods_ < 2)
+    const int64_t K = periods_;
+    out.periods = K;
+    if (K < 2)
         return slot.set(GYROCAL_E_INSUFFICIENT_DATA,
                         "%lld whole dither period(s) after settling; at least 2 are needed",
-                        static_cast<long long>(periods_));
-    Matrix a(P, P);
+                        static_cast<long long>(K));
+    // Weighted normal equations: the committed sums are unweighted; the blocks of the first
+    // and last R periods are corrected by (w - 1) and (w^2 - 1) for the raised-cosine ramps.
+    Matrix aw(P, P), aw2(P, P);
     for (int i = 0; i < P; ++i)
-        for (int j = 0; j < P; ++j) a(i, j) = a_[i * P + j];
+        for (int j = 0; j < P; ++j) aw(i, j) = aw2(i, j) = a_[i * P + j];
+    Matrix bw(P, n_series_);
+    for (int k = 0; k < n_series_; ++k)
+        for (int i = 0; i < P; ++i) bw(i, k) = b_[k][i];
+    const int R = static_cast<int>(std::min<int64_t>(taper_, K / 3));
+    out.taper_periods = R;
+    // (w - 1)-weighted dither-line rows of each ramp period, for the noise expectation below.
+    double ramp_rows[2 * 8][2][kMaxRegressors] = {};
+    if (R > 0) {
+        const double n0 = setup_->samples_per_period;
+        const double u_end = static_cast<double>(round_half_away(static_cast<double>(K) * n0)) / n0;
+        auto ramp = [R](double x) { return x < R ? 0.5 * (1.0 - std::cos(M_PI * x / R)) : 1.0; };
+        for (int64_t k = 0; k < K; ++k) {
+            if (k >= R && k < K - R) continue;
+            const PeriodStore *p = stored_period(k);
+            const int slot_index = k < R ? static_cast<int>(k) : static_cast<int>(R + (k - (K - R)));
+            for (int j = 0; j < p->n_blocks; ++j) {
+                const double L = p->len[static_cast<size_t>(j)];
+                const double centre = (p->start[static_cast<size_t>(j)] + 0.5 * (L - 1.0)) / n0;
+                const double w = ramp(centre) * ramp(u_end - centre);
+                const double *r = p->r.data() + static_cast<size_t>(j) * static_cast<size_t>(P);
+                const double c1 = (w - 1.0) / L, c2 = (w * w - 1.0) / L;
+                for (int a = 0; a < P; ++a)
+                    for (int b = 0; b < P; ++b) {
+                        aw(a, b) += c1 * r[a] * r[b];
+                        aw2(a, b) += c2 * r[a] * r[b];
+                    }
+                for (int f = 0; f < 2; ++f)
+                    for (int b = 0; b < P; ++b) ramp_rows[slot_index][f][b] += c1 * r[f] * r[b];
+                for (int k2 = 0; k2 < n_series_; ++k2) {
+                    const double y = p->y[static_cast<size_t>(j) * static_cast<size_t>(n_series_) + static_cast<size_t>(k2)];
+                    for (int a = 0; a < P; ++a) bw(a, k2) += c1 * r[a] * y;
+                }
+            }
+        }
+    }
     Vector scale(P);
     for (int i = 0; i < P; ++i) {
-        if (!(a(i, i) > 0.0))
+        if (!(aw(i, i) > 0.0))
             return slot.set(GYROCAL_E_INSUFFICIENT_DATA, "regressor %d has no data (all blocks dropped?)", i);
-        scale(i) = 1.0 / std::sqrt(a(i, i));
+        scale(i) = 1.0 / std::sqrt(aw(i, i));
     }
-    const Matrix ae = scale.asDiagonal() * a * scale.asDiagonal();
+    const Matrix ae = scale.asDiagonal() * aw * scale.asDiagonal();
     Eigen::LLT<Matrix> llt(ae);
     if (llt.info() != Eigen::Success || !(llt.rcond() >= 1e-12))
         return slot.set(GYROCAL_E_INSUFFICIENT_DATA,
                         "the regressors are not separable over %lld periods (a disturbance line too "
                         "close to the dither line for this record length?)",
-                        static_cast<long long>(periods_));
-    Matrix identity = Matrix::Identity(P, P);
+                        static_cast<long long>(K));
+    const Matrix identity = Matrix::Identity(P, P);
     const Matrix ainv = scale.asDiagonal() * llt.solve(identity) * scale.asDiagonal();
+    const Matrix cov = ainv * aw2 * ainv;  // covariance of x per unit noise variance
 
-    const double ubar = 0.5 * static_cast<double>(periods_);
+    const double ubar = 0.5 * static_cast<double>(K);
     out.ubar = ubar;
-    // W maps coefficients to the centre phasor components (p_c, p_s).
     const double w[2][4] = {{1.0, 0.0, ubar, 0.0}, {0.0, 1.0, 0.0, ubar}};
     for (int r = 0; r < 2; ++r)
         for (int c = 0; c < 2; ++c) {
             double acc = 0.0;
             for (int i = 0; i < 4; ++i)
-                for (int j = 0; j < 4; ++j) acc += w[r][i] * ainv(i, j) * w[c][j];
+                for (int j = 0; j < 4; ++j) acc += w[r][i] * cov(i, j) * w[c][j];
             out.cov_unit[r][c] = acc;
         }
-    Matrix q(P, P);
-    for (int i = 0; i < P; ++i)
-        for (int j = 0; j < P; ++j) q(i, j) = q_[i * P + j];
-    const double expected_unit = tr_f_ - (ainv.cwiseProduct(q.transpose())).sum();
+
+    // Noise: the longest batches that still number at least 8 resolve the residual spectrum
+    // closest to the dither line (a batch of B periods sees a band of +-1/(B T0) around it).
+    int chosen = 0;
+    for (int l = kNoiseLevels - 1; l > 0; --l)
+        if (levels_[l].batches >= 8) {
+            chosen = l;
+            break;
+        }
+    const NoiseLevel &level = levels_[chosen];
+    out.batch_periods = 1 << chosen;
+    const int nb = static_cast<int>(std::min<int64_t>(level.batches, kBatchesKept));
+    // Q = sum_b A_b[:,F] A_b[F,:] and trF, for the expected residual energy per unit variance.
+    Matrix q = Matrix::Zero(P, P);
+    double tr_f = 0.0;
+    for (int j = 0; j < nb; ++j) {
+        const double *a = level.a_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * P);
+        for (int i = 0; i < P; ++i)
+            for (int m = 0; m < P; ++m) q(i, m) += a[i] * a[m] + a[P + i] * a[P + m];
+        tr_f += a[0] + a[P + 1];
+    }
+    // E sum_b |z_b|^2 / sigma^2 = trF - 2 sum_b tr(A_b[F,:] A_w^-1 A_b^w[:,F]) + tr(cov Q), with
+    // A_b^w the taper-weighted batch sums (they differ from A_b only in the ramp periods).
+    double cross = 0.0;
+    for (int j = 0; j < nb; ++j) {
+        const double *a = level.a_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * P);
+        for (int f = 0; f < 2; ++f) {
+            Vector aw_row(P);
+            for (int i = 0; i < P; ++i) aw_row(i) = a[f * P + i];
+            for (int64_t k = static_cast<int64_t>(j) << chosen; k < (static_cast<int64_t>(j + 1) << chosen); ++k) {
+                if (R == 0 || (k >= R && k < K - R)) continue;
+                const int slot_index = k < R ? static_cast<int>(k) : static_cast<int>(R + (k - (K - R)));
+                for (int i = 0; i < P; ++i) aw_row(i) += ramp_rows[slot_index][f][i];
+            }
+            const Vector t = ainv * aw_row;
+            for (int i = 0; i < P; ++i) cross += a[f * P + i] * t(i);
+        }
+    }
+    const double expected_unit = tr_f - 2.0 * cross + (cov.cwiseProduct(q.transpose())).sum();
 
     for (int k = 0; k < n_series_; ++k) {
-        Vector b(P), v(P);
-        for (int i = 0; i < P; ++i) {
-            b(i) = b_[k][i];
-            v(i) = v_[k][i];
-        }
-        const Vector x = scale.asDiagonal() * llt.solve(scale.asDiagonal() * b);
+        const Vector x = scale.asDiagonal() * llt.solve(scale.asDiagonal() * bw.col(k));
         for (int i = 0; i < P; ++i) out.x[k][i] = x(i);
-        const double z = s_[k] - 2.0 * x.dot(v) + x.dot(q * x);
-        out.sigma2[k] = expected_unit > 0.0 ? std::fmax(z, 0.0) / expected_unit : NAN;
+        double z = 0.0;
+        for (int j = 0; j < nb; ++j) {
+            const double *a = level.a_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * P);
+            const double *b = level.b_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * n_series_);
+            for (int f = 0; f < 2; ++f) {
+                double r = b[2 * k + f];
+                for (int i = 0; i < P; ++i) r -= a[f * P + i] * x(i);
+                z += r * r;
+            }
+        }
+        out.sigma2[k] = expected_unit > 0.0 ? z / expected_unit : NAN;
     }
     return GYROCAL_OK;
 }

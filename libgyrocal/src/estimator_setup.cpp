@@ -65,6 +65,8 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
     if (c.disturbance_sidebands < 0 || c.disturbance_sidebands > 2)
         return slot.set(GYROCAL_E_INVALID_ARG, "config.disturbance_sidebands %d is outside 0..2",
                         c.disturbance_sidebands);
+    if (c.taper_periods < 0 || c.taper_periods > 8)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.taper_periods %d is outside 0..8", c.taper_periods);
     if (!(std::isfinite(c.saturation_rad_s) && c.saturation_rad_s >= 0.0))
         return slot.set(GYROCAL_E_INVALID_ARG, "config.saturation_rad_s %g is not >= 0",
                         c.saturation_rad_s);
@@ -127,6 +129,7 @@ extern "C" void gyrocal_estimator_config_init(gyrocal_estimator_config *cfg) {
     cfg->harmonics = 3;
     cfg->drift_order = 1;
     cfg->disturbance_sidebands = 2;
+    cfg->taper_periods = 3;
     cfg->amplitude_tol = 0.1;
     cfg->frequency_tol = 0.01;
     cfg->min_periods = 10;

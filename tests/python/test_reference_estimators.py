@@ -236,12 +236,15 @@ def test_ls_rejects_known_disturbance_line():
     dist = 3 * signal_amp * np.sin(2 * math.pi / 7.0 * (t - 1000.0) + 0.4)
     gd = g + dist[:, None]
     with_line = estimate(cfg(disturbance_hz=(1 / 7,)), t, theta, gd)
-    without = estimate(cfg(), t, theta, gd)
+    without = estimate(cfg(taper_periods=0), t, theta, gd)
+    taper_only = estimate(cfg(), t, theta, gd)
     err_with = abs(with_line.coupling[0] / c - 1)
     err_without = abs(without.coupling[0] / c - 1)
+    err_taper = abs(taper_only.coupling[0] / c - 1)
     assert err_with < 2e-3
     assert err_with < 1e-9                           # noise-free: the line is in the model
-    assert err_without > 2e-3                        # without the regressor it leaks
+    assert err_without > 2e-3                        # no regressor, no taper: it leaks
+    assert err_taper < err_without / 100             # the end ramps alone suppress far lines
     # the lines and block length the doc prescribes for this case
     lines = ref.disturbance_lines(cfg(disturbance_hz=(1 / 7,)))
     np.testing.assert_allclose(lines, 1 / 7 + np.array([-2, -1, 0, 1, 2]) * 0.05, rtol=1e-15)

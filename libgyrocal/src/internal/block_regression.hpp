@@ -4,6 +4,7 @@
 
 #include <complex>
 #include <cstdint>
+#include <vector>
 
 #include "internal/estimator_setup.hpp"
 
@@ -14,9 +15,16 @@ struct RegressionSolution {
     int64_t periods = 0;
     double ubar = 0.0;
     double x[kMaxSeries][kMaxRegressors];
-    double cov_unit[2][2];        // W A^-1 W^T: covariance of (p_c, p_s) per unit noise variance
+    double cov_unit[2][2];        // covariance of (p_c, p_s) per unit noise variance
     double sigma2[kMaxSeries];    // white-equivalent per-sample noise variance at f0
+    int taper_periods = 0;        // R_eff actually used
+    int batch_periods = 0;        // periods per noise batch actually used
 };
+
+// Noise batches of 1, 2, 4, ... 2^23 periods. A level is only ever chosen while it has 8 to 15
+// complete batches (the next level has fewer than 8), so each keeps at most 16 batches.
+constexpr int kNoiseLevels = 24;
+constexpr int kBatchesKept = 16;
 
 class BlockRegression {
 public:
@@ -49,6 +57,26 @@ public:
     gyrocal_status solve(RegressionSolution &out, ErrorSlot &slot) const;
 
 private:
+    // The blocks of one period, kept for the taper (first and last taper_periods periods).
+    struct PeriodStore {
+        int n_blocks = 0;
+        std::vector<double> r;      // n_blocks x P block regressor sums
+        std::vector<double> y;      // n_blocks x n_series block data sums
+        std::vector<double> len;    // samples per block
+        std::vector<double> start;  // first used-sample index of each block
+    };
+    // Batches of 2^level periods for the noise estimate: the dither-line rows F = {0, 1} of
+    // each batch's A and b, kept so the residual projections can be formed directly (no
+    // cancellation) when a result is asked for.
+    struct NoiseLevel {
+        int64_t periods_in_part = 0;
+        double a_part[2][kMaxRegressors];
+        double b_part[kMaxSeries][2];
+        int64_t batches = 0;        // complete batches so far
+        std::vector<double> a_kept; // kBatchesKept x 2 x P
+        std::vector<double> b_kept; // kBatchesKept x n_series x 2
+    };
+
     void start_period();
     void block_kernels(int length, cplx *g, cplx &g_ramp);
     void close_period();
@@ -91,11 +119,15 @@ private:
     int64_t periods_ = 0;
     int64_t samples_committed_ = 0;
     double a_[kMaxRegressors * kMaxRegressors];
-    double q_[kMaxRegressors * kMaxRegressors];
     double b_[kMaxSeries][kMaxRegressors];
-    double v_[kMaxSeries][kMaxRegressors];
-    double s_[kMaxSeries];
-    double tr_f_ = 0.0;
+    NoiseLevel levels_[kNoiseLevels];
+
+    // Taper storage: the current period, the first R periods, a ring of the last R.
+    int taper_ = 0;
+    PeriodStore current_;
+    std::vector<PeriodStore> first_;
+    std::vector<PeriodStore> ring_;
+    const PeriodStore *stored_period(int64_t k) const;
 };
 
 }  // namespace gyrocal

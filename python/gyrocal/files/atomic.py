@@ -20,7 +20,7 @@ def check_writable(path: str | os.PathLike, force: bool = False) -> pathlib.Path
     if p.is_dir():
         raise IsADirectoryError(f"{p} is a directory")
     if p.exists() and not force:
-        raise FileExistsError(f"{p} exists; not overwritten without --force (force=True)")
+        raise FileExistsError(f"{p} exists (use --force, or force=True, to overwrite)")
     if not p.parent.is_dir():
         raise FileNotFoundError(f"directory {p.parent} of the output {p.name} does not exist")
     return p
@@ -61,8 +61,8 @@ class AtomicFile:
                 with open(self.tmp_path, "rb+") as fh:
                     os.fsync(fh.fileno())
             if not self.force and self.path.exists():
-                raise FileExistsError(f"{self.path} appeared while writing; not overwritten "
-                                      f"without --force (force=True)")
+                raise FileExistsError(f"{self.path} appeared while writing (use --force, or "
+                                      f"force=True, to overwrite)")
             os.replace(self.tmp_path, self.path)
         except BaseException:
             self.abort()

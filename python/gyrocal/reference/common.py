@@ -89,6 +89,7 @@ class EstimatorConfig:
     drift_order: int = 1
     disturbance_hz: tuple[float, ...] = ()
     disturbance_sidebands: int = 2
+    taper_periods: int = 3
     saturation_rad_s: float = 0.0
     amplitude_tol: float = 0.1
     frequency_tol: float = 0.01
@@ -126,6 +127,7 @@ class EstimatorConfig:
         int_range("harmonics", 1, 4)
         int_range("drift_order", 0, 2)
         int_range("disturbance_sidebands", 0, 2)
+        int_range("taper_periods", 0, 8)
         if not _is_int(self.min_periods) or self.min_periods < 0:
             raise ValueError(f"min_periods must be an integer >= 0, got {self.min_periods!r}")
         fs = float(self.sample_rate_hz)

@@ -80,16 +80,26 @@ def fit_series(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray,
     Rw = Rb * w[:, None]
     Yw = np.where(good[:, None], Yb, 0.0) * w[:, None]
 
-    # per-period normal equations
+    # raised-cosine taper over R_eff = min(taper_periods, K // 3) periods at both ends,
+    # evaluated at each block's centre (in periods from t_start)
+    N0 = config.samples_per_period
+    R_eff = min(int(config.taper_periods), K // 3)
+    taper = np.ones(len(L))
+    if R_eff > 0:
+        centre = (starts + 0.5 * (L - 1)) / N0
+        u_end = bounds[-1] / N0
+
+        def ramp(xv):
+            return np.where(xv < R_eff, 0.5 * (1.0 - np.cos(np.pi * xv / R_eff)), 1.0)
+
+        taper = ramp(centre) * ramp(u_end - centre)
+
+    # per-period (unweighted) normal equations, and the weighted totals
     A_k = np.add.reduceat(Rw[:, :, None] * Rw[:, None, :], first, axis=0)   # (K, P, P)
     b_k = np.add.reduceat(Rw[:, :, None] * Yw[:, None, :], first, axis=0)   # (K, P, S)
-    A = A_k.sum(axis=0)
-    b = b_k.sum(axis=0)
-    F = slice(0, 2)
-    Q = np.einsum("kpf,kfq->pq", A_k[:, :, F], A_k[:, F, :])
-    v = np.einsum("kpf,kfs->ps", A_k[:, :, F], b_k[:, F, :])
-    s = np.einsum("kfs,kfs->s", b_k[:, F, :], b_k[:, F, :])
-    trF = float(np.sum(A_k[:, 0, 0] + A_k[:, 1, 1]))
+    A = np.einsum("b,bp,bq->pq", taper, Rw, Rw)
+    A2 = np.einsum("b,bp,bq->pq", taper ** 2, Rw, Rw)
+    b = np.einsum("b,bp,bs->ps", taper, Rw, Yw)
 
     # equilibrated solve
     d = np.sqrt(np.diag(A))
@@ -105,6 +115,7 @@ def fit_series(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray,
         raise InsufficientDataError(f"normal equations ill-conditioned (rcond {rcond:.3g} < {RCOND_MIN})")
     x = np.linalg.solve(Ae, b / d[:, None]) / d[:, None]
     A_inv = Ae_inv / np.outer(d, d)
+    cov_x = A_inv @ A2 @ A_inv          # covariance of x per unit noise variance
 
     # phasors at the centre
     ubar = K / 2.0
@@ -113,19 +124,31 @@ def fit_series(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray,
     phasor = p_c - 1j * p_s
     slope = x[2] - 1j * x[3]
 
-    # noise at the dither line from the per-period residual projections.
-    # Z_expanded is the doc's constant-memory form; Z is the same quantity computed
-    # directly as sum_k |b_k[F] - A_k[F,:] x|^2 (identical in exact arithmetic, but free
-    # of the cancellation that the expanded form suffers when the signal dominates).
+    # noise at the dither line from batch residual projections: batches of B = 2^l periods,
+    # the largest l <= 23 that leaves >= 8 complete batches (l = 0 if none does)
+    F = slice(0, 2)
+    level = max([l for l in range(24) if K // 2 ** l >= 8] or [0])
+    B = 2 ** level
+    nb = K // B
+    A_bF = A_k[: nb * B, F, :].reshape(nb, B, 2, P).sum(axis=1)              # (nb, 2, P)
+    # the same rows with the taper weights (they differ only in the ramp periods)
+    A_kw = np.add.reduceat((taper[:, None] * Rw)[:, :, None] * Rw[:, None, :], first, axis=0)
+    A_bFw = A_kw[: nb * B, F, :].reshape(nb, B, 2, P).sum(axis=1)
+    b_bF = b_k[: nb * B, F, :].reshape(nb, B, 2, -1).sum(axis=1)             # (nb, 2, S)
+    Q = np.einsum("nfp,nfq->pq", A_bF, A_bF)
+    trF = float(np.sum(A_bF[:, 0, 0] + A_bF[:, 1, 1]))
+    resid = b_bF - np.einsum("nfp,ps->nfs", A_bF, x)
+    Z = np.einsum("nfs,nfs->s", resid, resid)
+    v = np.einsum("nfp,nfs->ps", A_bF, b_bF)
+    s = np.einsum("nfs,nfs->s", b_bF, b_bF)
     Z_expanded = s - 2.0 * np.einsum("ps,ps->s", x, v) + np.einsum("ps,pq,qs->s", x, Q, x)
-    resid = b_k[:, F, :] - np.einsum("kfp,ps->kfs", A_k[:, F, :], x)
-    Z = np.einsum("kfs,kfs->s", resid, resid)
-    dof = trF - float(np.trace(A_inv @ Q))
+    cross = float(np.einsum("nfp,pq,nfq->", A_bF, A_inv, A_bFw))
+    dof = trF - 2.0 * cross + float(np.trace(cov_x @ Q))
     sigma2 = Z / dof
 
     W = np.zeros((2, P))
     W[0, 0], W[0, 2], W[1, 1], W[1, 3] = 1.0, ubar, 1.0, ubar
-    C_unit = W @ A_inv @ W.T
+    C_unit = W @ cov_x @ W.T
     cov = sigma2[:, None, None] * C_unit[None, :, :]
     used = int(L[good].sum())
     return SeriesFit(K=K, P=P, samples_used=used, x=x, A=A, A_inv=A_inv, phasor=phasor,

@@ -1,0 +1,232 @@
+"""Argument parsing, dispatch and the exit-code contract of the ``gyrocal`` command.
+
+Exit codes (SPEC §7, docs/cli.md):
+    0  success
+    2  usage: bad or missing arguments (argparse), unknown --set key, bad --set value
+    3  bad input data: a malformed manifest, log or calibration file, timestamps off the
+       grid, a record too short or without dither, a plan that cannot observe what was asked
+       -- the message on stderr is ``FILE:LINE: problem``; nothing is written
+    1  anything else: an input file that does not exist or cannot be read, an output that
+       exists (no --force), an I/O error, a missing optional dependency
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+__all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_OTHER", "EXIT_USAGE",
+           "EXIT_BAD_INPUT"]
+
+EXIT_OK = 0
+EXIT_OTHER = 1
+EXIT_USAGE = 2
+EXIT_BAD_INPUT = 3
+
+
+class UsageError(Exception):
+    """A command-line value that argparse could not check itself (exit code 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises instead of exiting, so ``main`` can return the code."""
+
+    def exit(self, status=0, message=None):
+        if message:
+            sys.stderr.write(message)
+        raise _ParserExit(status)
+
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+class _ParserExit(Exception):
+    def __init__(self, status: int) -> None:
+        super().__init__(status)
+        self.status = status
+
+
+def _key_value(text: str):
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected key=value, got {text!r}")
+    return key.strip(), value.strip()
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v > 0 or v != v or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return v
+
+
+def _version() -> str:
+    try:
+        from .. import __version__
+        return __version__
+    except Exception:  # pragma: no cover - the compiled module is missing
+        return "unknown"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from ..sim import scenario_names
+
+    scenarios = scenario_names()
+    p = _Parser(prog="gyrocal", description="Gyro installation-error calibration by the "
+                "gyro-axis dither technique (Yang et al. 2003), with an efficient least-squares "
+                "estimator.  See docs/cli.md.")
+    p.add_argument("--version", action="version", version=f"gyrocal {_version()}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    s = sub.add_parser("simulate", help="simulate a session into a folder (session.json + logs)",
+                       description="Simulate the paper's calibration session for a scenario and "
+                       "write session.json and one CSV log per experiment.")
+    s.add_argument("--scenario", required=True, choices=scenarios, help="simulator scenario")
+    s.add_argument("-o", "--output", required=True, metavar="DIR", help="session folder (created)")
+    s.add_argument("--seed", type=_nonneg_int, default=0, help="random seed (default 0)")
+    s.add_argument("--duration", type=_positive_float, metavar="S",
+                   help="seconds of dither per experiment after the settle time (default: scenario's)")
+    s.add_argument("--set", dest="overrides", action="append", type=_key_value, default=[],
+                   metavar="KEY=VALUE", help="simulator parameter override, repeatable "
+                   "(e.g. arw_deg_rth=0.001, misalignment_arcsec.xy=30)")
+    s.add_argument("--truth", action="store_true", help="also write truth.json (true M, angles)")
+    s.add_argument("--force", action="store_true", help="overwrite existing files")
+    s.set_defaults(func="simulate")
+
+    c = sub.add_parser("calibrate", help="manifest -> calibration file + report",
+                       description="Estimate every experiment of a session, solve for the six "
+                       "misalignment angles and write the calibration file.")
+    c.add_argument("manifest", metavar="MANIFEST", help="session manifest (.json or .toml)")
+    c.add_argument("-o", "--output", required=True, metavar="CAL.json", help="calibration file")
+    c.add_argument("--method", choices=("ls", "paper"), default="ls",
+                   help="coupling estimator (default ls)")
+    c.add_argument("--require-all", action="store_true",
+                   help="fail (exit 3) unless every angle and scale factor is observable")
+    c.add_argument("--chunk-rows", type=_positive_int, default=65536, metavar="N",
+                   help="rows per block when streaming the logs (default 65536)")
+    c.add_argument("--quiet", action="store_true", help="do not print the report")
+    c.add_argument("--force", action="store_true", help="overwrite an existing output")
+    c.set_defaults(func="calibrate")
+
+    a = sub.add_parser("apply", help="correct a gyro log with a calibration (streaming)",
+                       description="Apply omega_corrected = C (omega_meas - b) to the gx, gy, gz "
+                       "columns of a log (CSV, NPZ or HDF5) of any size; other columns are kept.")
+    a.add_argument("input", metavar="IN", help="input log (.csv, .npz, .h5)")
+    a.add_argument("--cal", required=True, metavar="CAL.json", help="calibration file")
+    a.add_argument("-o", "--output", required=True, metavar="OUT", help="corrected log")
+    a.add_argument("--kind", choices=("rate", "increment"), default="rate",
+                   help="gx, gy, gz are rates (default) or angle increments per sample")
+    a.add_argument("--in-units", metavar="U",
+                   help="units of gx, gy, gz in IN (rate: rad/s|deg/s|deg/h, default rad/s; "
+                   "increment: rad|deg|arcsec, default rad)")
+    a.add_argument("--units", metavar="U", help="units of gx, gy, gz in OUT (default: as IN)")
+    a.add_argument("--dt", type=_positive_float, metavar="S",
+                   help="increment: sample interval in s (default: from the t column)")
+    a.add_argument("--chunk-rows", type=_positive_int, default=65536, metavar="N",
+                   help="rows per block (default 65536)")
+    a.add_argument("--force", action="store_true", help="overwrite an existing output")
+    a.set_defaults(func="apply")
+
+    m = sub.add_parser("montecarlo", help="scenario x runs -> bias, RMS, CRB, coverage table",
+                       description="Repeat simulate + calibrate over seeds and tabulate, per angle "
+                       "and method, the bias, RMS error, Cramer-Rao bound and 95 %% coverage.")
+    m.add_argument("--scenario", required=True, choices=scenarios)
+    m.add_argument("--runs", required=True, type=_positive_int, metavar="N")
+    m.add_argument("--seed", type=_nonneg_int, default=0, help="first seed (runs use seed..seed+N-1)")
+    m.add_argument("--duration", type=_positive_float, metavar="S",
+                   help="seconds of dither per experiment (default: scenario's)")
+    m.add_argument("--set", dest="overrides", action="append", type=_key_value, default=[],
+                   metavar="KEY=VALUE")
+    m.add_argument("--method", choices=("ls", "paper", "both"), default="both")
+    m.add_argument("-o", "--output", metavar="TABLE", help="write the table (.json or .csv)")
+    m.add_argument("--force", action="store_true", help="overwrite an existing output")
+    m.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    m.set_defaults(func="montecarlo")
+
+    d = sub.add_parser("demo", help="the paper's whole procedure on paper2003, both methods",
+                       description="Simulate paper2003, calibrate with the paper's lock-in and "
+                       "with least squares, and compare with the truth and the paper's result.")
+    d.add_argument("--seed", type=_nonneg_int, default=0)
+    d.add_argument("--duration", type=_positive_float, metavar="S",
+                   help="seconds of dither per experiment (default 600, as in SPEC §9)")
+    d.add_argument("--plot", metavar="FILE.png", help="write a figure (needs matplotlib)")
+    d.add_argument("--force", action="store_true", help="overwrite an existing plot")
+    d.set_defaults(func="demo")
+    return p
+
+
+def _handler(name: str):
+    if name == "simulate":
+        from .simulate import run
+    elif name == "calibrate":
+        from .calibrate import run
+    elif name == "apply":
+        from .apply import run
+    elif name == "montecarlo":
+        from .montecarlo import run
+    else:
+        from .demo import run
+    return run
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``gyrocal`` console script; returns the exit code."""
+    from .._errors import GyrocalError, InsufficientDataError, InvalidInputError, UnobservableError
+
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except _ParserExit as e:
+        return int(e.status)
+    prog = f"gyrocal {args.command}"
+    try:
+        return int(_handler(args.func)(args) or EXIT_OK)
+    except UsageError as e:
+        sys.stderr.write(f"{prog}: error: {e}\n")
+        return EXIT_USAGE
+    except (InvalidInputError, InsufficientDataError, UnobservableError) as e:
+        # FileFormatError included: its message is FILE:LINE: problem
+        sys.stderr.write(f"{prog}: error: {e}\n")
+        return EXIT_BAD_INPUT
+    except FileExistsError as e:
+        sys.stderr.write(f"{prog}: error: {e}\n")
+        return EXIT_OTHER
+    except KeyboardInterrupt:
+        sys.stderr.write(f"\n{prog}: interrupted\n")
+        return 130
+    except (OSError, ImportError, GyrocalError) as e:
+        sys.stderr.write(f"{prog}: error: {e}\n")
+        if os.environ.get("GYROCAL_TRACEBACK"):
+            raise
+        return EXIT_OTHER
+    except Exception as e:  # noqa: BLE001 - last resort: a message, not a traceback
+        if os.environ.get("GYROCAL_TRACEBACK"):
+            raise
+        sys.stderr.write(f"{prog}: internal error: {type(e).__name__}: {e} "
+                         f"(set GYROCAL_TRACEBACK=1 for the traceback)\n")
+        return EXIT_OTHER
