@@ -123,7 +123,14 @@ def plot(path, session, cal_paper, cal_ls, force: bool) -> None:
     if cal_paper is not None and math.isfinite(cal_paper.misalignment_sigma_arcsec["xy"]):
         a1.axhline(cal_paper.misalignment_arcsec["xy"], color="C0", ls="--", lw=1,
                    label=f"paper method, window mean {cal_paper.misalignment_arcsec['xy']:.2f}\"")
-    a1.set_ylim(truth - 40, truth + 40)
+    # the paper's read-out: the mean of the filter output after it has settled
+    settle = 5.0 / (2.0 * math.pi * (0.1 / e.dither_period_s) * math.sin(math.pi / 6.0))
+    k = np.searchsorted(tl, settle)
+    if k < tl.size:
+        run_mean = np.cumsum(ml[k:]) / np.arange(1, tl.size - k + 1)
+        a1.plot(tl[k:], run_mean, color="C2", lw=1.5,
+                label=f"running mean after the filter settles ({settle:.0f} s)")
+    a1.set_ylim(truth - 120, truth + 120)
     a1.set_xlabel("time since dither start (s)")
     a1.set_ylabel("m_xy (arcsec)")
     a1.set_title(f"east gyro, psi = 90 deg, pitch dither ({session.scenario}, seed {session.seed})")

@@ -108,11 +108,17 @@ def format_table(rows: list) -> str:
             f"{'RMS[' + q + ']':>8} {'CRB[' + q + ']':>8} {'RMS/CRB':>8} {'cover95':>8} {'runs':>5}")
     out = [head, "-" * len(head)]
     for r in rows:
-        out.append(f"{r['method']:<6} {r['angle']:<5} {r['true_arcsec']:8.2f} {r['bias_arcsec']:+9.4f} "
-                   f"{r['rms_arcsec']:8.4f} {r['crb_arcsec']:8.4f} {r['rms_over_crb']:8.2f} "
-                   f"{100 * r['coverage95']:7.1f}% {r['runs']:5d}"
-                   + (f"  ({r['failed']} failed)" if r["failed"] else ""))
+        cover = r["coverage95"]
+        cover = f"{100 * cover:7.1f}%" if math.isfinite(cover) else f"{'n/a':>8}"
+        out.append(f"{r['method']:<6} {r['angle']:<5} {r['true_arcsec']:8.2f} "
+                   f"{_num(r['bias_arcsec'], 9, 4, '+')} {_num(r['rms_arcsec'], 8, 4)} "
+                   f"{_num(r['crb_arcsec'], 8, 4)} {_num(r['rms_over_crb'], 8, 2)} {cover} "
+                   f"{r['runs']:5d}" + (f"  ({r['failed']} failed)" if r["failed"] else ""))
     return "\n".join(out)
+
+
+def _num(x: float, width: int, digits: int, sign: str = "") -> str:
+    return f"{x:{sign}{width}.{digits}f}" if math.isfinite(x) else f"{'n/a':>{width}}"
 
 
 def _write(path, doc: dict, rows: list, force: bool) -> None:
@@ -179,4 +185,6 @@ def run(args) -> int:
                "crb_arcsec": crb, "rows": rows}
         _write(args.output, doc, rows, args.force)
         print(f"wrote {args.output}")
+    if all(failed[m] == args.runs for m in methods):
+        return 3    # no method produced a single calibration: the data cannot support it
     return 0
