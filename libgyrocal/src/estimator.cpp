@@ -1,5 +1,6 @@
 // C API of the dither estimator: timing checks, the streaming push loop, and the assembly of
 // results from the regression (ls, and the dither angle for both methods) and the lock-in.
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <cstring>
@@ -109,42 +110,88 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
     }
     const double t_first = e->t_first;
     int64_t n_total = e->n_total;
-    double values[1 + GYROCAL_MAX_CHANNELS] = {0.0, 0.0, 0.0, 0.0};
-    for (size_t i = 0; i < n; ++i) {
-        const ptrdiff_t ii = static_cast<ptrdiff_t>(i);
-        const double t = t_s[ii * t_stride];
-        const double expected = t_first + static_cast<double>(n_total) * dt;
-        if (!(std::fabs(t - expected) <= tol)) {
-            e->n_total = n_total;
-            const char *what = !std::isfinite(t)          ? "is not finite"
-                               : t < expected - 0.5 * dt ? "goes backwards or repeats"
-                               : t > expected + 0.5 * dt ? "leaves a gap"
-                                                         : "is off the sample grid (rate differs from the configured one?)";
-            return e->error.set(GYROCAL_E_TIME,
-                                "sample %lld: time %.9g s %s (expected %.9g s at %g Hz)",
-                                static_cast<long long>(n_total), t, what, expected, s.cfg.sample_rate_hz);
+    // Saturation and non-finite values are caught by one comparison per value: |x| < limit is
+    // false for NaN, for infinities and for |x| >= saturation.
+    const double limit = sat > 0.0 ? sat : INFINITY;
+    constexpr int kRun = 256;
+    double staged[kRun * GYROCAL_MAX_CHANNELS];
+    unsigned char bad[kRun];
+    size_t i = 0;
+    gyrocal_status status = GYROCAL_OK;
+    int64_t bad_index = -1;
+    double bad_time = 0.0;
+    while (i < n && status == GYROCAL_OK) {
+        // Coarse alignment: time-checked only.
+        while (i < n && n_total < s.settle_samples) {
+            const double t = t_s[static_cast<ptrdiff_t>(i) * t_stride];
+            if (!(std::fabs(t - (t_first + static_cast<double>(n_total) * dt)) <= tol)) {
+                status = GYROCAL_E_TIME;
+                bad_index = n_total;
+                bad_time = t;
+                break;
+            }
+            ++n_total;
+            ++i;
         }
-        ++n_total;
-        if (n_total <= s.settle_samples) continue;
-        values[0] = dither_rad[ii * dither_stride];
-        bool finite = std::isfinite(values[0]);
-        bool saturated = false;
-        const double *row = gyro_rad_s + ii * gyro_row_stride;
-        for (int c = 0; c < nch; ++c) {
-            const double g = row[c * gyro_channel_stride];
-            values[1 + c] = g;
-            finite = finite && std::isfinite(g);
-            saturated = saturated || (sat > 0.0 && std::fabs(g) >= sat);
+        if (i >= n || status != GYROCAL_OK) break;
+        // A run never crosses a block end, so block and period bookkeeping stays outside.
+        const int64_t room = e->regression.block_room();
+        const int run = static_cast<int>(std::min(std::min(static_cast<int64_t>(n - i), room), static_cast<int64_t>(kRun)));
+        double sums[1 + GYROCAL_MAX_CHANNELS] = {0.0, 0.0, 0.0, 0.0};
+        const int n_series = paper ? 1 : 1 + nch;
+        for (int k = 0; k < n_series; ++k) sums[k] = e->regression.block_sums()[k];
+        bool any_bad = false;
+        int done = 0;
+        for (; done < run; ++done) {
+            const ptrdiff_t ii = static_cast<ptrdiff_t>(i) + done;
+            const double t = t_s[ii * t_stride];
+            if (!(std::fabs(t - (t_first + static_cast<double>(n_total + done) * dt)) <= tol)) {
+                status = GYROCAL_E_TIME;
+                bad_index = n_total + done;
+                bad_time = t;
+                break;
+            }
+            const double theta = dither_rad[ii * dither_stride];
+            const double *row = gyro_rad_s + ii * gyro_row_stride;
+            bool ok = std::fabs(theta) < INFINITY;
+            double *dst = staged + GYROCAL_MAX_CHANNELS * done;
+            for (int c = 0; c < GYROCAL_MAX_CHANNELS; ++c) {
+                const double g = c < nch ? row[c * gyro_channel_stride] : 0.0;
+                dst[c] = g;
+                ok = ok && std::fabs(g) < limit;
+            }
+            if (!ok) {
+                // Rare path: tell non-finite from saturated, as the counters do.
+                bool finite = std::isfinite(theta);
+                for (int c = 0; c < nch; ++c) finite = finite && std::isfinite(dst[c]);
+                if (finite) ++e->n_saturated;
+                else ++e->n_nonfinite;
+                any_bad = true;
+            }
+            bad[done] = ok ? 0 : 1;
+            sums[0] += theta;
+            for (int c = 0; c < GYROCAL_MAX_CHANNELS; ++c) sums[1 + c] += dst[c];
         }
-        if (!finite) ++e->n_nonfinite;
-        else if (saturated) ++e->n_saturated;
-        const bool bad = !finite || saturated;
-        if (paper) e->lockin.add(values + 1, bad);
-        e->regression.add(values, bad);
-        if (e->regression.block_full() && e->regression.close_block() && paper)
-            e->lockin.close_period(e->regression.periods(), e->regression.used_samples());
+        if (done > 0) {
+            if (paper) e->lockin.run(done, staged, bad);
+            e->regression.add_run(sums, done, any_bad);
+            if (e->regression.block_full() && e->regression.close_block() && paper)
+                e->lockin.close_period(e->regression.periods(), e->regression.used_samples());
+        }
+        n_total += done;
+        i += static_cast<size_t>(done);
     }
     e->n_total = n_total;
+    if (status == GYROCAL_E_TIME) {
+        const double expected = t_first + static_cast<double>(bad_index) * dt;
+        const char *what = !std::isfinite(bad_time)          ? "is not finite"
+                           : bad_time < expected - 0.5 * dt ? "goes backwards or repeats"
+                           : bad_time > expected + 0.5 * dt ? "leaves a gap"
+                                                            : "is off the sample grid (rate differs from the configured one?)";
+        return e->error.set(GYROCAL_E_TIME, "sample %lld: time %.9g s %s (expected %.9g s at %g Hz)",
+                            static_cast<long long>(bad_index), bad_time, what, expected,
+                            s.cfg.sample_rate_hz);
+    }
     return GYROCAL_OK;
 }
 

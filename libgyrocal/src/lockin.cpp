@@ -51,6 +51,105 @@ void LockIn::anchor_reference(int64_t m, int64_t period_start_m) {
     ref_sin_ = std::sin(phase);
 }
 
+// The filter state, the reference phasor and the window sums live in locals for the whole run
+// so the compiler keeps them in registers; lanes are innermost so it vectorises across them.
+template <int Sections>
+void LockIn::run_sections(int n, const double *gyro, const unsigned char *bad) {
+    constexpr int kLanes = kLockInLanes;
+    constexpr int kCh = GYROCAL_MAX_CHANNELS;
+    double b0[Sections], b1[Sections], b2[Sections], a1[Sections], a2[Sections];
+    double z1[Sections][kLanes], z2[Sections][kLanes];
+    for (int s = 0; s < Sections; ++s) {
+        b0[s] = cascade_.b0[s];
+        b1[s] = cascade_.b1[s];
+        b2[s] = cascade_.b2[s];
+        a1[s] = cascade_.a1[s];
+        a2[s] = cascade_.a2[s];
+        for (int l = 0; l < kLanes; ++l) {
+            z1[s][l] = cascade_.z1[s][l];
+            z2[s][l] = cascade_.z2[s][l];
+        }
+    }
+    double held[kLanes], sum[kLanes], sum2[kLanes], shift[kLanes], x[kLanes];
+    for (int l = 0; l < kLanes; ++l) {
+        held[l] = held_[l];
+        sum[l] = sum_[l];
+        sum2[l] = sum2_[l];
+        shift[l] = shift_[l];
+        x[l] = last_[l];
+    }
+    double rc = ref_cos_, rs = ref_sin_;
+    const double sc = step_cos_, ss = step_sin_;
+    int64_t count = period_count_;
+    const bool window = window_active_;
+    for (int i = 0; i < n; ++i) {
+        const double *g = gyro + kCh * i;
+        if (bad[i]) {
+            for (int l = 0; l < kLanes; ++l) x[l] = held[l];
+        } else {
+            for (int c = 0; c < kCh; ++c) {
+                x[c] = g[c] * rc;
+                x[kCh + c] = g[c] * rs;
+            }
+            for (int l = 0; l < kLanes; ++l) held[l] = x[l];
+        }
+        for (int s = 0; s < Sections; ++s)
+            for (int l = 0; l < kLanes; ++l) {
+                const double in = x[l];
+                const double out = b0[s] * in + z1[s][l];
+                z1[s][l] = b1[s] * in - a1[s] * out + z2[s][l];
+                z2[s][l] = b2[s] * in - a2[s] * out;
+                x[l] = out;
+            }
+        if (window) {
+            if (count == 0)
+                for (int l = 0; l < kLanes; ++l) shift[l] = x[l];
+            for (int l = 0; l < kLanes; ++l) {
+                const double d = x[l] - shift[l];
+                sum[l] += d;
+                sum2[l] += d * d;
+            }
+        }
+        ++count;
+        // One-sample rotation of the reference; exact recomputation every 64 samples keeps
+        // the recurrence's rounding from accumulating.
+        if ((count & 63) == 0) {
+            const double phase =
+                setup_->w0 * (phase_offset_ + static_cast<double>(current_start_m_ + count) * setup_->dt);
+            rc = std::cos(phase);
+            rs = std::sin(phase);
+        } else {
+            const double c = rc * sc - rs * ss;
+            rs = rs * sc + rc * ss;
+            rc = c;
+        }
+    }
+    for (int s = 0; s < Sections; ++s)
+        for (int l = 0; l < kLanes; ++l) {
+            cascade_.z1[s][l] = z1[s][l];
+            cascade_.z2[s][l] = z2[s][l];
+        }
+    for (int l = 0; l < kLanes; ++l) {
+        held_[l] = held[l];
+        sum_[l] = sum[l];
+        sum2_[l] = sum2[l];
+        shift_[l] = shift[l];
+        last_[l] = x[l];
+    }
+    ref_cos_ = rc;
+    ref_sin_ = rs;
+    period_count_ = count;
+}
+
+void LockIn::run(int n, const double *gyro, const unsigned char *bad) {
+    switch (cascade_.sections) {
+    case 1: run_sections<1>(n, gyro, bad); break;
+    case 2: run_sections<2>(n, gyro, bad); break;
+    case 3: run_sections<3>(n, gyro, bad); break;
+    default: run_sections<4>(n, gyro, bad); break;
+    }
+}
+
 void LockIn::close_period(int64_t next_index, int64_t next_start_m) {
     if (window_active_ && period_count_ > 0) {
         // Chan et al.: combine this period's (n, mean, M2) into the window's.

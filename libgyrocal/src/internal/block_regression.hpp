@@ -45,6 +45,18 @@ public:
         ++block_count_;
         ++m_;
     }
+    // Hot path, batched: the owner continues the block's running sums (read with
+    // block_sums(), so the additions happen in sample order whatever the chunking) over
+    // `count` more used samples and hands them back here.
+    const double *block_sums() const { return block_sum_; }
+    inline void add_run(const double *sums, int count, bool bad) {
+        for (int s = 0; s < n_series_; ++s) block_sum_[s] = sums[s];
+        block_bad_ |= bad;
+        block_count_ += count;
+        m_ += count;
+    }
+    // Samples the current block still needs.
+    int64_t block_room() const { return block_end_ - m_; }
     // True when the last add() filled the current block: the owner then calls close_block().
     bool block_full() const { return m_ == block_end_; }
     // Closes the block; returns true when that also completed a period.

@@ -16,41 +16,9 @@ public:
     void configure(const EstimatorSetup &setup);
     void reset();
 
-    // Hot path: one used sample's gyro channels.
-    inline void add(const double *gyro, bool bad) {
-        double x[kLockInLanes];
-        if (bad) {
-            for (int l = 0; l < kLockInLanes; ++l) x[l] = held_[l];
-        } else {
-            for (int c = 0; c < GYROCAL_MAX_CHANNELS; ++c) {
-                x[c] = gyro[c] * ref_cos_;
-                x[GYROCAL_MAX_CHANNELS + c] = gyro[c] * ref_sin_;
-            }
-            for (int l = 0; l < kLockInLanes; ++l) held_[l] = x[l];
-        }
-        cascade_.step(x);
-        for (int l = 0; l < kLockInLanes; ++l) last_[l] = x[l];
-        if (window_active_) {
-            if (period_count_ == 0)
-                for (int l = 0; l < kLockInLanes; ++l) shift_[l] = x[l];
-            for (int l = 0; l < kLockInLanes; ++l) {
-                const double d = x[l] - shift_[l];
-                sum_[l] += d;
-                sum2_[l] += d * d;
-            }
-        }
-        ++period_count_;
-        // The reference rotates by one sample; every 64 samples it is recomputed exactly so
-        // the recurrence's rounding never accumulates (the filter amplifies nothing, but a
-        // tiny coupling riding on a large disturbance would feel it).
-        if ((period_count_ & 63) == 0) {
-            anchor_reference(current_start_m_ + period_count_, current_start_m_);
-        } else {
-            const double c = ref_cos_ * step_cos_ - ref_sin_ * step_sin_;
-            ref_sin_ = ref_sin_ * step_cos_ + ref_cos_ * step_sin_;
-            ref_cos_ = c;
-        }
-    }
+    // Hot path: n used samples, gyro rows of 3 values (row-major), bad[i] != 0 for samples
+    // to hold over. The caller never lets a run cross a period boundary.
+    void run(int n, const double *gyro, const unsigned char *bad);
 
     // The owner calls this when a period ends; next_start_m is the first used-sample index of
     // the next period and next_index that period's number.
@@ -68,6 +36,8 @@ public:
     void read(Reading &out) const;
 
 private:
+    template <int Sections>
+    void run_sections(int n, const double *gyro, const unsigned char *bad);
     // Sets the reference to sample m exactly; period_start_m is the current period's start.
     void anchor_reference(int64_t m, int64_t period_start_m);
 
