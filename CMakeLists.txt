@@ -54,6 +54,10 @@ target_include_directories(gyrocal_objects
 target_compile_definitions(gyrocal_objects PRIVATE GYROCAL_BUILDING)
 target_compile_options(gyrocal_objects PRIVATE ${GYROCAL_WARNINGS})
 target_link_libraries(gyrocal_objects PRIVATE $<BUILD_INTERFACE:Eigen3::Eigen>)
+# The lock-in loop may fuse multiply-adds where the CPU has FMA (its AVX2 path); results then
+# differ from the baseline path in the last bits only.
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/src/lockin.cpp
+  PROPERTIES COMPILE_OPTIONS "-ffp-contract=fast")
 
 add_library(gyrocal SHARED $<TARGET_OBJECTS:gyrocal_objects>)
 add_library(gyrocal_static STATIC $<TARGET_OBJECTS:gyrocal_objects>)

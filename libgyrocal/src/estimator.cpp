@@ -44,6 +44,67 @@ double wrap_pi(double a) {
     return a <= -M_PI ? a + 2.0 * M_PI : a;
 }
 
+struct Input {
+    const double *t;
+    ptrdiff_t t_stride;
+    const double *dither;
+    ptrdiff_t dither_stride;
+    const double *gyro;
+    ptrdiff_t row_stride, channel_stride;
+};
+
+struct GatherResult {
+    int done;       // samples accepted (< run: the next one has a bad timestamp)
+    int nonfinite;  // among them
+    int saturated;
+};
+
+// The per-sample loop: timestamp check, one comparison per value for non-finite or saturated,
+// and the block's running sums continued in sample order. Stage = the lock-in needs the gyro
+// values and bad marks copied to the staging buffers.
+template <bool Stage>
+GatherResult gather(const Input &in, size_t first, int run, int nch, double t_first,
+                    int64_t n_total, double dt, double tol, double limit, double *sums,
+                    double *staged, unsigned char *bad) {
+    GatherResult r{0, 0, 0};
+    double s0 = sums[0], s1 = sums[1], s2 = sums[2], s3 = sums[3];
+    for (; r.done < run; ++r.done) {
+        const ptrdiff_t ii = static_cast<ptrdiff_t>(first) + r.done;
+        const double t = in.t[ii * in.t_stride];
+        if (!(std::fabs(t - (t_first + static_cast<double>(n_total + r.done) * dt)) <= tol)) break;
+        const double theta = in.dither[ii * in.dither_stride];
+        const double *row = in.gyro + ii * in.row_stride;
+        const double g0 = row[0];
+        const double g1 = nch > 1 ? row[in.channel_stride] : 0.0;
+        const double g2 = nch > 2 ? row[2 * in.channel_stride] : 0.0;
+        const bool ok = std::fabs(theta) < INFINITY && std::fabs(g0) < limit && std::fabs(g1) < limit &&
+                        std::fabs(g2) < limit;
+        if (!ok) {
+            // Rare path: tell non-finite from saturated, as the counters do.
+            const bool finite = std::isfinite(theta) && std::isfinite(g0) && std::isfinite(g1) &&
+                                std::isfinite(g2);
+            if (finite) ++r.saturated;
+            else ++r.nonfinite;
+        }
+        if (Stage) {
+            double *dst = staged + GYROCAL_MAX_CHANNELS * r.done;
+            dst[0] = g0;
+            dst[1] = g1;
+            dst[2] = g2;
+            bad[r.done] = ok ? 0 : 1;
+        }
+        s0 += theta;
+        s1 += g0;
+        s2 += g1;
+        s3 += g2;
+    }
+    sums[0] = s0;
+    sums[1] = s1;
+    sums[2] = s2;
+    sums[3] = s3;
+    return r;
+}
+
 void fill_nan(gyrocal_dither_result &r) {
     for (int c = 0; c < GYROCAL_MAX_CHANNELS; ++c) {
         r.coupling[c] = r.quadrature[c] = r.coupling_std[c] = r.quadrature_std[c] = NAN;
@@ -141,36 +202,19 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
         const int n_series = paper ? 1 : 1 + nch;
         for (int k = 0; k < n_series; ++k) sums[k] = e->regression.block_sums()[k];
         bool any_bad = false;
-        int done = 0;
-        for (; done < run; ++done) {
-            const ptrdiff_t ii = static_cast<ptrdiff_t>(i) + done;
-            const double t = t_s[ii * t_stride];
-            if (!(std::fabs(t - (t_first + static_cast<double>(n_total + done) * dt)) <= tol)) {
-                status = GYROCAL_E_TIME;
-                bad_index = n_total + done;
-                bad_time = t;
-                break;
-            }
-            const double theta = dither_rad[ii * dither_stride];
-            const double *row = gyro_rad_s + ii * gyro_row_stride;
-            bool ok = std::fabs(theta) < INFINITY;
-            double *dst = staged + GYROCAL_MAX_CHANNELS * done;
-            for (int c = 0; c < GYROCAL_MAX_CHANNELS; ++c) {
-                const double g = c < nch ? row[c * gyro_channel_stride] : 0.0;
-                dst[c] = g;
-                ok = ok && std::fabs(g) < limit;
-            }
-            if (!ok) {
-                // Rare path: tell non-finite from saturated, as the counters do.
-                bool finite = std::isfinite(theta);
-                for (int c = 0; c < nch; ++c) finite = finite && std::isfinite(dst[c]);
-                if (finite) ++e->n_saturated;
-                else ++e->n_nonfinite;
-                any_bad = true;
-            }
-            bad[done] = ok ? 0 : 1;
-            sums[0] += theta;
-            for (int c = 0; c < GYROCAL_MAX_CHANNELS; ++c) sums[1 + c] += dst[c];
+        const Input in{t_s, t_stride, dither_rad, dither_stride, gyro_rad_s, gyro_row_stride,
+                       gyro_channel_stride};
+        const GatherResult g =
+            paper ? gather<true>(in, i, run, nch, t_first, n_total, dt, tol, limit, sums, staged, bad)
+                  : gather<false>(in, i, run, nch, t_first, n_total, dt, tol, limit, sums, staged, bad);
+        const int done = g.done;
+        e->n_nonfinite += g.nonfinite;
+        e->n_saturated += g.saturated;
+        any_bad = g.nonfinite + g.saturated > 0;
+        if (done < run) {
+            status = GYROCAL_E_TIME;
+            bad_index = n_total + done;
+            bad_time = t_s[(static_cast<ptrdiff_t>(i) + done) * t_stride];
         }
         if (done > 0) {
             if (paper) e->lockin.run(done, staged, bad);

@@ -5,6 +5,19 @@
 #include <cstdint>
 
 #include "internal/estimator_setup.hpp"
+
+// Run-time dispatch to an AVX2 build of the lock-in loop (GCC/Clang on x86-64; sanitizer
+// builds keep one path).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(GYROCAL_NO_DISPATCH)
+#define GYROCAL_HAVE_AVX2_DISPATCH 1
+#else
+#define GYROCAL_HAVE_AVX2_DISPATCH 0
+#endif
+#if defined(__GNUC__)
+#define GYROCAL_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define GYROCAL_ALWAYS_INLINE inline
+#endif
 #include "internal/sos_cascade.hpp"
 
 namespace gyrocal {
@@ -37,7 +50,13 @@ public:
 
 private:
     template <int Sections>
+    void run_body(int n, const double *gyro, const unsigned char *bad);
+    template <int Sections>
     void run_sections(int n, const double *gyro, const unsigned char *bad);
+#if GYROCAL_HAVE_AVX2_DISPATCH
+    template <int Sections>
+    void run_sections_avx2(int n, const double *gyro, const unsigned char *bad);
+#endif
     // Sets the reference to sample m exactly; period_start_m is the current period's start.
     void anchor_reference(int64_t m, int64_t period_start_m);
 
