@@ -68,6 +68,11 @@ foreach(_target gyrocal gyrocal_static)
   target_link_libraries(${_target} PRIVATE Threads::Threads)
 endforeach()
 target_compile_definitions(gyrocal_static INTERFACE GYROCAL_STATIC_DEFINE)
+# A C program linking the static library needs the C++ runtime and libm, which a C link
+# line does not bring by itself.
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang" AND NOT APPLE)
+  target_link_libraries(gyrocal_static INTERFACE stdc++ m)
+endif()
 set_target_properties(gyrocal PROPERTIES
   VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
   CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)

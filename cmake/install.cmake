@@ -19,6 +19,8 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/gyrocalConfigVersio
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/gyrocalConfig.cmake
   ${CMAKE_CURRENT_BINARY_DIR}/gyrocalConfigVersion.cmake DESTINATION ${GYROCAL_CMAKE_DIR})
 
-# pkg-config wants paths relative to ${prefix} where possible.
+# The .pc file locates the prefix relative to itself, so an install moved or made with
+# `cmake --install --prefix` still works.
+file(RELATIVE_PATH GYROCAL_PC_TO_PREFIX "/prefix/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/prefix")
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/cmake/gyrocal.pc.in ${CMAKE_CURRENT_BINARY_DIR}/gyrocal.pc @ONLY)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/gyrocal.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

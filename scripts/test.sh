@@ -14,6 +14,9 @@ cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release -DCMAKE_COMPILE_WARNING_
 cmake --build "$build" -j "$(nproc)"
 ctest --test-dir "$build" --output-on-failure -j "$(nproc)"
 
+echo "== installed package: find_package and pkg-config consumers"
+bash scripts/test_install.sh "$build"
+
 echo "== Python package and pytest"
 # Run from outside the source tree so the installed package (with its extension) is tested.
 set +e
