@@ -471,6 +471,9 @@ def test_writer_is_invisible_until_commit(tmp_path):
     w.commit()
     assert target.read_text().splitlines() == ["gx,gy,gz", "0.0,0.0,0.0", "1.0,1.0,1.0", "2.0,2.0,2.0"]
     assert _only(tmp_path) == ["out.csv"]
+    # permissions as a plain open() would give them, not mkstemp's 0600
+    (tmp_path / "plain").write_text("")
+    assert target.stat().st_mode & 0o777 == (tmp_path / "plain").stat().st_mode & 0o777
 
 
 @pytest.mark.parametrize("ext", ["csv", "npz", "h5"])

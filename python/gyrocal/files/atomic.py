@@ -13,6 +13,14 @@ from typing import IO
 __all__ = ["AtomicFile", "atomic_write_text", "atomic_write_bytes", "check_writable"]
 
 
+def _default_mode() -> int:
+    """The permissions a plain ``open(path, "w")`` would give: 0o666 minus the umask
+    (``mkstemp`` makes its files 0o600, which would leak onto the renamed output)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def check_writable(path: str | os.PathLike, force: bool = False) -> pathlib.Path:
     """Raise ``FileExistsError`` if ``path`` exists and not ``force``; ``IsADirectoryError``
     if it is a directory; ``FileNotFoundError`` if its directory does not exist."""
@@ -60,6 +68,7 @@ class AtomicFile:
             else:
                 with open(self.tmp_path, "rb+") as fh:
                     os.fsync(fh.fileno())
+            os.chmod(self.tmp_path, _default_mode())
             if not self.force and self.path.exists():
                 raise FileExistsError(f"{self.path} appeared while writing (use --force, or "
                                       f"force=True, to overwrite)")
