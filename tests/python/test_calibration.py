@@ -92,7 +92,24 @@ def test_manifest_gives_the_same_calibration_as_memory(lab_cal, lab_files):
     assert all(len(i["sha256"]) == 64 for i in cal.provenance["inputs"])
     assert cal.experiments[0].file.endswith("east.csv")
     # a loaded Manifest works as well as its path
-    assert calibrate(load_manifest(lab_files)).misalignment_arcsec == calibrate(lab_files).misalignment_arcsec
+    assert calibrate(load_manifest(lab_files), chunk_rows=777).misalignment_arcsec == cal.misalignment_arcsec
+
+
+def test_toml_manifest_binary_logs_and_units_give_the_same_calibration(lab, lab_cal, tmp_path):
+    from gyrocal.files import Units, write_log
+    units = Units(angle="deg", rate="deg/h")
+    lines = ['schema = "gyrocal.session/1"', "sample_rate_hz = 100.0", "",
+             "[units]", 'angle = "deg"', 'rate = "deg/h"', ""]
+    for e, ext in zip(lab.experiments, ("npz", "h5", "csv")):
+        write_log(tmp_path / f"{e.name}.{ext}", {"t": e.t, "dither": e.dither, "gyro": e.gyro},
+                  units=units)
+        lines += ["[[experiments]]", f'name = "{e.name}"', f'file = "{e.name}.{ext}"',
+                  f'dither_axis = "{e.dither_axis}"', f"psi_deg = {e.psi_deg!r}",
+                  "dither_amplitude_deg = 5.0", "dither_period_s = 20.0", "settle_s = 20.0", ""]
+    (tmp_path / "s.toml").write_text("\n".join(lines))
+    cal = calibrate(tmp_path / "s.toml", chunk_rows=5000)
+    for k in ANGLES:   # the unit round trip costs ~1 ulp per sample, nothing measurable
+        assert cal.misalignment_arcsec[k] == pytest.approx(lab_cal.misalignment_arcsec[k], abs=1e-6)
 
 
 def test_measured_psi_is_used_when_logged(tmp_path):
