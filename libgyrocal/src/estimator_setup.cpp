@@ -12,7 +12,8 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
                         "config.struct_size is %zu, expected %zu: initialise the config with "
                         "gyrocal_estimator_config_init()",
                         in.struct_size, sizeof(gyrocal_estimator_config));
-    gyrocal_estimator_config c = in;
+    gyrocal_estimator_config c;
+    std::memcpy(&c, &in, sizeof c);  // a byte copy: the method field is checked as an int below
     auto positive = [](double v) { return std::isfinite(v) && v > 0.0; };
     if (!positive(c.sample_rate_hz))
         return slot.set(GYROCAL_E_INVALID_ARG, "config.sample_rate_hz %g is not a positive number",
@@ -26,9 +27,13 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
     if (!positive(c.dither_period_s))
         return slot.set(GYROCAL_E_INVALID_ARG, "config.dither_period_s %g is not positive",
                         c.dither_period_s);
-    if (c.method != GYROCAL_METHOD_LS && c.method != GYROCAL_METHOD_PAPER)
-        return slot.set(GYROCAL_E_INVALID_ARG, "config.method %d is neither LS nor PAPER",
-                        static_cast<int>(c.method));
+    // Read the enum's bits as an int: C callers may store any int there, and loading an
+    // out-of-range value as the enum type would be undefined behaviour in C++.
+    int method = 0;
+    static_assert(sizeof method == sizeof c.method, "gyrocal_method is int-sized");
+    std::memcpy(&method, &in.method, sizeof method);
+    if (method != GYROCAL_METHOD_LS && method != GYROCAL_METHOD_PAPER)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.method %d is neither LS nor PAPER", method);
     if (!(std::isfinite(c.settle_s) && c.settle_s >= 0.0))
         return slot.set(GYROCAL_E_INVALID_ARG, "config.settle_s %g is not >= 0", c.settle_s);
     if (std::isinf(c.dither_start_s))
