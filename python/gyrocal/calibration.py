@@ -19,7 +19,7 @@ import pathlib
 import platform
 import re
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable
+from typing import Any, Callable
 
 import numpy as np
 

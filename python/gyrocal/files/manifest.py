@@ -16,7 +16,6 @@ import math
 import os
 import pathlib
 import re
-import tomllib
 import warnings
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,6 +24,14 @@ from ._jsonlines import DuplicateKeyError, loads_with_lines
 from ._tomllines import toml_key_lines
 from .errors import FileFormatError
 from .units import ANGLE_UNITS, RATE_UNITS, TIME_UNITS, Units
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10: the tomli backport has the same API
+    try:
+        import tomli as tomllib
+    except ModuleNotFoundError:
+        tomllib = None
 
 __all__ = ["SESSION_SCHEMA", "Manifest", "ManifestExperiment", "load_manifest", "log_format",
            "MAX_DISTURBANCES"]
@@ -222,6 +229,8 @@ def _parse(path: pathlib.Path, text: str):
         except json.JSONDecodeError as err:
             raise FileFormatError(path, err.lineno, f"invalid JSON: {err.msg} "
                                                     f"(column {err.colno})") from None
+    if tomllib is None:
+        raise ImportError("TOML manifests need Python >= 3.11 or the 'tomli' package")
     try:
         value = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
