@@ -140,6 +140,7 @@ def plot(path, session, cal_paper, cal_ls, force: bool) -> None:
         a2.fill_between(L, v - s, v + s, color="C1", alpha=0.3, label="ls 1-sigma")
         a2.plot(L, v, "o-", color="C1", ms=3, label="ls estimate (east experiment)")
     a2.axhline(truth, color="k", lw=1, label=f"true {truth:g}\"")
+    a2.set_ylim(truth - 10, truth + 10)
     a2.set_xlabel("record length after settling (s)")
     a2.set_ylabel("m_xy (arcsec)")
     a2.legend(loc="upper right", fontsize=8)
