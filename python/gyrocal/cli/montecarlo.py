@@ -172,9 +172,9 @@ def run(args) -> int:
                 sigmas[m].append(dict(cal.misalignment_sigma_arcsec))
             bar.update(i + 1)
     rows = summarise(errors, sigmas, crb, truth, failed)
-    dur = args.duration if args.duration is not None else "scenario default"
+    dur = f"{args.duration:g} s" if args.duration is not None else "the scenario's dither time"
     print(f"montecarlo: scenario {args.scenario}, {args.runs} runs (seeds {args.seed}.."
-          f"{args.seed + args.runs - 1}), dither {dur} s per experiment")
+          f"{args.seed + args.runs - 1}), {dur} per experiment")
     print(format_table(rows))
     for m, msg in first_failure.items():
         print(f"{m}: {failed[m]} run(s) failed, first: {msg}", file=sys.stderr)
