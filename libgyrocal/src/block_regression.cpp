@@ -14,6 +14,13 @@ using Matrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowM
                              kMaxRegressors, kMaxRegressors>;
 using Vector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRegressors, 1>;
 
+// Taper corrections of the dither-line rows, per ramp period (at most 2 x 8 of them).
+struct RampRows {
+    double w1[2 * 8][2][kMaxRegressors];
+    double w2[2 * 8][2][kMaxRegressors];
+    double b1[2 * 8][kMaxSeries][2];
+};
+
 }  // namespace
 
 void BlockRegression::configure(const EstimatorSetup &setup, int n_series) {
@@ -256,8 +263,10 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
         for (int i = 0; i < P; ++i) bw(i, k) = b_[k][i];
     const int R = static_cast<int>(std::min<int64_t>(taper_, K / 3));
     out.taper_periods = R;
-    // (w - 1)-weighted dither-line rows of each ramp period, for the noise expectation below.
-    double ramp_rows[2 * 8][2][kMaxRegressors] = {};
+    // (w - 1)- and (w^2 - 1)-weighted dither-line rows of each ramp period, so the noise
+    // batches below see the same taper as the estimate.
+    static thread_local RampRows rows;
+    std::memset(&rows, 0, sizeof rows);
     if (R > 0) {
         const double n0 = setup_->samples_per_period;
         const double u_end = static_cast<double>(round_half_away(static_cast<double>(K) * n0)) / n0;
@@ -277,8 +286,15 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
                         aw(a, b) += c1 * r[a] * r[b];
                         aw2(a, b) += c2 * r[a] * r[b];
                     }
-                for (int f = 0; f < 2; ++f)
-                    for (int b = 0; b < P; ++b) ramp_rows[slot_index][f][b] += c1 * r[f] * r[b];
+                for (int f = 0; f < 2; ++f) {
+                    for (int b = 0; b < P; ++b) {
+                        rows.w1[slot_index][f][b] += c1 * r[f] * r[b];
+                        rows.w2[slot_index][f][b] += c2 * r[f] * r[b];
+                    }
+                    for (int k2 = 0; k2 < n_series_; ++k2)
+                        rows.b1[slot_index][k2][f] +=
+                            c1 * r[f] * p->y[static_cast<size_t>(j) * static_cast<size_t>(n_series_) + static_cast<size_t>(k2)];
+                }
                 for (int k2 = 0; k2 < n_series_; ++k2) {
                     const double y = p->y[static_cast<size_t>(j) * static_cast<size_t>(n_series_) + static_cast<size_t>(k2)];
                     for (int a = 0; a < P; ++a) bw(a, k2) += c1 * r[a] * y;
@@ -325,49 +341,40 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
     const NoiseLevel &level = levels_[chosen];
     out.batch_periods = 1 << chosen;
     const int nb = static_cast<int>(std::min<int64_t>(level.batches, kBatchesKept));
-    // Q = sum_b A_b[:,F] A_b[F,:] and trF, for the expected residual energy per unit variance.
-    Matrix q = Matrix::Zero(P, P);
-    double tr_f = 0.0;
-    for (int j = 0; j < nb; ++j) {
-        const double *a = level.a_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * P);
-        for (int i = 0; i < P; ++i)
-            for (int m = 0; m < P; ++m) q(i, m) += a[i] * a[m] + a[P + i] * a[P + m];
-        tr_f += a[0] + a[P + 1];
-    }
-    // E sum_b |z_b|^2 / sigma^2 = trF - 2 sum_b tr(A_b[F,:] A_w^-1 A_b^w[:,F]) + tr(cov Q), with
-    // A_b^w the taper-weighted batch sums (they differ from A_b only in the ramp periods).
-    double cross = 0.0;
-    for (int j = 0; j < nb; ++j) {
-        const double *a = level.a_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * P);
-        for (int f = 0; f < 2; ++f) {
-            Vector aw_row(P);
-            for (int i = 0; i < P; ++i) aw_row(i) = a[f * P + i];
-            for (int64_t k = static_cast<int64_t>(j) << chosen; k < (static_cast<int64_t>(j + 1) << chosen); ++k) {
-                if (R == 0 || (k >= R && k < K - R)) continue;
-                const int slot_index = k < R ? static_cast<int>(k) : static_cast<int>(R + (k - (K - R)));
-                for (int i = 0; i < P; ++i) aw_row(i) += ramp_rows[slot_index][f][i];
-            }
-            const Vector t = ainv * aw_row;
-            for (int i = 0; i < P; ++i) cross += a[f * P + i] * t(i);
-        }
-    }
-    const double expected_unit = tr_f - 2.0 * cross + (cov.cwiseProduct(q.transpose())).sum();
-
+    // For batch j, with the taper: aw = A_b^w[F,:], aw2 = A_b^{w^2}[F,:], bw = b_b^w[F].
+    //   z_b = bw - aw x,   E |z_b|^2 / sigma^2 = tr aw2[F,F] - 2 tr(aw A_w^-1 aw2^T) + tr(aw cov aw^T).
+    double expected_unit = 0.0;
+    double z[kMaxSeries] = {0.0, 0.0, 0.0, 0.0};
+    Matrix xs(P, n_series_);
     for (int k = 0; k < n_series_; ++k) {
-        const Vector x = scale.asDiagonal() * llt.solve(scale.asDiagonal() * bw.col(k));
-        for (int i = 0; i < P; ++i) out.x[k][i] = x(i);
-        double z = 0.0;
-        for (int j = 0; j < nb; ++j) {
-            const double *a = level.a_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * P);
-            const double *b = level.b_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * n_series_);
+        xs.col(k) = scale.asDiagonal() * llt.solve(scale.asDiagonal() * bw.col(k));
+        for (int i = 0; i < P; ++i) out.x[k][i] = xs(i, k);
+    }
+    for (int j = 0; j < nb; ++j) {
+        const double *a = level.a_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * P);
+        const double *bk = level.b_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * n_series_);
+        Matrix row_w(2, P), row_w2(2, P), bwj(2, n_series_);
+        for (int f = 0; f < 2; ++f) {
+            for (int i = 0; i < P; ++i) row_w(f, i) = row_w2(f, i) = a[f * P + i];
+            for (int k = 0; k < n_series_; ++k) bwj(f, k) = bk[2 * k + f];
+        }
+        for (int64_t k = static_cast<int64_t>(j) << chosen; k < (static_cast<int64_t>(j + 1) << chosen); ++k) {
+            if (R == 0 || (k >= R && k < K - R)) continue;
+            const int slot_index = k < R ? static_cast<int>(k) : static_cast<int>(R + (k - (K - R)));
             for (int f = 0; f < 2; ++f) {
-                double r = b[2 * k + f];
-                for (int i = 0; i < P; ++i) r -= a[f * P + i] * x(i);
-                z += r * r;
+                for (int i = 0; i < P; ++i) {
+                    row_w(f, i) += rows.w1[slot_index][f][i];
+                    row_w2(f, i) += rows.w2[slot_index][f][i];
+                }
+                for (int s2 = 0; s2 < n_series_; ++s2) bwj(f, s2) += rows.b1[slot_index][s2][f];
             }
         }
-        out.sigma2[k] = expected_unit > 0.0 ? z / expected_unit : NAN;
+        expected_unit += row_w2(0, 0) + row_w2(1, 1) - 2.0 * (row_w * ainv * row_w2.transpose()).trace() +
+                         (row_w * cov * row_w.transpose()).trace();
+        const Matrix resid = bwj - row_w * xs;
+        for (int k = 0; k < n_series_; ++k) z[k] += resid.col(k).squaredNorm();
     }
+    for (int k = 0; k < n_series_; ++k) out.sigma2[k] = expected_unit > 0.0 ? z[k] / expected_unit : NAN;
     return GYROCAL_OK;
 }
 

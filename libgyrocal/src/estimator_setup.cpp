@@ -67,8 +67,8 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
         if (!(positive(c.disturbance_hz[j]) && c.disturbance_hz[j] < nyquist))
             return slot.set(GYROCAL_E_INVALID_ARG, "config.disturbance_hz[%d] %g is outside (0, %g)", j,
                             c.disturbance_hz[j], nyquist);
-    if (c.disturbance_sidebands < 0 || c.disturbance_sidebands > 2)
-        return slot.set(GYROCAL_E_INVALID_ARG, "config.disturbance_sidebands %d is outside 0..2",
+    if (c.disturbance_sidebands < 0 || c.disturbance_sidebands > 3)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.disturbance_sidebands %d is outside 0..3",
                         c.disturbance_sidebands);
     if (c.taper_periods < 0 || c.taper_periods > 8)
         return slot.set(GYROCAL_E_INVALID_ARG, "config.taper_periods %d is outside 0..8", c.taper_periods);
@@ -96,7 +96,7 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
     const int S = c.disturbance_sidebands;
     for (int j = 0; j < c.n_disturbances; ++j) {
         for (int k = -S; k <= S; ++k) {
-            const double f = c.disturbance_hz[j] + k * f0;
+            const double f = std::fabs(c.disturbance_hz[j] + k * f0);  // -f is the line at f
             if (!(f > 0.0 && f < nyquist)) continue;
             bool keep = true;
             for (int h = 0; h <= c.harmonics && keep; ++h)
@@ -133,7 +133,7 @@ extern "C" void gyrocal_estimator_config_init(gyrocal_estimator_config *cfg) {
     cfg->lpf_settle_s = NAN;
     cfg->harmonics = 3;
     cfg->drift_order = 1;
-    cfg->disturbance_sidebands = 2;
+    cfg->disturbance_sidebands = 3;
     cfg->taper_periods = 3;
     cfg->amplitude_tol = 0.1;
     cfg->frequency_tol = 0.01;

@@ -17,6 +17,9 @@ from ._errors import (CapacityError, GyrocalError, InsufficientDataError, Invali
 from .compensator import Compensator
 from .estimator import FLAG_NAMES, DitherEstimator, DitherResult, butter_sos
 from .solver import ANGLE_NAMES, Solution, Solver, plan_paper
+from .calibration import Calibration, calibrate
+from .files import (FileFormatError, Log, LogChunk, Manifest, ManifestExperiment, Units,
+                    iter_log_chunks, load_manifest, open_log_writer, read_log, write_log)
 
 __version__: str = _core.version()
 
@@ -24,5 +27,7 @@ __all__ = [
     "__version__", "GyrocalError", "InvalidInputError", "TimeError", "InsufficientDataError",
     "NoDitherError", "SingularMatrixError", "UnobservableError", "CapacityError",
     "DitherEstimator", "DitherResult", "butter_sos", "FLAG_NAMES", "Solver", "Solution",
-    "plan_paper", "ANGLE_NAMES", "Compensator",
+    "plan_paper", "ANGLE_NAMES", "Compensator", "Calibration", "calibrate", "FileFormatError",
+    "Log", "LogChunk", "Manifest", "ManifestExperiment", "Units", "iter_log_chunks",
+    "load_manifest", "open_log_writer", "read_log", "write_log",
 ]

@@ -131,7 +131,7 @@ class DitherEstimator:
                  method: str = "ls", channels: int = 3, settle_s: float = 20.0, lpf_order: int = 3,
                  lpf_cutoff_hz: float | None = None, *, dither_start_s: float | None = None,
                  lpf_settle_s: float | None = None, harmonics: int = 3, drift_order: int = 1,
-                 disturbance_hz: Sequence[float] = (), disturbance_sidebands: int = 2,
+                 disturbance_hz: Sequence[float] = (), disturbance_sidebands: int = 3,
                  taper_periods: int = 3, saturation_rad_s: float = 0.0, amplitude_tol: float = 0.1,
                  frequency_tol: float = 0.01, min_periods: int = 10, time_tol: float = 0.25) -> None:
         self.channels = int(channels)

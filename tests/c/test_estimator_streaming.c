@@ -210,7 +210,8 @@ static void test_invalid_arguments(void) {
     EXPECT_INVALID(bad.drift_order = 3, "drift_order");
     EXPECT_INVALID(bad.n_disturbances = 5, "n_disturbances");
     EXPECT_INVALID(bad.disturbance_hz[0] = -0.1, "disturbance_hz[0]");
-    EXPECT_INVALID(bad.disturbance_sidebands = 3, "disturbance_sidebands");
+    EXPECT_INVALID(bad.disturbance_sidebands = 4, "disturbance_sidebands");
+    EXPECT_INVALID(bad.taper_periods = 9, "taper_periods");
     EXPECT_INVALID(bad.time_tol = 0.6, "time_tol");
     EXPECT_INVALID(bad.struct_size = 8, "struct_size");
     CHECK(e == NULL, "no handle on failure");

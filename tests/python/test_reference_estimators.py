@@ -247,8 +247,10 @@ def test_ls_rejects_known_disturbance_line():
     assert err_taper < err_without / 100             # the end ramps alone suppress far lines
     # the lines and block length the doc prescribes for this case
     lines = ref.disturbance_lines(cfg(disturbance_hz=(1 / 7,)))
-    np.testing.assert_allclose(lines, 1 / 7 + np.array([-2, -1, 0, 1, 2]) * 0.05, rtol=1e-15)
-    assert ref.block_length(cfg(disturbance_hz=(1 / 7,))) == 50
+    # sidebands -3..3; 1/7 - 3 f0 is negative and stands for the line at its magnitude
+    np.testing.assert_allclose(lines, np.abs(1 / 7 + np.array([-3, -2, -1, 0, 1, 2, 3]) * 0.05), rtol=1e-14)
+    # f_max = 1/7 + 3 f0: D = floor(100 / (8 f_max)) = 42
+    assert ref.block_length(cfg(disturbance_hz=(1 / 7,))) == 42
 
 
 def test_ls_rejects_kinematic_sidebands():
@@ -277,14 +279,14 @@ def test_disturbance_line_selection_and_block_length():
     # near-duplicates of already kept lines (within 0.01 f0) are dropped, order kept
     conf = cfg(disturbance_hz=(0.33, 0.3302), disturbance_sidebands=1)
     np.testing.assert_allclose(ref.disturbance_lines(conf), [0.28, 0.33, 0.38])
-    # lines at or above fs/2 (50.02, 50.07) and at or below 0 (-0.04) are dropped
+    # lines at or above fs/2 (50.02, 50.07) are dropped; 0.06 - 2 f0 = -0.04 stands for 0.04
     conf = cfg(disturbance_hz=(49.97, 0.06), disturbance_sidebands=2)
     lines = ref.disturbance_lines(conf)
     assert np.all(lines > 0) and np.all(lines < 50)
-    np.testing.assert_allclose(lines, [49.87, 49.92, 49.97, 0.01, 0.06, 0.11, 0.16])
+    np.testing.assert_allclose(lines, [49.87, 49.92, 49.97, 0.04, 0.01, 0.06, 0.11, 0.16])
     # D = floor(fs min(T0/40, 1/(8 f_max)))
     assert ref.block_length(cfg()) == 50
-    assert ref.block_length(cfg(disturbance_hz=(2.0,))) == 5           # f_max = 2.1 Hz
+    assert ref.block_length(cfg(disturbance_hz=(2.0,))) == 5           # f_max = 2.15 Hz
     assert ref.block_length(cfg(disturbance_hz=(49.97, 0.06))) == 1
     # 100 * (46 / 40) is 114.99999999999999 in doubles; D is the exact floor, 115
     assert ref.block_length(cfg(dither_period_s=46.0)) == 115
@@ -373,22 +375,24 @@ def test_ls_uncertainty_honest_under_coloured_noise():
     _assert_honest(est, std)
 
 
-def test_noise_sum_expanded_form_matches_direct_form():
-    # the doc's constant-memory Z = s - 2 x.v + x.Q.x equals sum_k |b_k[F] - A_k[F,:] x|^2
-    t, theta, _, g = make_record(c=(3e-4,), duration=300.0)
-    rng = np.random.default_rng(1)
-    g = g + 1e-5 * rng.standard_normal(g.shape)
-    conf = cfg()
-    pre = prepare(conf, t, theta, g)
-    n = int(pre["bounds"][-1])
-    fit = fit_series(conf, pre["bounds"], pre["bad"][:n],
-                     np.column_stack([pre["gyro"][:n], pre["dither"][:n]]))
-    np.testing.assert_allclose(fit.Z_expanded[0], fit.Z[0], rtol=1e-6)     # the gyro channel
-    np.testing.assert_allclose(fit.sigma2, fit.Z / fit.dof, rtol=1e-15)
-    # (for the noise-free encoder series the expanded form is pure cancellation residue,
-    # which is why sigma2 is computed from the direct form)
-    # dof = trF - tr(A^-1 Q) is about 2 K minus what the dither-line regressors absorb
-    assert 2 * fit.K - 6 < fit.dof / (conf.sample_rate_hz * conf.dither_period_s / 2) < 2 * fit.K
+def test_noise_level_is_unbiased_under_white_noise():
+    # sigma2 = Z / E with E the exact expectation of the batch residual energy: on white noise
+    # its mean over seeds is the per-sample variance, with or without the taper.
+    sigma = 1e-5
+    for taper in (0, 3):
+        est = []
+        for seed in range(12):
+            t, theta, _, g = make_record(c=(3e-4,), duration=400.0)
+            g = g + sigma * np.random.default_rng(seed).standard_normal(g.shape)
+            conf = cfg(taper_periods=taper)
+            pre = prepare(conf, t, theta, g)
+            n = int(pre["bounds"][-1])
+            fit = fit_series(conf, pre["bounds"], pre["bad"][:n],
+                             np.column_stack([pre["gyro"][:n], pre["dither"][:n]]))
+            np.testing.assert_allclose(fit.sigma2, fit.Z / fit.dof, rtol=1e-15)
+            est.append(fit.sigma2[0])
+        # 12 records x (>= 8 batches x 2 components): the mean scatters by ~7 %
+        assert abs(np.mean(est) / sigma ** 2 - 1) < 0.2, (taper, np.mean(est) / sigma ** 2)
 
 
 # --------------------------------------------------------------------------- bad samples
@@ -503,7 +507,7 @@ def test_no_dither(method):
     ("sample_rate_hz", 0.0), ("sample_rate_hz", -100.0), ("dither_period_s", 0.0),
     ("dither_amplitude_rad", -1.0), ("lpf_order", 0), ("lpf_order", 9), ("lpf_cutoff_hz", 50.0),
     ("lpf_cutoff_hz", 0.0), ("harmonics", 0), ("harmonics", 5), ("drift_order", 3),
-    ("drift_order", -1), ("disturbance_sidebands", 3), ("channels", 0), ("channels", 4),
+    ("drift_order", -1), ("disturbance_sidebands", 4), ("taper_periods", 9), ("channels", 0), ("channels", 4),
     ("disturbance_hz", (0.1, 0.2, 0.3, 0.4, 0.5)), ("method", "fft"), ("dither_period_s", 0.01),
 ])
 def test_invalid_config_names_field(field, value):

@@ -31,7 +31,7 @@ def test_manifest_has_spec_keys(session, tmp_path):
                           "dither_period_s", "settle_s", "disturbance_hz"}
         assert (e["file"], e["dither_axis"], e["psi_deg"]) == (f, ax, psi)
         assert (e["dither_amplitude_deg"], e["dither_period_s"], e["settle_s"]) == (5.0, 20.0, 20.0)
-        assert e["disturbance_hz"] == [1 / 8, 1 / 7]
+        assert e["disturbance_hz"] == [1 / 8, 1 / 7, 1 / 7 - 1 / 8, 1 / 7 + 1 / 8]
     md = m["metadata"]
     assert md["scenario"] == "paper2003" and md["seed"] == 7
     assert md["simulator_version"] == sim.SIM_VERSION

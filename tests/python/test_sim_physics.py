@@ -369,8 +369,8 @@ def test_scenarios_and_overrides():
     assert S.experiments[0].t.size == 2200 and S.experiments[0].t[-1] == pytest.approx(21.99)
     assert [e.name for e in S.experiments] == ["east", "north", "azimuth"]
     assert [(e.dither_axis, e.psi_deg) for e in S.experiments] == [("x", 90.0), ("x", 0.0), ("z", 0.0)]
-    assert S.experiments[0].disturbance_hz == [1 / 8, 1 / 7]
+    assert S.experiments[0].disturbance_hz == [1 / 8, 1 / 7, 1 / 7 - 1 / 8, 1 / 7 + 1 / 8]
     assert sim.simulate("lab", duration_s=1.0).experiments[0].disturbance_hz == []
-    assert sim.simulate("moored", duration_s=1.0).experiments[0].disturbance_hz == [1 / 10, 1 / 9, 1 / 6]
+    assert sim.simulate("moored", duration_s=1.0).experiments[0].disturbance_hz == [1 / 11, 1 / 9, 1 / 6, 1 / 6 - 1 / 9]
     e = S.experiments[0]
     assert e.gyro.dtype == np.float64 and e.gyro.flags["C_CONTIGUOUS"] and e.gyro.shape == (2200, 3)

@@ -153,7 +153,7 @@ typedef struct gyrocal_estimator_config {
     int drift_order;             /**< ls: polynomial nuisance degree 0..2 (default 1) */
     int n_disturbances;          /**< ls: number of entries of disturbance_hz used, 0..4 */
     double disturbance_hz[GYROCAL_MAX_DISTURBANCES]; /**< ls: base disturbance lines, Hz */
-    int disturbance_sidebands;   /**< ls: sidebands f +- s f0 regressed, s in 0..2 (default 2) */
+    int disturbance_sidebands;   /**< ls: sidebands |f +- s f0| regressed, s in 0..3 (default 3) */
     int taper_periods;           /**< ls: raised-cosine ramps at both ends, periods 0..8 (default 3) */
     double saturation_rad_s;     /**< |gyro| >= this is saturated, rad/s; 0 = off (default) */
     double amplitude_tol;        /**< relative, AMPLITUDE_OFF threshold (default 0.1) */

@@ -88,7 +88,7 @@ class EstimatorConfig:
     harmonics: int = 3
     drift_order: int = 1
     disturbance_hz: tuple[float, ...] = ()
-    disturbance_sidebands: int = 2
+    disturbance_sidebands: int = 3
     taper_periods: int = 3
     saturation_rad_s: float = 0.0
     amplitude_tol: float = 0.1
@@ -126,7 +126,7 @@ class EstimatorConfig:
         int_range("lpf_order", 1, 8)
         int_range("harmonics", 1, 4)
         int_range("drift_order", 0, 2)
-        int_range("disturbance_sidebands", 0, 2)
+        int_range("disturbance_sidebands", 0, 3)
         int_range("taper_periods", 0, 8)
         if not _is_int(self.min_periods) or self.min_periods < 0:
             raise ValueError(f"min_periods must be an integer >= 0, got {self.min_periods!r}")
@@ -324,7 +324,7 @@ def bad_samples(config: EstimatorConfig, dither: np.ndarray, gyro: np.ndarray):
 
 def disturbance_lines(config: EstimatorConfig) -> np.ndarray:
     """The kept disturbance lines (Hz), in the doc's order: for each base ``f_j`` in the given
-    order and ``s = -S..S`` ascending, ``f = f_j + s f0`` is kept when ``0 < f < fs/2``,
+    order and ``s = -S..S`` ascending, ``f = |f_j + s f0|`` is kept when ``0 < f < fs/2``,
     ``|f - h f0| >= 0.05 f0`` for h = 0..H and ``|f - g| >= 0.01 f0`` for every kept g."""
     f0 = config.f0
     fs = float(config.sample_rate_hz)
@@ -333,7 +333,7 @@ def disturbance_lines(config: EstimatorConfig) -> np.ndarray:
     kept: list[float] = []
     for fj in config.disturbance_hz:
         for s in range(-S, S + 1):
-            f = fj + s * f0
+            f = abs(fj + s * f0)       # a line at a negative frequency is the line at |f|
             if not (f > 0 and f < fs / 2):
                 continue
             if any(abs(f - h * f0) < 0.05 * f0 for h in range(H + 1)):

@@ -130,20 +130,25 @@ def fit_series(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray,
     level = max([l for l in range(24) if K // 2 ** l >= 8] or [0])
     B = 2 ** level
     nb = K // B
-    A_bF = A_k[: nb * B, F, :].reshape(nb, B, 2, P).sum(axis=1)              # (nb, 2, P)
-    # the same rows with the taper weights (they differ only in the ramp periods)
-    A_kw = np.add.reduceat((taper[:, None] * Rw)[:, :, None] * Rw[:, None, :], first, axis=0)
-    A_bFw = A_kw[: nb * B, F, :].reshape(nb, B, 2, P).sum(axis=1)
-    b_bF = b_k[: nb * B, F, :].reshape(nb, B, 2, -1).sum(axis=1)             # (nb, 2, S)
-    Q = np.einsum("nfp,nfq->pq", A_bF, A_bF)
-    trF = float(np.sum(A_bF[:, 0, 0] + A_bF[:, 1, 1]))
-    resid = b_bF - np.einsum("nfp,ps->nfs", A_bF, x)
+    # batch sums of the dither-line rows with the taper weights w and w^2 (unweighted except
+    # in the ramp periods), and of the data with w
+    def per_batch(weights, Y=None):
+        M = (weights[:, None] * Rw) if Y is None else None
+        if Y is None:
+            per_k = np.add.reduceat(M[:, :, None] * Rw[:, None, :], first, axis=0)[:, F, :]
+        else:
+            per_k = np.add.reduceat((weights[:, None] * Rw)[:, :, None] * Y[:, None, :], first, axis=0)[:, F, :]
+        return per_k[: nb * B].reshape(nb, B, *per_k.shape[1:]).sum(axis=1)
+
+    A_bw = per_batch(taper)                 # (nb, 2, P)
+    A_bw2 = per_batch(taper ** 2)           # (nb, 2, P)
+    b_bw = per_batch(taper, Yw)             # (nb, 2, S)
+    resid = b_bw - np.einsum("nfp,ps->nfs", A_bw, x)
     Z = np.einsum("nfs,nfs->s", resid, resid)
-    v = np.einsum("nfp,nfs->ps", A_bF, b_bF)
-    s = np.einsum("nfs,nfs->s", b_bF, b_bF)
-    Z_expanded = s - 2.0 * np.einsum("ps,ps->s", x, v) + np.einsum("ps,pq,qs->s", x, Q, x)
-    cross = float(np.einsum("nfp,pq,nfq->", A_bF, A_inv, A_bFw))
-    dof = trF - 2.0 * cross + float(np.trace(cov_x @ Q))
+    Z_expanded = Z
+    dof = (float(np.sum(A_bw2[:, 0, 0] + A_bw2[:, 1, 1]))
+           - 2.0 * float(np.einsum("nfp,pq,nfq->", A_bw, A_inv, A_bw2))
+           + float(np.einsum("nfp,pq,nfq->", A_bw, cov_x, A_bw)))
     sigma2 = Z / dof
 
     W = np.zeros((2, P))

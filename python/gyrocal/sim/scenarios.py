@@ -101,7 +101,8 @@ _LAB = dict(
 _MOORED = dict(
     heading_amp_deg=0.3, heading_period_s=9.0,
     pitch_amp_deg=1.0, pitch_period_s=6.0,
-    roll_amp_deg=2.0, roll_period_s=10.0,
+    # 11 s, not 10 s: a roll at exactly T0/2 would put its dither sideband on the dither line
+    roll_amp_deg=2.0, roll_period_s=11.0,
 )
 _SCENARIOS = {"paper2003": {}, "lab": _LAB, "moored": _MOORED}
 

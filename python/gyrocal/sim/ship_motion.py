@@ -84,6 +84,17 @@ class ShipMotion:
         for x in sorted(lines):
             if not dist or abs(x - dist[-1]) > 1e-12 * x:
                 dist.append(x)
+        # The yaw rate seen through the residual tilt (and the tilt rates through the yawing
+        # frame) puts lines at the heading frequency plus and minus each tilt frequency; the
+        # estimator takes at most four lines, so the bases come first.
+        if not heading.is_constant:
+            f_h = 1.0 / p.heading_period_s
+            for s_, period in ((pitch, p.pitch_period_s), (roll, p.roll_period_s)):
+                if s_.is_constant:
+                    continue
+                for x in (abs(f_h - 1.0 / period), f_h + 1.0 / period):
+                    if len(dist) < 4 and x > 0 and all(abs(x - d) > 1e-9 for d in dist):
+                        dist.append(x)
         dist = tuple(dist)
         return cls(heading, pitch, roll, az, dist)
 
