@@ -107,3 +107,29 @@ def test_push_releases_the_gil():
     during = [x for x in ticks if start < x < end]
     # With the GIL held the ticker could not run at all during the push.
     assert end - start < 0.005 or len(during) >= 2, (end - start, len(during))
+
+
+@pytest.mark.parametrize("kind", ["rate", "increment"])
+def test_compensator_equals_numpy_long_double(kind):
+    # out = C (x - b) for rates, C (x - b dt) for increments, against numpy in long double
+    rng = np.random.default_rng(7)
+    C = np.eye(3) + 3e-4 * rng.standard_normal((3, 3))
+    b = 1e-5 * rng.standard_normal(3)
+    x = rng.standard_normal((5000, 3)) * np.array([1e-2, 1.0, 3e-5])
+    comp = gyrocal.Compensator(C, bias=b)
+    dt = 0.01
+    if kind == "rate":
+        ours = comp.apply(x)
+        exact = (x.astype(np.longdouble) - b.astype(np.longdouble)) @ C.astype(np.longdouble).T
+    else:
+        ours = comp.apply_increment(x, dt)
+        exact = ((x.astype(np.longdouble) - b.astype(np.longdouble) * np.longdouble(dt))
+                 @ C.astype(np.longdouble).T)
+    # relative to each output sample's magnitude (components can cancel to ~0)
+    scale = np.max(np.abs(exact), axis=1, keepdims=True)
+    rel = np.max(np.abs(ours - exact.astype(float)) / scale)
+    assert rel <= 1e-15, rel
+    # the drift-equivalent form: (M - I) cmd with M = C^-1
+    eps = comp.drift_equivalent(x)
+    M = np.linalg.inv(C)
+    np.testing.assert_allclose(eps, x @ (M - np.eye(3)).T, rtol=1e-9, atol=1e-18)
