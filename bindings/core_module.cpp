@@ -106,6 +106,7 @@ public:
                 for (size_t i = 0; i < list.size(); ++i) cfg.disturbance_hz[i] = list[i];
             } else if (key == "disturbance_sidebands") cfg.disturbance_sidebands = v.cast<int>();
             else if (key == "taper_periods") cfg.taper_periods = v.cast<int>();
+            else if (key == "block_s") cfg.block_s = v.cast<double>();
             else if (key == "saturation_rad_s") cfg.saturation_rad_s = v.cast<double>();
             else if (key == "amplitude_tol") cfg.amplitude_tol = v.cast<double>();
             else if (key == "frequency_tol") cfg.frequency_tol = v.cast<double>();

@@ -72,6 +72,8 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
                         c.disturbance_sidebands);
     if (c.taper_periods < 0 || c.taper_periods > 8)
         return slot.set(GYROCAL_E_INVALID_ARG, "config.taper_periods %d is outside 0..8", c.taper_periods);
+    if (!positive(c.block_s))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.block_s %g is not a positive number", c.block_s);
     if (!(std::isfinite(c.saturation_rad_s) && c.saturation_rad_s >= 0.0))
         return slot.set(GYROCAL_E_INVALID_ARG, "config.saturation_rad_s %g is not >= 0",
                         c.saturation_rad_s);
@@ -113,7 +115,10 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
 
     double f_max = c.harmonics * f0;
     for (int l = 0; l < s.n_lines; ++l) f_max = std::fmax(f_max, s.line_hz[l]);
-    const double block_s = std::fmin(c.dither_period_s / 40.0, 1.0 / (8.0 * f_max));
+    // At most block_s (default 0.1 s): the block sums decimate the data with a boxcar, which
+    // lets content near multiples of the block rate alias onto the regressors; a 10 Hz block
+    // rate keeps the azimuth lock's control error (0.5-5 Hz) and slow vibration clear of that.
+    const double block_s = std::fmin(std::fmin(c.dither_period_s / 40.0, 1.0 / (8.0 * f_max)), c.block_s);
     s.block_length = static_cast<int>(std::fmax(1.0, std::floor(c.sample_rate_hz * block_s + 1e-9)));
     return GYROCAL_OK;
 }
@@ -135,6 +140,7 @@ extern "C" void gyrocal_estimator_config_init(gyrocal_estimator_config *cfg) {
     cfg->drift_order = 1;
     cfg->disturbance_sidebands = 3;
     cfg->taper_periods = 3;
+    cfg->block_s = 0.1;
     cfg->amplitude_tol = 0.1;
     cfg->frequency_tol = 0.01;
     cfg->min_periods = 10;

@@ -117,7 +117,7 @@ class DitherEstimator:
     lpf_cutoff_hz : float, optional
         ``paper``: cutoff (Hz); default a decade below the dither frequency.
     dither_start_s, lpf_settle_s, harmonics, drift_order, disturbance_hz, disturbance_sidebands,
-    taper_periods, saturation_rad_s, amplitude_tol, frequency_tol, min_periods, time_tol
+    taper_periods, block_s, saturation_rad_s, amplitude_tol, frequency_tol, min_periods, time_tol
         See docs/estimators.md; ``disturbance_hz`` lists up to four known disturbance lines
         (Hz), e.g. the ship's yaw and pitch/roll frequencies.
 
@@ -132,7 +132,7 @@ class DitherEstimator:
                  lpf_cutoff_hz: float | None = None, *, dither_start_s: float | None = None,
                  lpf_settle_s: float | None = None, harmonics: int = 3, drift_order: int = 1,
                  disturbance_hz: Sequence[float] = (), disturbance_sidebands: int = 3,
-                 taper_periods: int = 3, saturation_rad_s: float = 0.0, amplitude_tol: float = 0.1,
+                 taper_periods: int = 3, block_s: float = 0.1, saturation_rad_s: float = 0.0, amplitude_tol: float = 0.1,
                  frequency_tol: float = 0.01, min_periods: int = 10, time_tol: float = 0.25) -> None:
         self.channels = int(channels)
         self.method = str(method)
@@ -144,6 +144,7 @@ class DitherEstimator:
             harmonics=int(harmonics), drift_order=int(drift_order),
             disturbance_hz=[float(f) for f in disturbance_hz],
             disturbance_sidebands=int(disturbance_sidebands), taper_periods=int(taper_periods),
+            block_s=float(block_s),
             saturation_rad_s=float(saturation_rad_s), amplitude_tol=float(amplitude_tol),
             frequency_tol=float(frequency_tol), min_periods=int(min_periods),
             time_tol=float(time_tol)))

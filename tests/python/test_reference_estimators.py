@@ -249,8 +249,10 @@ def test_ls_rejects_known_disturbance_line():
     lines = ref.disturbance_lines(cfg(disturbance_hz=(1 / 7,)))
     # sidebands -3..3; 1/7 - 3 f0 is negative and stands for the line at its magnitude
     np.testing.assert_allclose(lines, np.abs(1 / 7 + np.array([-3, -2, -1, 0, 1, 2, 3]) * 0.05), rtol=1e-14)
-    # f_max = 1/7 + 3 f0: D = floor(100 / (8 f_max)) = 42
-    assert ref.block_length(cfg(disturbance_hz=(1 / 7,))) == 42
+    # f_max = 1/7 + 3 f0: D = floor(100 / (8 f_max)) = 42 when blocks may be long; the
+    # default block_s = 0.1 s caps it at 10
+    assert ref.block_length(cfg(disturbance_hz=(1 / 7,), block_s=1.0)) == 42
+    assert ref.block_length(cfg(disturbance_hz=(1 / 7,))) == 10
 
 
 def test_ls_rejects_kinematic_sidebands():
@@ -284,12 +286,13 @@ def test_disturbance_line_selection_and_block_length():
     lines = ref.disturbance_lines(conf)
     assert np.all(lines > 0) and np.all(lines < 50)
     np.testing.assert_allclose(lines, [49.87, 49.92, 49.97, 0.04, 0.01, 0.06, 0.11, 0.16])
-    # D = floor(fs min(T0/40, 1/(8 f_max)))
-    assert ref.block_length(cfg()) == 50
+    # D = floor(fs min(T0/40, 1/(8 f_max), block_s))
+    assert ref.block_length(cfg(block_s=1.0)) == 50
+    assert ref.block_length(cfg()) == 10
     assert ref.block_length(cfg(disturbance_hz=(2.0,))) == 5           # f_max = 2.15 Hz
     assert ref.block_length(cfg(disturbance_hz=(49.97, 0.06))) == 1
     # 100 * (46 / 40) is 114.99999999999999 in doubles; D is the exact floor, 115
-    assert ref.block_length(cfg(dither_period_s=46.0)) == 115
+    assert ref.block_length(cfg(dither_period_s=46.0, block_s=2.0)) == 115
     names = ref.regressor_names(cfg(harmonics=2, drift_order=2, disturbance_hz=(0.33,),
                                     disturbance_sidebands=0))
     assert names[:4] == ["cos(phi1)", "sin(phi1)", "u*cos(phi1)", "u*sin(phi1)"]

@@ -155,6 +155,8 @@ typedef struct gyrocal_estimator_config {
     double disturbance_hz[GYROCAL_MAX_DISTURBANCES]; /**< ls: base disturbance lines, Hz */
     int disturbance_sidebands;   /**< ls: sidebands |f +- s f0| regressed, s in 0..3 (default 3) */
     int taper_periods;           /**< ls: raised-cosine ramps at both ends, periods 0..8 (default 3) */
+    double block_s;              /**< ls: longest block, s (default 0.1): longer blocks are faster
+                                      but alias content near multiples of 1/block_s */
     double saturation_rad_s;     /**< |gyro| >= this is saturated, rad/s; 0 = off (default) */
     double amplitude_tol;        /**< relative, AMPLITUDE_OFF threshold (default 0.1) */
     double frequency_tol;        /**< relative, FREQUENCY_OFF threshold (default 0.01) */

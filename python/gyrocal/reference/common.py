@@ -90,6 +90,7 @@ class EstimatorConfig:
     disturbance_hz: tuple[float, ...] = ()
     disturbance_sidebands: int = 3
     taper_periods: int = 3
+    block_s: float = 0.1
     saturation_rad_s: float = 0.0
     amplitude_tol: float = 0.1
     frequency_tol: float = 0.01
@@ -128,6 +129,7 @@ class EstimatorConfig:
         int_range("drift_order", 0, 2)
         int_range("disturbance_sidebands", 0, 3)
         int_range("taper_periods", 0, 8)
+        positive("block_s")
         if not _is_int(self.min_periods) or self.min_periods < 0:
             raise ValueError(f"min_periods must be an integer >= 0, got {self.min_periods!r}")
         fs = float(self.sample_rate_hz)
@@ -345,7 +347,7 @@ def disturbance_lines(config: EstimatorConfig) -> np.ndarray:
 
 
 def block_length(config: EstimatorConfig) -> int:
-    """D = max(1, floor(fs min(T0/40, 1/(8 f_max)) + 1e-9)), f_max = max(H f0, highest kept line)."""
+    """D = max(1, floor(fs min(T0/40, 1/(8 f_max), block_s) + 1e-9)), f_max = max(H f0, highest kept line)."""
     lines = disturbance_lines(config)
     f_max = config.harmonics * config.f0
     if lines.size:
@@ -353,7 +355,7 @@ def block_length(config: EstimatorConfig) -> int:
     fs = float(config.sample_rate_hz)
     # DECISION: floor with the same 1e-9 guard as n_s, so that an exact integer computed with
     # rounding error (fs = 100, T0 = 46: 100 * (46 / 40) = 114.99999999999999) gives 115.
-    return max(1, int(math.floor(fs * min(config.dither_period_s / 40.0, 1.0 / (8.0 * f_max)) + 1e-9)))
+    return max(1, int(math.floor(fs * min(config.dither_period_s / 40.0, 1.0 / (8.0 * f_max), float(config.block_s)) + 1e-9)))
 
 
 def regressor_names(config: EstimatorConfig) -> list[str]:
