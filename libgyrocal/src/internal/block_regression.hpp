@@ -38,13 +38,6 @@ public:
     int64_t samples_committed() const { return samples_committed_; }
     int block_length() const { return setup_->block_length; }
 
-    // Hot path: one used sample (values[0] = dither angle, then the channels).
-    inline void add(const double *values, bool bad) {
-        for (int s = 0; s < n_series_; ++s) block_sum_[s] += values[s];
-        block_bad_ |= bad;
-        ++block_count_;
-        ++m_;
-    }
     // Hot path, batched: the owner continues the block's running sums (read with
     // block_sums(), so the additions happen in sample order whatever the chunking) over
     // `count` more used samples and hands them back here.
@@ -57,7 +50,7 @@ public:
     }
     // Samples the current block still needs.
     int64_t block_room() const { return block_end_ - m_; }
-    // True when the last add() filled the current block: the owner then calls close_block().
+    // True when the last add_run() filled the current block: the owner then calls close_block().
     bool block_full() const { return m_ == block_end_; }
     // Closes the block; returns true when that also completed a period.
     bool close_block();
