@@ -442,8 +442,9 @@ int main(int argc, char **argv) {
     gyrocal_estimator_config_init(&defaults);
     printf("# config: fs 100 Hz, T0 20 s, theta0 5 deg, settle 20 s, lpf order 3 at f0/10; "
            "lines = 1/7 and 1/8 Hz with the library's default %d sidebands, harmonics %d, "
-           "taper %d periods\n",
-           defaults.disturbance_sidebands, defaults.harmonics, defaults.taper_periods);
+           "taper %d periods, block_s %g s\n",
+           defaults.disturbance_sidebands, defaults.harmonics, defaults.taper_periods,
+           defaults.block_s);
     printf("# ratio columns: push time / baseline time, (ratio of the minima) [median of the "
            "per-repetition ratios]; 1.00 = at the floor\n\n");
     printf("| method | ch | lines | push ns/sample | floor I ns/sample | push / floor I | "
