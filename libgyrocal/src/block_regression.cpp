@@ -50,6 +50,10 @@ void BlockRegression::configure(const EstimatorSetup &setup, int n_series) {
     ring_.assign(static_cast<size_t>(taper_), PeriodStore());
     for (auto &p : first_) shape(p);
     for (auto &p : ring_) shape(p);
+    for (auto &c : local_) {
+        c.length = -1;
+        c.a.assign(static_cast<size_t>(P_) * static_cast<size_t>(P_), 0.0);
+    }
     for (auto &level : levels_) {
         level.a_kept.assign(static_cast<size_t>(kBatchesKept * 2 * P_), 0.0);
         level.b_kept.assign(static_cast<size_t>(kBatchesKept * n_series_ * 2), 0.0);
@@ -81,7 +85,9 @@ void BlockRegression::start_period() {
     block_end_ = std::min<int64_t>(block_start_ + setup_->block_length, period_end_);
     // Re-anchor the phasors exactly at every period so no rounding accumulates over the record.
     const double tau = static_cast<double>(m_) * setup_->dt;
-    for (int f = 0; f < n_freq_; ++f) phase_[f] = std::polar(1.0, omega_[f] * tau);
+    for (int f = 0; f < n_freq_; ++f) period_phase_[f] = phase_[f] = std::polar(1.0, omega_[f] * tau);
+    period_start_ = m_;
+    period_length_ = period_end_ - m_;
     std::memset(a_period_, 0, sizeof a_period_);
     std::memset(b_period_, 0, sizeof b_period_);
     std::memset(block_sum_, 0, sizeof block_sum_);
@@ -93,88 +99,122 @@ void BlockRegression::start_period() {
 
 // g[f] = sum_{m<L} e^{i w_f m dt}, g_ramp = sum_{m<L} m e^{i w0 m dt}, by direct recurrence
 // (accurate to L ulps, unlike the closed forms, whose (1 - z)^2 denominator loses digits).
-void BlockRegression::block_kernels(int length, cplx *g, cplx &g_ramp) {
-    Kernel *hit = nullptr;
+const BlockRegression::Kernel &BlockRegression::kernel(int length) {
+    if (kernels_[0].length == length) return kernels_[0];
     for (auto &k : kernels_)
-        if (k.length == length) hit = &k;
-    if (!hit) {
-        // Slot 0 holds the full length; the others rotate.
-        hit = (length == setup_->block_length) ? &kernels_[0]
-                                                : (kernels_[1].length < 0 ? &kernels_[1] : &kernels_[2]);
-        if (hit == &kernels_[2]) kernels_[1] = kernels_[2];
-        hit->length = length;
-        for (int f = 0; f < n_freq_; ++f) {
-            const cplx z = std::polar(1.0, omega_[f] * setup_->dt);
-            cplx zm(1.0, 0.0), sum(0.0, 0.0), ramp(0.0, 0.0);
-            for (int m = 0; m < length; ++m) {
-                sum += zm;
-                if (f == 0) ramp += static_cast<double>(m) * zm;
-                // Re-evaluate exactly every 64 terms to bound the recurrence's drift.
-                zm = ((m + 1) % 64 == 0) ? std::polar(1.0, omega_[f] * setup_->dt * (m + 1)) : zm * z;
-            }
-            hit->g[f] = sum;
-            if (f == 0) hit->g_ramp = ramp;
+        if (k.length == length) return k;
+    // Slot 0 holds the full length; the others rotate.
+    Kernel *hit = (length == setup_->block_length) ? &kernels_[0]
+                                                   : (kernels_[1].length < 0 ? &kernels_[1] : &kernels_[2]);
+    if (hit == &kernels_[2]) kernels_[1] = kernels_[2];
+    hit->length = length;
+    for (int f = 0; f < n_freq_; ++f) {
+        const cplx z = std::polar(1.0, omega_[f] * setup_->dt);
+        cplx zm(1.0, 0.0), sum(0.0, 0.0), ramp(0.0, 0.0);
+        for (int m = 0; m < length; ++m) {
+            sum += zm;
+            if (f == 0) ramp += static_cast<double>(m) * zm;
+            // Re-evaluate exactly every 64 terms to bound the recurrence's drift.
+            zm = ((m + 1) % 64 == 0) ? std::polar(1.0, omega_[f] * setup_->dt * (m + 1)) : zm * z;
         }
+        hit->g[f] = sum;
+        if (f == 0) hit->g_ramp = ramp;
     }
-    for (int f = 0; f < n_freq_; ++f) g[f] = hit->g[f];
-    g_ramp = hit->g_ramp;
+    return *hit;
+}
+
+// The normal matrix of a whole period of `length` samples laid out from a start at tau = 0,
+// u = 0 (cached per length: a fractional N0 gives two lengths).
+const double *BlockRegression::local_normal(int64_t length) {
+    for (auto &c : local_)
+        if (c.length == length) return c.a.data();
+    LocalNormal &c = local_[local_next_];
+    local_next_ = (local_next_ + 1) % static_cast<int>(sizeof local_ / sizeof local_[0]);
+    c.length = length;
+    const int P = P_;
+    std::fill(c.a.begin(), c.a.end(), 0.0);
+    const int D = setup_->block_length;
+    cplx phase[1 + kMaxHarmonics + kMaxLines];
+    double r[kMaxRegressors];
+    for (int64_t start = 0; start < length; start += D) {
+        const int L = static_cast<int>(std::min<int64_t>(D, length - start));
+        const double tau = static_cast<double>(start) * setup_->dt;
+        for (int f = 0; f < n_freq_; ++f) phase[f] = std::polar(1.0, omega_[f] * tau);
+        block_regressors(phase, static_cast<double>(start) / setup_->samples_per_period, L, r);
+        const double w = 1.0 / static_cast<double>(L);
+        for (int i = 0; i < P; ++i)
+            for (int j = 0; j < P; ++j) c.a[static_cast<size_t>(i * P + j)] += r[i] * w * r[j];
+    }
+    return c.a.data();
+}
+
+// The block's regressor sums from the phasors at its first sample, its start in periods (ub)
+// and its length: sums of e^{i w tau} are e^{i w tau_b} g(L), and u e^{i w tau} adds the ramp.
+void BlockRegression::block_regressors(const cplx *phase, double ub, int L, double *r) {
+    const EstimatorSetup &s = *setup_;
+    const Kernel &k = kernel(L);
+    const double n0 = s.samples_per_period;
+    const cplx e0 = phase[0] * k.g[0];
+    const cplx e0u = phase[0] * (ub * k.g[0] + k.g_ramp / n0);
+    r[0] = e0.real();
+    r[1] = e0.imag();
+    r[2] = e0u.real();
+    r[3] = e0u.imag();
+    for (int h = 0; h < s.n_harmonic_pairs; ++h) {
+        const cplx e = phase[1 + h] * k.g[1 + h];
+        r[4 + 2 * h] = e.real();
+        r[5 + 2 * h] = e.imag();
+    }
+    const double Ld = static_cast<double>(L);
+    const double s1 = 0.5 * Ld * (Ld - 1.0);
+    const double s2 = (Ld - 1.0) * Ld * (2.0 * Ld - 1.0) / 6.0;
+    const int p0 = s.poly_offset;
+    r[p0] = Ld;
+    if (s.n_poly > 1) r[p0 + 1] = Ld * ub + s1 / n0;
+    if (s.n_poly > 2) r[p0 + 2] = Ld * ub * ub + 2.0 * ub * s1 / n0 + s2 / (n0 * n0);
+    const int l0 = p0 + s.n_poly;
+    for (int l = 0; l < s.n_lines; ++l) {
+        const int f = s.cfg.harmonics + l;
+        const cplx e = phase[f] * k.g[f];
+        r[l0 + 2 * l] = e.real();
+        r[l0 + 2 * l + 1] = e.imag();
+    }
 }
 
 bool BlockRegression::close_block() {
     const int L = block_count_;
     const EstimatorSetup &s = *setup_;
-    if (!block_bad_ && L > 0) {
-        cplx g[1 + kMaxHarmonics + kMaxLines];
-        cplx g_ramp;
-        block_kernels(L, g, g_ramp);
-        const double n0 = s.samples_per_period;
-        const double ub = static_cast<double>(block_start_) / n0;
+    const int P = P_;
+    if (L > 0) {
+        const double ub = static_cast<double>(block_start_) / s.samples_per_period;
         double r[kMaxRegressors];
-        const cplx e0 = phase_[0] * g[0];
-        const cplx e0u = phase_[0] * (ub * g[0] + g_ramp / n0);
-        r[0] = e0.real();
-        r[1] = e0.imag();
-        r[2] = e0u.real();
-        r[3] = e0u.imag();
-        for (int h = 0; h < s.n_harmonic_pairs; ++h) {
-            const cplx e = phase_[1 + h] * g[1 + h];
-            r[4 + 2 * h] = e.real();
-            r[5 + 2 * h] = e.imag();
-        }
-        const double Ld = static_cast<double>(L);
-        const double s1 = 0.5 * Ld * (Ld - 1.0);
-        const double s2 = (Ld - 1.0) * Ld * (2.0 * Ld - 1.0) / 6.0;
-        const int p0 = s.poly_offset;
-        r[p0] = Ld;
-        if (s.n_poly > 1) r[p0 + 1] = Ld * ub + s1 / n0;
-        if (s.n_poly > 2) r[p0 + 2] = Ld * ub * ub + 2.0 * ub * s1 / n0 + s2 / (n0 * n0);
-        const int l0 = p0 + s.n_poly;
-        for (int l = 0; l < s.n_lines; ++l) {
-            const int f = s.cfg.harmonics + l;
-            const cplx e = phase_[f] * g[f];
-            r[l0 + 2 * l] = e.real();
-            r[l0 + 2 * l + 1] = e.imag();
-        }
-        const double w = 1.0 / Ld;
-        const int P = P_;
-        for (int i = 0; i < P; ++i) {
-            const double ri = r[i] * w;
-            double *row = a_period_ + i * P;
-            for (int j = i; j < P; ++j) row[j] += ri * r[j];
-        }
-        for (int k = 0; k < n_series_; ++k) {
-            const double y = block_sum_[k] * w;
-            double *b = b_period_[k];
-            for (int i = 0; i < P; ++i) b[i] += r[i] * y;
-        }
-        period_samples_ += L;
-        // Keep the block for the taper, which is applied when a result is asked for.
-        if (taper_ > 0) {
-            const size_t j = static_cast<size_t>(current_.n_blocks++);
-            std::copy(r, r + P, current_.r.begin() + static_cast<ptrdiff_t>(j * static_cast<size_t>(P)));
-            for (int k = 0; k < n_series_; ++k) current_.y[j * static_cast<size_t>(n_series_) + static_cast<size_t>(k)] = block_sum_[k];
-            current_.len[j] = Ld;
-            current_.start[j] = static_cast<double>(block_start_);
+        block_regressors(phase_, ub, L, r);
+        const double w = 1.0 / static_cast<double>(L);
+        if (!block_bad_) {
+            // Only the data side runs per block; the normal matrix depends on nothing but the
+            // sample grid and is formed once per period (close_period).
+            for (int k = 0; k < n_series_; ++k) {
+                const double y = block_sum_[k] * w;
+                double *b = b_period_[k];
+                for (int i = 0; i < P; ++i) b[i] += r[i] * y;
+            }
+            period_samples_ += L;
+            // Keep the block for the taper, which is applied when a result is asked for.
+            if (taper_ > 0) {
+                const size_t j = static_cast<size_t>(current_.n_blocks++);
+                std::copy(r, r + P, current_.r.begin() + static_cast<ptrdiff_t>(j * static_cast<size_t>(P)));
+                for (int k = 0; k < n_series_; ++k)
+                    current_.y[j * static_cast<size_t>(n_series_) + static_cast<size_t>(k)] = block_sum_[k];
+                current_.len[j] = static_cast<double>(L);
+                current_.start[j] = static_cast<double>(block_start_);
+            }
+        } else {
+            // A dropped block: take its share back out of the period's normal matrix (rare).
+            for (int i = 0; i < P; ++i) {
+                const double ri = r[i] * w;
+                double *row = a_period_ + i * P;
+                for (int j = i; j < P; ++j) row[j] -= ri * r[j];
+            }
         }
     }
     const bool full = (L == s.block_length);
@@ -200,9 +240,69 @@ bool BlockRegression::close_block() {
 
 void BlockRegression::close_period() {
     const int P = P_;
-    // Mirror the period's upper triangle, then fold it into the committed sums.
+    const EstimatorSetup &s = *setup_;
+    // a_period_ holds the (upper-triangle) downdates of dropped blocks; mirror them.
     for (int i = 0; i < P; ++i)
         for (int j = 0; j < i; ++j) a_period_[i * P + j] = a_period_[j * P + i];
+    // A_k = T_k A_loc T_k^T: every regressor of this period is a fixed linear map T_k of the
+    // same regressor laid out from tau = 0 (phasor rotations by w tau_k, and u -> u_k + u for
+    // the ramp and polynomial terms). T_k is block diagonal with blocks of at most 4, so this
+    // costs O(P^2) per period instead of O(P^2) per block.
+    const double *a_loc = local_normal(period_length_);
+    const double uk = static_cast<double>(period_start_) / s.samples_per_period;
+    struct Block {
+        int offset, size;
+        double t[4][4];
+    };
+    Block blocks[2 + kMaxHarmonics + kMaxLines];
+    int nb = 0;
+    auto rot = [&](int offset, cplx ph) {
+        Block &b = blocks[nb++];
+        b = Block{offset, 2, {{0}}};
+        b.t[0][0] = ph.real(); b.t[0][1] = -ph.imag();
+        b.t[1][0] = ph.imag(); b.t[1][1] = ph.real();
+    };
+    {
+        Block &b = blocks[nb++];
+        b = Block{0, 4, {{0}}};
+        const double c = period_phase_[0].real(), sn = period_phase_[0].imag();
+        const double rr[2][2] = {{c, -sn}, {sn, c}};
+        for (int i = 0; i < 2; ++i)
+            for (int j = 0; j < 2; ++j) {
+                b.t[i][j] = rr[i][j];
+                b.t[2 + i][j] = uk * rr[i][j];
+                b.t[2 + i][2 + j] = rr[i][j];
+            }
+    }
+    for (int h = 0; h < s.n_harmonic_pairs; ++h) rot(4 + 2 * h, period_phase_[1 + h]);
+    {
+        Block &b = blocks[nb++];
+        b = Block{s.poly_offset, s.n_poly, {{0}}};
+        b.t[0][0] = 1.0;
+        if (s.n_poly > 1) { b.t[1][0] = uk; b.t[1][1] = 1.0; }
+        if (s.n_poly > 2) { b.t[2][0] = uk * uk; b.t[2][1] = 2.0 * uk; b.t[2][2] = 1.0; }
+    }
+    for (int l = 0; l < s.n_lines; ++l)
+        rot(s.poly_offset + s.n_poly + 2 * l, period_phase_[s.cfg.harmonics + l]);
+    for (int bi = 0; bi < nb; ++bi) {
+        const Block &I = blocks[bi];
+        for (int bj = 0; bj < nb; ++bj) {
+            const Block &J = blocks[bj];
+            double tmp[4][4];
+            for (int i = 0; i < I.size; ++i)
+                for (int j = 0; j < J.size; ++j) {
+                    double acc = 0.0;
+                    for (int m = 0; m < I.size; ++m) acc += I.t[i][m] * a_loc[(I.offset + m) * P + J.offset + j];
+                    tmp[i][j] = acc;
+                }
+            for (int i = 0; i < I.size; ++i)
+                for (int j = 0; j < J.size; ++j) {
+                    double acc = 0.0;
+                    for (int m = 0; m < J.size; ++m) acc += tmp[i][m] * J.t[j][m];
+                    a_period_[(I.offset + i) * P + J.offset + j] += acc;
+                }
+        }
+    }
     for (int i = 0; i < P * P; ++i) a_[i] += a_period_[i];
     for (int k = 0; k < n_series_; ++k)
         for (int i = 0; i < P; ++i) b_[k][i] += b_period_[k][i];

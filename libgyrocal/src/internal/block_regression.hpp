@@ -82,8 +82,11 @@ private:
         std::vector<double> b_kept; // kBatchesKept x n_series x 2
     };
 
+    struct Kernel;
     void start_period();
-    void block_kernels(int length, cplx *g, cplx &g_ramp);
+    const Kernel &kernel(int length);
+    void block_regressors(const cplx *phase, double ub, int length, double *r);
+    const double *local_normal(int64_t length);
     void close_period();
 
     const EstimatorSetup *setup_ = nullptr;
@@ -100,6 +103,16 @@ private:
         cplx g_ramp;
     };
     Kernel kernels_[3];
+    // Normal matrices of a whole period laid out from tau = 0, per period length.
+    struct LocalNormal {
+        int64_t length = -1;
+        std::vector<double> a;  // P x P
+    };
+    LocalNormal local_[3];
+    int local_next_ = 0;
+    int64_t period_start_ = 0;    // first used-sample index of the current period
+    int64_t period_length_ = 0;   // its length in samples
+    cplx period_phase_[1 + kMaxHarmonics + kMaxLines];  // e^{i w tau} at its start
     cplx full_step_[1 + kMaxHarmonics + kMaxLines];  // e^{i w D dt}
 
     // Clock (used-sample indices m from t_start).
