@@ -96,3 +96,8 @@ endif()
 if(GYROCAL_BUILD_PYTHON)
   add_subdirectory(bindings)
 endif()
+
+option(GYROCAL_BUILD_FUZZ "Build the libFuzzer harnesses in tests/fuzz (clang only)" OFF)
+if(GYROCAL_BUILD_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
