@@ -232,6 +232,11 @@ gyrocal_status prepare(gyrocal::ErrorSlot &slot, const char *function, const dou
     }
     double inverse[9];
     gyrocal::inverse3(matrix, inverse);
+    if (!gyrocal::all_finite(inverse, 9)) {
+        return slot.set(GYROCAL_E_SINGULAR,
+                        "%s: the inverse of %s overflows (its entries are too small, e.g. %g)",
+                        function, name, matrix[0]);
+    }
     const double *C = given_is_model ? inverse : matrix;
     const double *M = given_is_model ? matrix : inverse;
     for (int i = 0; i < 9; ++i) {

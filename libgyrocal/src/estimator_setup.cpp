@@ -85,6 +85,23 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
         return slot.set(GYROCAL_E_INVALID_ARG, "config.time_tol %g is outside (0, 0.5) samples",
                         c.time_tol);
 
+    // Times become sample counts (int64) and periods become block layouts (int): keep both
+    // far inside their ranges, so no conversion can overflow.
+    constexpr double kMaxSamples = 4503599627370496.0;  // 2^52
+    if (!(c.settle_s * c.sample_rate_hz <= kMaxSamples))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.settle_s %g s is %g samples; at most 2^52",
+                        c.settle_s, c.settle_s * c.sample_rate_hz);
+    if (!(c.lpf_settle_s * c.sample_rate_hz <= kMaxSamples))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.lpf_settle_s %g s is %g samples; at most 2^52",
+                        c.lpf_settle_s, c.lpf_settle_s * c.sample_rate_hz);
+    if (!(c.dither_period_s * c.sample_rate_hz <= 1e9))
+        return slot.set(GYROCAL_E_INVALID_ARG,
+                        "config.dither_period_s %g s is %g samples per period; at most 1e9",
+                        c.dither_period_s, c.dither_period_s * c.sample_rate_hz);
+    if (std::isfinite(c.dither_start_s) && !(std::fabs(c.dither_start_s) <= 1e15))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.dither_start_s %g s is beyond 1e15 s",
+                        c.dither_start_s);
+
     s.cfg = c;
     s.dt = 1.0 / c.sample_rate_hz;
     s.w0 = 2.0 * M_PI * f0;
@@ -120,6 +137,15 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
     // rate keeps the azimuth lock's control error (0.5-5 Hz) and slow vibration clear of that.
     const double block_s = std::fmin(std::fmin(c.dither_period_s / 40.0, 1.0 / (8.0 * f_max)), c.block_s);
     s.block_length = static_cast<int>(std::fmax(1.0, std::floor(c.sample_rate_hz * block_s + 1e-9)));
+    // The taper keeps the blocks of a few periods: bound what create allocates for them.
+    const double blocks_per_period = std::ceil(s.samples_per_period / s.block_length);
+    if (blocks_per_period > kMaxBlocksPerPeriod)
+        return slot.set(GYROCAL_E_INVALID_ARG,
+                        "config: %g blocks of %d samples per dither period (%g s at %g Hz, highest "
+                        "regressor %g Hz); at most %d: use a shorter period, a lower sample rate or "
+                        "no disturbance line this high",
+                        blocks_per_period, s.block_length, c.dither_period_s, c.sample_rate_hz, f_max,
+                        kMaxBlocksPerPeriod);
     return GYROCAL_OK;
 }
 

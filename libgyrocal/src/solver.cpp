@@ -101,6 +101,11 @@ void gyrocal_solver::fit_row(int i, RowFit &fit) noexcept {
         rhs(r) = (x.coupling[i] - x.d[i]) * w;  // measured minus nominal prediction
     }
     svd.compute(design, Eigen::ComputeThinU | Eigen::ComputeThinV);
+    if (svd.info() != Eigen::Success) {
+        // Never fall through to the previous row's (or solve's) singular vectors: the row
+        // stays nominal and unobserved (add() already rejects the inputs that cause this).
+        return;
+    }
     const auto &s = svd.singularValues();
     const auto &U = svd.matrixU();
     const auto &V = svd.matrixV();
@@ -208,6 +213,14 @@ gyrocal_status gyrocal_solver_add(gyrocal_solver *solver, const double dither_ax
                 return err.set(GYROCAL_E_INVALID_ARG,
                                "%s: coupling[%d] is not finite (%g) but its std (%g) marks it measured",
                                fn, j, coupling[j], coupling_std[j]);
+            }
+            // The solver whitens by 1/std: a std so small (or a coupling so large) that the
+            // whitened value overflows would poison the least squares.
+            if (x.used[j] && !(std::isfinite(1.0 / coupling_std[j]) &&
+                               std::isfinite((std::fabs(coupling[j]) + 1.0) / coupling_std[j]))) {
+                return err.set(GYROCAL_E_INVALID_ARG,
+                               "%s: coupling_std[%d] = %g is too small for coupling %g (its weight overflows)",
+                               fn, j, coupling_std[j], coupling[j]);
             }
             x.coupling[j] = x.used[j] ? coupling[j] : kNaN;
             x.sigma[j] = x.used[j] ? coupling_std[j] : kNaN;
@@ -334,6 +347,10 @@ gyrocal_status gyrocal_solver_solve(gyrocal_solver *solver, gyrocal_calibration 
         const double rcond = gyrocal::reciprocal_condition3(out.forward_model_M);
         if (rcond >= gyrocal::kMinReciprocalCondition) {
             gyrocal::inverse3(out.forward_model_M, out.correction_C);
+            if (!gyrocal::all_finite(out.correction_C, 9)) {
+                singular = true;
+                for (double &v : out.correction_C) v = kNaN;
+            }
         } else {
             singular = true;
             for (double &v : out.correction_C) v = kNaN;

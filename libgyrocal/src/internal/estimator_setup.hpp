@@ -12,6 +12,7 @@ namespace gyrocal {
 constexpr int kMaxSeries = GYROCAL_MAX_CHANNELS + 1;  // the dither angle is series 0
 constexpr int kMaxLines = GYROCAL_MAX_DISTURBANCES * 7;  // sidebands -3..3
 constexpr int kMaxHarmonics = 4;
+constexpr int kMaxBlocksPerPeriod = 50000;
 constexpr int kMaxRegressors = 4 + 2 * (kMaxHarmonics - 1) + 3 + 2 * kMaxLines;  // 69
 
 // Everything the estimator derives once at create time.

@@ -136,6 +136,12 @@ class EstimatorConfig:
         f0 = 1.0 / float(self.dither_period_s)
         # DECISION: the doc gives no bound here; a dither at or above Nyquist cannot be
         # regressed (and periods would be shorter than 2 samples).
+        if not float(self.sample_rate_hz) * float(self.dither_period_s) <= 1e9:
+            raise ValueError(
+                f"dither_period_s: {float(self.sample_rate_hz) * float(self.dither_period_s)!r} samples "
+                "per period; at most 1e9")
+        if not float(self.settle_s) * float(self.sample_rate_hz) <= 2.0 ** 52:
+            raise ValueError(f"settle_s: {self.settle_s!r} s is beyond 2^52 samples")
         if not float(self.sample_rate_hz) * float(self.dither_period_s) >= 8.0:
             raise ValueError(
                 f"dither_period_s: {float(self.sample_rate_hz) * float(self.dither_period_s)!r} samples "
