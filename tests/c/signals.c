@@ -13,6 +13,16 @@ void signal_default(signal_spec *s) {
     s->seed = 1;
 }
 
+gyrocal_estimator_config signal_config(gyrocal_method method) {
+    gyrocal_estimator_config cfg;
+    gyrocal_estimator_config_init(&cfg);
+    cfg.sample_rate_hz = 100.0;
+    cfg.dither_amplitude_rad = 5.0 * M_PI / 180.0;
+    cfg.dither_period_s = 20.0;
+    cfg.method = method;
+    return cfg;
+}
+
 /* xorshift32 + Box-Muller: reproducible on every platform. */
 static double uniform(unsigned *state) {
     unsigned x = *state;

@@ -5,6 +5,8 @@
 
 #include <stddef.h>
 
+#include "gyrocal/gyrocal.h"
+
 typedef struct signal_spec {
     double fs;             /* Hz */
     double duration_s;     /* s, whole record including settle */
@@ -26,7 +28,12 @@ typedef struct signal_data {
     double *t, *dither, *gyro; /* gyro: n x 3 row-major */
 } signal_data;
 
+/* Arc-second in radians, for readable test values. */
+#define SIGNAL_ARCSEC (3.14159265358979323846 / 180.0 / 3600.0)
+
 void signal_default(signal_spec *spec);
+/* Estimator configuration matching signal_default(): 100 Hz, 5 deg, 20 s, library defaults. */
+gyrocal_estimator_config signal_config(gyrocal_method method);
 signal_data signal_make(const signal_spec *spec);
 void signal_free(signal_data *data);
 double signal_gauss(unsigned *state);

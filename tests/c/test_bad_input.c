@@ -22,15 +22,6 @@
 
 static const double ARCSEC = M_PI / 180.0 / 3600.0;
 
-static gyrocal_estimator_config config(gyrocal_method method) {
-    gyrocal_estimator_config cfg;
-    gyrocal_estimator_config_init(&cfg);
-    cfg.sample_rate_hz = 100.0;
-    cfg.dither_amplitude_rad = 5.0 * M_PI / 180.0;
-    cfg.dither_period_s = 20.0;
-    cfg.method = method;
-    return cfg;
-}
 
 static signal_data make_signal(double duration_s, double amplitude_factor, double period_factor) {
     signal_spec s;
@@ -68,7 +59,7 @@ static int contains(const char *haystack, const char *needle) {
 
 static void test_bad_samples_paper(void) {
     signal_data d = make_signal(20.0 + 400.0, 1.0, 1.0);
-    gyrocal_estimator_config cfg = config(GYROCAL_METHOD_PAPER);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_PAPER);
     cfg.saturation_rad_s = 0.5;
     gyrocal_estimator *e;
     gyrocal_dither_result clean, dirty;
@@ -95,7 +86,7 @@ static void test_bad_samples_paper(void) {
 
 static void test_bad_samples_where_they_do_not_count(void) {
     signal_data d = make_signal(20.0 + 200.0, 1.0, 1.0);
-    gyrocal_estimator_config cfg = config(GYROCAL_METHOD_LS);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     cfg.saturation_rad_s = 0.5;
     gyrocal_estimator *e;
     gyrocal_dither_result clean, r;
@@ -135,7 +126,7 @@ static void test_every_sample_bad(void) {
     for (int method = 0; method < 2; ++method) {
         signal_data d = make_signal(20.0 + 100.0, 1.0, 1.0);
         for (size_t i = 0; i < d.n; ++i) d.gyro[3 * i + (i % 3)] = NAN;
-        gyrocal_estimator_config cfg = config((gyrocal_method)method);
+        gyrocal_estimator_config cfg = signal_config((gyrocal_method)method);
         gyrocal_estimator *e;
         gyrocal_dither_result r;
         CHECK_STATUS(run(&cfg, &d, &e, &r), GYROCAL_E_INSUFFICIENT_DATA);
@@ -151,7 +142,7 @@ static void test_every_sample_bad(void) {
 
 static void test_time_first_sample_and_chunk_boundary(void) {
     signal_data d = make_signal(60.0, 1.0, 1.0);
-    gyrocal_estimator_config cfg = config(GYROCAL_METHOD_PAPER);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_PAPER);
     gyrocal_estimator *e = NULL;
     CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_OK);
     const double saved = d.t[0];
@@ -193,7 +184,7 @@ static void test_rate_contradicting_config(void) {
      * after about 250 samples, well before it could be mistaken for a gap. */
     signal_data d = make_signal(20.0, 1.0, 1.0);
     for (size_t i = 0; i < d.n; ++i) d.t[i] = (double)i / 99.9;
-    gyrocal_estimator_config cfg = config(GYROCAL_METHOD_LS);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     gyrocal_estimator *e = NULL;
     CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_OK);
     CHECK_STATUS(gyrocal_estimator_push(e, d.n, d.t, 1, d.dither, 1, d.gyro, 3, 1), GYROCAL_E_TIME);
@@ -210,7 +201,7 @@ static void test_jitter_within_tolerance_is_invisible(void) {
      * times only: the result is bitwise that of the exact grid. */
     for (int method = 0; method < 2; ++method) {
         signal_data d = make_signal(20.0 + 200.0, 1.0, 1.0);
-        gyrocal_estimator_config cfg = config((gyrocal_method)method);
+        gyrocal_estimator_config cfg = signal_config((gyrocal_method)method);
         gyrocal_estimator *e;
         gyrocal_dither_result exact, jittered;
         CHECK_STATUS(run(&cfg, &d, &e, &exact), GYROCAL_OK);
@@ -227,7 +218,7 @@ static void test_jitter_within_tolerance_is_invisible(void) {
 
 static void test_too_little_data(void) {
     for (int method = 0; method < 2; ++method) {
-        gyrocal_estimator_config cfg = config((gyrocal_method)method);
+        gyrocal_estimator_config cfg = signal_config((gyrocal_method)method);
         gyrocal_estimator *e;
         gyrocal_dither_result r;
         /* Only the settle time: no used sample at all. */
@@ -264,7 +255,7 @@ static void test_too_little_data(void) {
 
 static void test_dither_off_nominal(void) {
     for (int method = 0; method < 2; ++method) {
-        gyrocal_estimator_config cfg = config((gyrocal_method)method);
+        gyrocal_estimator_config cfg = signal_config((gyrocal_method)method);
         gyrocal_estimator *e;
         gyrocal_dither_result r;
         /* Absent (below 5 % of nominal): NO_DITHER, estimates NaN, counts valid. */
@@ -313,7 +304,7 @@ static void test_dither_off_nominal(void) {
 /* ---- configuration -------------------------------------------------------------------- */
 
 static void test_invalid_configs(void) {
-    const gyrocal_estimator_config cfg = config(GYROCAL_METHOD_LS);
+    const gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     gyrocal_estimator_config bad;
     gyrocal_estimator *e = NULL;
     gyrocal_estimator_config_init(NULL); /* no crash */
@@ -487,7 +478,7 @@ static void test_compensator_inputs(void) {
 /* ---- NULL ----------------------------------------------------------------------------- */
 
 static void test_null_everywhere(void) {
-    gyrocal_estimator_config cfg = config(GYROCAL_METHOD_LS);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     gyrocal_estimator *e = NULL;
     gyrocal_dither_result r;
     double t = 0.0, th = 0.0, g[3] = {0.0, 0.0, 0.0}, x[3] = {0, 0, 0}, y[3];

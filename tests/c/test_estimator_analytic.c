@@ -9,15 +9,6 @@
 
 static const double ARCSEC = M_PI / 180.0 / 3600.0;
 
-static gyrocal_estimator_config base_config(gyrocal_method method) {
-    gyrocal_estimator_config cfg;
-    gyrocal_estimator_config_init(&cfg);
-    cfg.sample_rate_hz = 100.0;
-    cfg.dither_amplitude_rad = 5.0 * M_PI / 180.0;
-    cfg.dither_period_s = 20.0;
-    cfg.method = method;
-    return cfg;
-}
 
 static gyrocal_status run(const gyrocal_estimator_config *cfg, const signal_data *d,
                           gyrocal_dither_result *r) {
@@ -46,7 +37,7 @@ static void test_ls_recovers_coupling_quadrature_bias_drift(void) {
         s.drift[k] = 2e-9 * (k - 1);
     }
     signal_data d = signal_make(&s);
-    gyrocal_estimator_config cfg = base_config(GYROCAL_METHOD_LS);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     gyrocal_dither_result r;
     CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
     for (int k = 0; k < 3; ++k) {
@@ -76,7 +67,7 @@ static void test_paper_recovers_coupling(void) {
     s.coupling[2] = 20 * ARCSEC;
     s.bias[2] = 1e-6;
     signal_data d = signal_make(&s);
-    gyrocal_estimator_config cfg = base_config(GYROCAL_METHOD_PAPER);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_PAPER);
     gyrocal_dither_result r;
     CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
     /* Error budget of the lock-in read-out after lpf_settle_s = 5 / (2 pi fc sin(pi/2N)):
@@ -104,7 +95,7 @@ static void test_ls_rejects_strong_disturbance(void) {
     }
     s.dist_hz = 1.0 / 7.0;
     signal_data d = signal_make(&s);
-    gyrocal_estimator_config cfg = base_config(GYROCAL_METHOD_LS);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     cfg.n_disturbances = 1;
     cfg.disturbance_hz[0] = 1.0 / 7.0;
     gyrocal_dither_result r;
@@ -119,7 +110,7 @@ static void test_scale_factor_to_ppm_with_quantised_encoder(void) {
     s.encoder_lsb = 0.5 * ARCSEC;
     s.coupling[1] = -(1.0 + 100e-6);
     signal_data d = signal_make(&s);
-    gyrocal_estimator_config cfg = base_config(GYROCAL_METHOD_LS);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     gyrocal_dither_result r;
     CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
     CHECK_CLOSE(r.coupling[1], s.coupling[1], 0.2e-6, 0.0, "scale factor to 0.2 ppm");
@@ -133,7 +124,7 @@ static void test_dither_frequency_off_nominal(void) {
     s.coupling[0] = 62 * ARCSEC;
     s.coupling[1] = -1.0;
     signal_data d = signal_make(&s);
-    gyrocal_estimator_config cfg = base_config(GYROCAL_METHOD_LS);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     gyrocal_dither_result r;
     CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
     CHECK_CLOSE(r.dither_frequency_hz, 1.0 / s.period_s, 1e-5, 0.0, "measured frequency");
@@ -157,7 +148,7 @@ static void test_white_noise_std_is_honest(void) {
         s.noise[0] = 1.45e-6;
         s.seed = 1000u + (unsigned)trial;
         signal_data d = signal_make(&s);
-        gyrocal_estimator_config cfg = base_config(GYROCAL_METHOD_LS);
+        gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
         gyrocal_dither_result r;
         run(&cfg, &d, &r);
         sum += r.coupling[0];

@@ -13,12 +13,7 @@
 static const double ARCSEC = M_PI / 180.0 / 3600.0;
 
 static gyrocal_estimator_config config(gyrocal_method method) {
-    gyrocal_estimator_config cfg;
-    gyrocal_estimator_config_init(&cfg);
-    cfg.sample_rate_hz = 100.0;
-    cfg.dither_amplitude_rad = 5.0 * M_PI / 180.0;
-    cfg.dither_period_s = 20.0;
-    cfg.method = method;
+    gyrocal_estimator_config cfg = signal_config(method);
     cfg.n_disturbances = 1;
     cfg.disturbance_hz[0] = 1.0 / 7.0;
     return cfg;
