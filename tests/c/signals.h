@@ -28,9 +28,6 @@ typedef struct signal_data {
     double *t, *dither, *gyro; /* gyro: n x 3 row-major */
 } signal_data;
 
-/* Arc-second in radians, for readable test values. */
-#define SIGNAL_ARCSEC (3.14159265358979323846 / 180.0 / 3600.0)
-
 void signal_default(signal_spec *spec);
 /* Estimator configuration matching signal_default(): 100 Hz, 5 deg, 20 s, library defaults. */
 gyrocal_estimator_config signal_config(gyrocal_method method);
