@@ -14,6 +14,13 @@ using Matrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowM
                              kMaxRegressors, kMaxRegressors>;
 using Vector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRegressors, 1>;
 
+// Complex product without std::complex's Inf/NaN recovery branch (C99 Annex G semantics):
+// every operand here is a finite unit phasor or kernel sum, and the branch cost a quarter of
+// the per-block time.
+inline std::complex<double> mul(std::complex<double> a, std::complex<double> b) {
+    return {a.real() * b.real() - a.imag() * b.imag(), a.real() * b.imag() + a.imag() * b.real()};
+}
+
 // Taper corrections of the dither-line rows, per ramp period (at most 2 x 8 of them).
 struct RampRows {
     double w1[2 * 8][2][kMaxRegressors];
@@ -154,14 +161,14 @@ void BlockRegression::block_regressors(const cplx *phase, double ub, int L, doub
     const EstimatorSetup &s = *setup_;
     const Kernel &k = kernel(L);
     const double n0 = s.samples_per_period;
-    const cplx e0 = phase[0] * k.g[0];
-    const cplx e0u = phase[0] * (ub * k.g[0] + k.g_ramp / n0);
+    const cplx e0 = mul(phase[0], k.g[0]);
+    const cplx e0u = mul(phase[0], ub * k.g[0] + k.g_ramp / n0);
     r[0] = e0.real();
     r[1] = e0.imag();
     r[2] = e0u.real();
     r[3] = e0u.imag();
     for (int h = 0; h < s.n_harmonic_pairs; ++h) {
-        const cplx e = phase[1 + h] * k.g[1 + h];
+        const cplx e = mul(phase[1 + h], k.g[1 + h]);
         r[4 + 2 * h] = e.real();
         r[5 + 2 * h] = e.imag();
     }
@@ -175,7 +182,7 @@ void BlockRegression::block_regressors(const cplx *phase, double ub, int L, doub
     const int l0 = p0 + s.n_poly;
     for (int l = 0; l < s.n_lines; ++l) {
         const int f = s.cfg.harmonics + l;
-        const cplx e = phase[f] * k.g[f];
+        const cplx e = mul(phase[f], k.g[f]);
         r[l0 + 2 * l] = e.real();
         r[l0 + 2 * l + 1] = e.imag();
     }
@@ -229,7 +236,7 @@ bool BlockRegression::close_block() {
         return true;
     }
     if (full) {
-        for (int f = 0; f < n_freq_; ++f) phase_[f] *= full_step_[f];
+        for (int f = 0; f < n_freq_; ++f) phase_[f] = mul(phase_[f], full_step_[f]);
     } else {
         const double tau = static_cast<double>(block_start_) * s.dt;
         for (int f = 0; f < n_freq_; ++f) phase_[f] = std::polar(1.0, omega_[f] * tau);
