@@ -55,10 +55,13 @@ void LockIn::anchor_reference(int64_t m, int64_t period_start_m) {
 // so the compiler keeps them in registers; lanes are innermost so it vectorises across them.
 template <int Sections>
 GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const unsigned char *bad) {
-    constexpr int kLanes = kLockInLanes;
+    // Six lanes are padded to eight so every per-lane array is two whole 4-wide vectors; the
+    // two extra lanes filter zeros and are never read back.
+    constexpr int kLanes = 8;
+    constexpr int kUsed = kLockInLanes;
     constexpr int kCh = GYROCAL_MAX_CHANNELS;
     double b0[Sections], b1[Sections], b2[Sections], a1[Sections], a2[Sections];
-    double z1[Sections][kLanes], z2[Sections][kLanes];
+    alignas(32) double z1[Sections][kLanes], z2[Sections][kLanes];
     for (int s = 0; s < Sections; ++s) {
         b0[s] = cascade_.b0[s];
         b1[s] = cascade_.b1[s];
@@ -66,17 +69,16 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const uns
         a1[s] = cascade_.a1[s];
         a2[s] = cascade_.a2[s];
         for (int l = 0; l < kLanes; ++l) {
-            z1[s][l] = cascade_.z1[s][l];
-            z2[s][l] = cascade_.z2[s][l];
+            z1[s][l] = l < kUsed ? cascade_.z1[s][l] : 0.0;
+            z2[s][l] = l < kUsed ? cascade_.z2[s][l] : 0.0;
         }
     }
-    double held[kLanes], sum[kLanes], sum2[kLanes], shift[kLanes], x[kLanes];
+    alignas(32) double sum[kLanes], sum2[kLanes], shift[kLanes], x[kLanes];
     for (int l = 0; l < kLanes; ++l) {
-        held[l] = held_[l];
-        sum[l] = sum_[l];
-        sum2[l] = sum2_[l];
-        shift[l] = shift_[l];
-        x[l] = last_[l];
+        sum[l] = l < kUsed ? sum_[l] : 0.0;
+        sum2[l] = l < kUsed ? sum2_[l] : 0.0;
+        shift[l] = l < kUsed ? shift_[l] : 0.0;
+        x[l] = l < kUsed ? last_[l] : 0.0;
     }
     double rc = ref_cos_, rs = ref_sin_;
     const double sc = step_cos_, ss = step_sin_;
@@ -85,14 +87,15 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const uns
     for (int i = 0; i < n; ++i) {
         const double *g = gyro + kCh * i;
         if (bad[i]) {
-            for (int l = 0; l < kLanes; ++l) x[l] = held[l];
+            for (int l = 0; l < kUsed; ++l) x[l] = held_[l];
         } else {
             for (int c = 0; c < kCh; ++c) {
                 x[c] = g[c] * rc;
                 x[kCh + c] = g[c] * rs;
             }
-            for (int l = 0; l < kLanes; ++l) held[l] = x[l];
+            for (int l = 0; l < kUsed; ++l) held_[l] = x[l];
         }
+        x[6] = x[7] = 0.0;
         for (int s = 0; s < Sections; ++s)
             for (int l = 0; l < kLanes; ++l) {
                 const double in = x[l];
@@ -111,7 +114,7 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const uns
             }
         }
         ++count;
-        // One-sample rotation of the reference; exact recomputation every 64 samples keeps
+        // One-sample rotation of the reference; exact recomputation every 256 samples keeps
         // the recurrence's rounding from accumulating.
         if ((count & 255) == 0) {
             const double phase =
@@ -125,12 +128,11 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const uns
         }
     }
     for (int s = 0; s < Sections; ++s)
-        for (int l = 0; l < kLanes; ++l) {
+        for (int l = 0; l < kUsed; ++l) {
             cascade_.z1[s][l] = z1[s][l];
             cascade_.z2[s][l] = z2[s][l];
         }
-    for (int l = 0; l < kLanes; ++l) {
-        held_[l] = held[l];
+    for (int l = 0; l < kUsed; ++l) {
         sum_[l] = sum[l];
         sum2_[l] = sum2[l];
         shift_[l] = shift[l];
