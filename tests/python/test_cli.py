@@ -342,3 +342,30 @@ def test_console_entry_propagates_exit_codes(tmp_path):
     r = subprocess.run([sys.executable, "-m", "gyrocal.cli", "calibrate", str(bad), "-o",
                         str(tmp_path / "c.json")], capture_output=True, text=True)
     assert r.returncode == 3 and f"{bad}:2: " in r.stderr
+
+
+def test_nan_cells_are_skipped_and_flagged_in_the_report(session, capsys, tmp_path):
+    d = _copy_session(session, tmp_path / "d")
+    _edit_line(d / "east.csv", 5001, lambda s: ",".join(
+        "nan" if i == 3 else v for i, v in enumerate(s.split(","))))
+    code, out, err = run(capsys, "calibrate", d / "session.json", "-o", tmp_path / "cal.json")
+    assert code == 0, err
+    east = [line for line in out.splitlines() if line.strip().startswith("east")]
+    assert east and "NONFINITE" in east[0], out
+    cal = json.loads((tmp_path / "cal.json").read_text())
+    truth = json.loads((session / "s" / "truth.json").read_text())
+    # one dropped block barely moves the estimate
+    assert abs(cal["misalignment_arcsec"]["xy"] - truth["misalignment_arcsec"]["xy"]) < 1.0
+
+
+def test_no_dither_exits_3_naming_the_file_and_writes_nothing(session, capsys, tmp_path):
+    d = _copy_session(session, tmp_path / "d")
+    north = d / "north.csv"
+    lines = north.read_text().splitlines()
+    north.write_text("\n".join([lines[0]] + [",".join(
+        "0.0" if i == 1 else v for i, v in enumerate(l.split(","))) for l in lines[1:]]) + "\n")
+    before = names(tmp_path)
+    code, _, err = run(capsys, "calibrate", d / "session.json", "-o", tmp_path / "cal.json")
+    assert code == 3, err
+    assert "north.csv" in err and "no dither" in err, err
+    assert names(tmp_path) == before
