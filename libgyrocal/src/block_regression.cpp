@@ -21,12 +21,18 @@ inline std::complex<double> mul(std::complex<double> a, std::complex<double> b) 
     return {a.real() * b.real() - a.imag() * b.imag(), a.real() * b.imag() + a.imag() * b.real()};
 }
 
-// Taper corrections of the dither-line rows, per ramp period (at most 2 x 8 of them).
+// Taper corrections (w - 1) h R[F] R^T / L of the noise rows, per ramp period (at most 2 x 8).
 struct RampRows {
     double w1[2 * 8][2][kMaxRegressors];
-    double w2[2 * 8][2][kMaxRegressors];
-    double b1[2 * 8][kMaxSeries][2];
 };
+
+// Hann weight of a block within its period for the noise batches: sin^2(pi (c + 1/2) / N) at
+// the block's centre c (samples from the period start), N the period's length.
+inline double period_window(int64_t offset, int length, int64_t period_length) {
+    const double c = static_cast<double>(offset) + 0.5 * (length - 1);
+    const double s = std::sin(M_PI * (c + 0.5) / static_cast<double>(period_length));
+    return s * s;
+}
 
 }  // namespace
 
@@ -57,12 +63,17 @@ void BlockRegression::configure(const EstimatorSetup &setup, int n_series) {
     ring_.assign(static_cast<size_t>(taper_), PeriodStore());
     for (auto &p : first_) shape(p);
     for (auto &p : ring_) shape(p);
+    for (auto &t : windows_) {
+        t.length = -1;
+        t.h.assign(static_cast<size_t>(max_blocks), 0.0);
+    }
     for (auto &c : local_) {
         c.length = -1;
         c.a.assign(static_cast<size_t>(P_) * static_cast<size_t>(P_), 0.0);
     }
     for (auto &level : levels_) {
         level.a_kept.assign(static_cast<size_t>(kBatchesKept * 2 * P_), 0.0);
+        level.a2_kept.assign(static_cast<size_t>(kBatchesKept * 4), 0.0);
         level.b_kept.assign(static_cast<size_t>(kBatchesKept * n_series_ * 2), 0.0);
     }
     reset();
@@ -79,6 +90,7 @@ void BlockRegression::reset() {
         level.periods_in_part = 0;
         level.batches = 0;
         std::memset(level.a_part, 0, sizeof level.a_part);
+        std::memset(level.a2_part, 0, sizeof level.a2_part);
         std::memset(level.b_part, 0, sizeof level.b_part);
     }
     period_end_ = 0;
@@ -95,7 +107,24 @@ void BlockRegression::start_period() {
     for (int f = 0; f < n_freq_; ++f) period_phase_[f] = phase_[f] = std::polar(1.0, omega_[f] * tau);
     period_start_ = m_;
     period_length_ = period_end_ - m_;
+    // The noise window's weights depend only on the period's length: computed once per length.
+    WindowTable *table = windows_[0].length == period_length_   ? &windows_[0]
+                         : windows_[1].length == period_length_ ? &windows_[1]
+                                                                : nullptr;
+    if (!table) {
+        table = windows_[0].length < 0 ? &windows_[0] : &windows_[1];
+        table->length = period_length_;
+        const int D = setup_->block_length;
+        size_t j = 0;
+        for (int64_t start = 0; start < period_length_; start += D, ++j)
+            table->h[j] = period_window(start, static_cast<int>(std::min<int64_t>(D, period_length_ - start)),
+                                        period_length_);
+    }
+    window_ = table->h.data();
     std::memset(a_period_, 0, sizeof a_period_);
+    std::memset(ah_period_, 0, sizeof ah_period_);
+    std::memset(ah2_period_, 0, sizeof ah2_period_);
+    std::memset(bh_period_, 0, sizeof bh_period_);
     std::memset(b_period_, 0, sizeof b_period_);
     std::memset(block_sum_, 0, sizeof block_sum_);
     block_count_ = 0;
@@ -204,6 +233,15 @@ bool BlockRegression::close_block() {
                 const double y = block_sum_[k] * w;
                 double *b = b_period_[k];
                 for (int i = 0; i < P; ++i) b[i] += r[i] * y;
+            }
+            // Noise rows, Hann-windowed over the period.
+            const double h = window_[(block_start_ - period_start_) / s.block_length];
+            for (int f = 0; f < 2; ++f) {
+                const double hr = h * r[f] * w;
+                for (int i = 0; i < P; ++i) ah_period_[f][i] += hr * r[i];
+                ah2_period_[f][0] += h * hr * r[0];
+                ah2_period_[f][1] += h * hr * r[1];
+                for (int k = 0; k < n_series_; ++k) bh_period_[k][f] += hr * block_sum_[k];
             }
             period_samples_ += L;
             // Keep the block for the taper, which is applied when a result is asked for.
@@ -318,16 +356,22 @@ void BlockRegression::close_period() {
     // the completed batch while the level can still be chosen (fewer than 16 batches).
     for (int l = 0; l < kNoiseLevels; ++l) {
         NoiseLevel &level = levels_[l];
-        for (int f = 0; f < 2; ++f)
-            for (int i = 0; i < P; ++i) level.a_part[f][i] += a_period_[f * P + i];
+        for (int f = 0; f < 2; ++f) {
+            for (int i = 0; i < P; ++i) level.a_part[f][i] += ah_period_[f][i];
+            level.a2_part[f][0] += ah2_period_[f][0];
+            level.a2_part[f][1] += ah2_period_[f][1];
+        }
         for (int k = 0; k < n_series_; ++k)
-            for (int f = 0; f < 2; ++f) level.b_part[k][f] += b_period_[k][f];
+            for (int f = 0; f < 2; ++f) level.b_part[k][f] += bh_period_[k][f];
         if (++level.periods_in_part < (int64_t{1} << l)) continue;
         if (level.batches < kBatchesKept) {
             const size_t j = static_cast<size_t>(level.batches);
             double *a = level.a_kept.data() + j * static_cast<size_t>(2 * P);
             for (int f = 0; f < 2; ++f)
                 for (int i = 0; i < P; ++i) a[f * P + i] = level.a_part[f][i];
+            double *a2 = level.a2_kept.data() + j * 4;
+            for (int f = 0; f < 2; ++f)
+                for (int g = 0; g < 2; ++g) a2[2 * f + g] = level.a2_part[f][g];
             double *b = level.b_kept.data() + j * static_cast<size_t>(2 * n_series_);
             for (int k = 0; k < n_series_; ++k)
                 for (int f = 0; f < 2; ++f) b[2 * k + f] = level.b_part[k][f];
@@ -335,6 +379,7 @@ void BlockRegression::close_period() {
         ++level.batches;
         level.periods_in_part = 0;
         std::memset(level.a_part, 0, sizeof level.a_part);
+        std::memset(level.a2_part, 0, sizeof level.a2_part);
         std::memset(level.b_part, 0, sizeof level.b_part);
     }
 
@@ -393,15 +438,12 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
                         aw(a, b) += c1 * r[a] * r[b];
                         aw2(a, b) += c2 * r[a] * r[b];
                     }
-                for (int f = 0; f < 2; ++f) {
-                    for (int b = 0; b < P; ++b) {
-                        rows.w1[slot_index][f][b] += c1 * r[f] * r[b];
-                        rows.w2[slot_index][f][b] += c2 * r[f] * r[b];
-                    }
-                    for (int k2 = 0; k2 < n_series_; ++k2)
-                        rows.b1[slot_index][k2][f] +=
-                            c1 * r[f] * p->y[static_cast<size_t>(j) * static_cast<size_t>(n_series_) + static_cast<size_t>(k2)];
-                }
+                const int64_t ps = round_half_away(static_cast<double>(k) * n0);
+                const int64_t pe = round_half_away(static_cast<double>(k + 1) * n0);
+                const double h = period_window(static_cast<int64_t>(p->start[static_cast<size_t>(j)]) - ps,
+                                               static_cast<int>(L), pe - ps);
+                for (int f = 0; f < 2; ++f)
+                    for (int b = 0; b < P; ++b) rows.w1[slot_index][f][b] += c1 * h * r[f] * r[b];
                 for (int k2 = 0; k2 < n_series_; ++k2) {
                     const double y = p->y[static_cast<size_t>(j) * static_cast<size_t>(n_series_) + static_cast<size_t>(k2)];
                     for (int a = 0; a < P; ++a) bw(a, k2) += c1 * r[a] * y;
@@ -459,26 +501,24 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
     }
     for (int j = 0; j < nb; ++j) {
         const double *a = level.a_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * P);
+        const double *a2 = level.a2_kept.data() + static_cast<size_t>(j) * 4;
         const double *bk = level.b_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * n_series_);
-        Matrix row_w(2, P), row_w2(2, P), bwj(2, n_series_);
+        // row_h = A_b^h[F,:] (Hann over each period), row_hw the same with the taper as well.
+        Matrix row_h(2, P), row_hw(2, P), bh(2, n_series_);
         for (int f = 0; f < 2; ++f) {
-            for (int i = 0; i < P; ++i) row_w(f, i) = row_w2(f, i) = a[f * P + i];
-            for (int k = 0; k < n_series_; ++k) bwj(f, k) = bk[2 * k + f];
+            for (int i = 0; i < P; ++i) row_h(f, i) = row_hw(f, i) = a[f * P + i];
+            for (int k = 0; k < n_series_; ++k) bh(f, k) = bk[2 * k + f];
         }
         for (int64_t k = static_cast<int64_t>(j) << chosen; k < (static_cast<int64_t>(j + 1) << chosen); ++k) {
             if (R == 0 || (k >= R && k < K - R)) continue;
             const int slot_index = k < R ? static_cast<int>(k) : static_cast<int>(R + (k - (K - R)));
-            for (int f = 0; f < 2; ++f) {
-                for (int i = 0; i < P; ++i) {
-                    row_w(f, i) += rows.w1[slot_index][f][i];
-                    row_w2(f, i) += rows.w2[slot_index][f][i];
-                }
-                for (int s2 = 0; s2 < n_series_; ++s2) bwj(f, s2) += rows.b1[slot_index][s2][f];
-            }
+            for (int f = 0; f < 2; ++f)
+                for (int i = 0; i < P; ++i) row_hw(f, i) += rows.w1[slot_index][f][i];
         }
-        expected_unit += row_w2(0, 0) + row_w2(1, 1) - 2.0 * (row_w * ainv * row_w2.transpose()).trace() +
-                         (row_w * cov * row_w.transpose()).trace();
-        const Matrix resid = bwj - row_w * xs;
+        // z_b = b_b^h - A_b^h x; E|z_b|^2/sigma^2 = tr A_b^{h^2}[F,F] - 2 tr(A^h A_w^-1 A^{hw}^T) + tr(A^h cov A^h^T)
+        expected_unit += a2[0] + a2[3] - 2.0 * (row_h * ainv * row_hw.transpose()).trace() +
+                         (row_h * cov * row_h.transpose()).trace();
+        const Matrix resid = bh - row_h * xs;
         for (int k = 0; k < n_series_; ++k) z[k] += resid.col(k).squaredNorm();
     }
     for (int k = 0; k < n_series_; ++k) out.sigma2[k] = expected_unit > 0.0 ? z[k] / expected_unit : NAN;

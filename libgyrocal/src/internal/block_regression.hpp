@@ -76,10 +76,12 @@ private:
     struct NoiseLevel {
         int64_t periods_in_part = 0;
         double a_part[2][kMaxRegressors];
+        double a2_part[2][2];
         double b_part[kMaxSeries][2];
         int64_t batches = 0;        // complete batches so far
-        std::vector<double> a_kept; // kBatchesKept x 2 x P
-        std::vector<double> b_kept; // kBatchesKept x n_series x 2
+        std::vector<double> a_kept; // kBatchesKept x 2 x P: h-windowed F rows of A
+        std::vector<double> a2_kept; // kBatchesKept x 2 x 2: h^2-windowed [F,F]
+        std::vector<double> b_kept; // kBatchesKept x n_series x 2: h-windowed F rows of b
     };
 
     struct Kernel;
@@ -109,6 +111,13 @@ private:
         std::vector<double> a;  // P x P
     };
     LocalNormal local_[3];
+    // Hann weights of the blocks of a period, per period length (two lengths at most).
+    struct WindowTable {
+        int64_t length = -1;
+        std::vector<double> h;
+    };
+    WindowTable windows_[2];
+    const double *window_ = nullptr;  // the current period's table
     int local_next_ = 0;
     int64_t period_start_ = 0;    // first used-sample index of the current period
     int64_t period_length_ = 0;   // its length in samples
@@ -130,6 +139,11 @@ private:
 
     // Current period.
     double a_period_[kMaxRegressors * kMaxRegressors];
+    // The period's dither-line rows with a Hann window h over the period, for the noise
+    // batches: their projections must not see far-off lines through rectangular sidelobes.
+    double ah_period_[2][kMaxRegressors];
+    double ah2_period_[2][2];
+    double bh_period_[kMaxSeries][2];
     double b_period_[kMaxSeries][kMaxRegressors];
     int64_t period_samples_ = 0;
 

@@ -130,25 +130,31 @@ def fit_series(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray,
     level = max([l for l in range(24) if K // 2 ** l >= 8] or [0])
     B = 2 ** level
     nb = K // B
-    # batch sums of the dither-line rows with the taper weights w and w^2 (unweighted except
-    # in the ramp periods), and of the data with w
-    def per_batch(weights, Y=None):
-        M = (weights[:, None] * Rw) if Y is None else None
-        if Y is None:
-            per_k = np.add.reduceat(M[:, :, None] * Rw[:, None, :], first, axis=0)[:, F, :]
-        else:
-            per_k = np.add.reduceat((weights[:, None] * Rw)[:, :, None] * Y[:, None, :], first, axis=0)[:, F, :]
+    # Hann window h over each period for the noise rows: sin^2(pi (c + 1/2) / N_k) at each
+    # block's centre c (samples from its period's start), N_k the period's length
+    period_of_block = np.repeat(np.arange(K), np.diff(np.append(first, len(L))))
+    p_start = bounds[:-1][period_of_block]
+    p_len = np.diff(bounds)[period_of_block]
+    c_local = (starts - p_start) + 0.5 * (L - 1)
+    h = np.sin(np.pi * (c_local + 0.5) / p_len) ** 2
+
+    def per_batch(weights, Y=None, cols=None):
+        right = Rw if Y is None else Y
+        per_k = np.add.reduceat((weights[:, None] * Rw[:, F])[:, :, None] * right[:, None, :], first, axis=0)
+        if cols is not None:
+            per_k = per_k[:, :, cols]
         return per_k[: nb * B].reshape(nb, B, *per_k.shape[1:]).sum(axis=1)
 
-    A_bw = per_batch(taper)                 # (nb, 2, P)
-    A_bw2 = per_batch(taper ** 2)           # (nb, 2, P)
-    b_bw = per_batch(taper, Yw)             # (nb, 2, S)
-    resid = b_bw - np.einsum("nfp,ps->nfs", A_bw, x)
+    A_bh = per_batch(h)                      # (nb, 2, P) h-windowed F rows
+    A_bh2 = per_batch(h ** 2, cols=F)        # (nb, 2, 2)
+    A_bhw = per_batch(h * taper)             # (nb, 2, P)
+    b_bh = per_batch(h, Yw)                  # (nb, 2, S)
+    resid = b_bh - np.einsum("nfp,ps->nfs", A_bh, x)
     Z = np.einsum("nfs,nfs->s", resid, resid)
     Z_expanded = Z
-    dof = (float(np.sum(A_bw2[:, 0, 0] + A_bw2[:, 1, 1]))
-           - 2.0 * float(np.einsum("nfp,pq,nfq->", A_bw, A_inv, A_bw2))
-           + float(np.einsum("nfp,pq,nfq->", A_bw, cov_x, A_bw)))
+    dof = (float(np.sum(A_bh2[:, 0, 0] + A_bh2[:, 1, 1]))
+           - 2.0 * float(np.einsum("nfp,pq,nfq->", A_bh, A_inv, A_bhw))
+           + float(np.einsum("nfp,pq,nfq->", A_bh, cov_x, A_bh)))
     sigma2 = Z / dof
 
     W = np.zeros((2, P))
