@@ -70,6 +70,7 @@ void BlockRegression::configure(const EstimatorSetup &setup, int n_series) {
     for (auto &c : local_) {
         c.length = -1;
         c.a.assign(static_cast<size_t>(P_) * static_cast<size_t>(P_), 0.0);
+        c.ah.assign(static_cast<size_t>(2 * P_), 0.0);
     }
     for (auto &level : levels_) {
         level.a_kept.assign(static_cast<size_t>(kBatchesKept * 2 * P_), 0.0);
@@ -161,14 +162,16 @@ const BlockRegression::Kernel &BlockRegression::kernel(int length) {
 
 // The normal matrix of a whole period of `length` samples laid out from a start at tau = 0,
 // u = 0 (cached per length: a fractional N0 gives two lengths).
-const double *BlockRegression::local_normal(int64_t length) {
+const BlockRegression::LocalNormal &BlockRegression::local_normal(int64_t length) {
     for (auto &c : local_)
-        if (c.length == length) return c.a.data();
+        if (c.length == length) return c;
     LocalNormal &c = local_[local_next_];
     local_next_ = (local_next_ + 1) % static_cast<int>(sizeof local_ / sizeof local_[0]);
     c.length = length;
     const int P = P_;
     std::fill(c.a.begin(), c.a.end(), 0.0);
+    std::fill(c.ah.begin(), c.ah.end(), 0.0);
+    for (double &v : c.ah2) v = 0.0;
     const int D = setup_->block_length;
     cplx phase[1 + kMaxHarmonics + kMaxLines];
     double r[kMaxRegressors];
@@ -180,8 +183,14 @@ const double *BlockRegression::local_normal(int64_t length) {
         const double w = 1.0 / static_cast<double>(L);
         for (int i = 0; i < P; ++i)
             for (int j = 0; j < P; ++j) c.a[static_cast<size_t>(i * P + j)] += r[i] * w * r[j];
+        const double h = period_window(start, L, length);
+        for (int f = 0; f < 2; ++f) {
+            for (int j = 0; j < P; ++j) c.ah[static_cast<size_t>(f * P + j)] += h * r[f] * w * r[j];
+            c.ah2[2 * f] += h * h * r[f] * w * r[0];
+            c.ah2[2 * f + 1] += h * h * r[f] * w * r[1];
+        }
     }
-    return c.a.data();
+    return c;
 }
 
 // The block's regressor sums from the phasors at its first sample, its start in periods (ub)
@@ -234,13 +243,11 @@ bool BlockRegression::close_block() {
                 double *b = b_period_[k];
                 for (int i = 0; i < P; ++i) b[i] += r[i] * y;
             }
-            // Noise rows, Hann-windowed over the period.
+            // The data side of the noise rows, Hann-windowed over the period (the matrix side
+            // comes from the period's template in close_period).
             const double h = window_[(block_start_ - period_start_) / s.block_length];
             for (int f = 0; f < 2; ++f) {
                 const double hr = h * r[f] * w;
-                for (int i = 0; i < P; ++i) ah_period_[f][i] += hr * r[i];
-                ah2_period_[f][0] += h * hr * r[0];
-                ah2_period_[f][1] += h * hr * r[1];
                 for (int k = 0; k < n_series_; ++k) bh_period_[k][f] += hr * block_sum_[k];
             }
             period_samples_ += L;
@@ -254,11 +261,19 @@ bool BlockRegression::close_block() {
                 current_.start[j] = static_cast<double>(block_start_);
             }
         } else {
-            // A dropped block: take its share back out of the period's normal matrix (rare).
+            // A dropped block: take its share back out of the period's normal matrix and of
+            // the noise rows (rare).
             for (int i = 0; i < P; ++i) {
                 const double ri = r[i] * w;
                 double *row = a_period_ + i * P;
                 for (int j = i; j < P; ++j) row[j] -= ri * r[j];
+            }
+            const double h = window_[(block_start_ - period_start_) / s.block_length];
+            for (int f = 0; f < 2; ++f) {
+                const double hr = h * r[f] * w;
+                for (int i = 0; i < P; ++i) ah_period_[f][i] -= hr * r[i];
+                ah2_period_[f][0] -= h * hr * r[0];
+                ah2_period_[f][1] -= h * hr * r[1];
             }
         }
     }
@@ -293,7 +308,8 @@ void BlockRegression::close_period() {
     // same regressor laid out from tau = 0 (phasor rotations by w tau_k, and u -> u_k + u for
     // the ramp and polynomial terms). T_k is block diagonal with blocks of at most 4, so this
     // costs O(P^2) per period instead of O(P^2) per block.
-    const double *a_loc = local_normal(period_length_);
+    const LocalNormal &loc = local_normal(period_length_);
+    const double *a_loc = loc.a.data();
     const double uk = static_cast<double>(period_start_) / s.samples_per_period;
     struct Block {
         int offset, size;
@@ -347,6 +363,29 @@ void BlockRegression::close_period() {
                     a_period_[(I.offset + i) * P + J.offset + j] += acc;
                 }
         }
+    }
+    // The noise rows: F rows of T_k AH_loc T_k^T = Rot (AH_loc[F,:] T_k^T), and Rot AH2 Rot^T.
+    {
+        const double(&r0)[4][4] = blocks[0].t;  // its top-left 2 x 2 is the f0 rotation
+        double right[2][kMaxRegressors];
+        for (int bj = 0; bj < nb; ++bj) {
+            const Block &J = blocks[bj];
+            for (int f = 0; f < 2; ++f)
+                for (int j = 0; j < J.size; ++j) {
+                    double acc = 0.0;
+                    for (int m = 0; m < J.size; ++m) acc += loc.ah[static_cast<size_t>(f * P + J.offset + m)] * J.t[j][m];
+                    right[f][J.offset + j] = acc;
+                }
+        }
+        for (int f = 0; f < 2; ++f)
+            for (int i = 0; i < P; ++i) ah_period_[f][i] += r0[f][0] * right[0][i] + r0[f][1] * right[1][i];
+        for (int f = 0; f < 2; ++f)
+            for (int g = 0; g < 2; ++g) {
+                double acc = 0.0;
+                for (int m = 0; m < 2; ++m)
+                    for (int q = 0; q < 2; ++q) acc += r0[f][m] * loc.ah2[2 * m + q] * r0[g][q];
+                ah2_period_[f][g] += acc;
+            }
     }
     for (int i = 0; i < P * P; ++i) a_[i] += a_period_[i];
     for (int k = 0; k < n_series_; ++k)

@@ -85,10 +85,11 @@ private:
     };
 
     struct Kernel;
+    struct LocalNormal;
     void start_period();
     const Kernel &kernel(int length);
     void block_regressors(const cplx *phase, double ub, int length, double *r);
-    const double *local_normal(int64_t length);
+    const LocalNormal &local_normal(int64_t length);
     void close_period();
 
     const EstimatorSetup *setup_ = nullptr;
@@ -108,7 +109,9 @@ private:
     // Normal matrices of a whole period laid out from tau = 0, per period length.
     struct LocalNormal {
         int64_t length = -1;
-        std::vector<double> a;  // P x P
+        std::vector<double> a;   // P x P
+        std::vector<double> ah;  // 2 x P: Hann-windowed dither-line rows
+        double ah2[4] = {0, 0, 0, 0};  // 2 x 2: h^2-windowed [F,F]
     };
     LocalNormal local_[3];
     // Hann weights of the blocks of a period, per period length (two lengths at most).
