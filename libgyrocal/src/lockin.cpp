@@ -5,6 +5,10 @@
 #include "internal/butterworth.hpp"
 #include "internal/lockin.hpp"
 
+#if GYROCAL_HAVE_DISPATCH
+#include <immintrin.h>
+#endif
+
 namespace gyrocal {
 
 void LockIn::configure(const EstimatorSetup &setup) {
@@ -12,7 +16,14 @@ void LockIn::configure(const EstimatorSetup &setup) {
     const auto &c = setup.cfg;
     double sos[6 * kButterMaxSections];
     butter_lowpass_sos(c.lpf_order, c.lpf_cutoff_hz, c.sample_rate_hz, sos);
-    cascade_.configure(sos, (c.lpf_order + 1) / 2, 2 * c.channels);
+    sections_ = (c.lpf_order + 1) / 2;
+    for (int s = 0; s < sections_; ++s) {
+        b0_[s] = sos[6 * s + 0];
+        b1_[s] = sos[6 * s + 1];
+        b2_[s] = sos[6 * s + 2];
+        a1_[s] = sos[6 * s + 4];
+        a2_[s] = sos[6 * s + 5];
+    }
     // k_e: the first period that starts at least lpf_settle_s after t_start.
     window_first_period_ = 0;
     while (round_half_away(static_cast<double>(window_first_period_) * setup.samples_per_period) <
@@ -24,7 +35,9 @@ void LockIn::configure(const EstimatorSetup &setup) {
 }
 
 void LockIn::reset() {
-    cascade_.reset();
+    std::memset(y_, 0, sizeof y_);
+    std::memset(p_, 0, sizeof p_);
+    std::memset(z2_, 0, sizeof z2_);
     std::memset(held_, 0, sizeof held_);
     std::memset(last_, 0, sizeof last_);
     std::memset(sum_, 0, sizeof sum_);
@@ -55,30 +68,29 @@ void LockIn::anchor_reference(int64_t m, int64_t period_start_m) {
 // so the compiler keeps them in registers; lanes are innermost so it vectorises across them.
 template <int Sections>
 GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const unsigned char *bad) {
-    // Six lanes are padded to eight so every per-lane array is two whole 4-wide vectors; the
-    // two extra lanes filter zeros and are never read back.
-    constexpr int kLanes = 8;
-    constexpr int kUsed = kLockInLanes;
+    constexpr int kLanes = kLockInPadded;
     constexpr int kCh = GYROCAL_MAX_CHANNELS;
     double b0[Sections], b1[Sections], b2[Sections], a1[Sections], a2[Sections];
-    alignas(32) double z1[Sections][kLanes], z2[Sections][kLanes];
+    alignas(32) double y[Sections][kLanes], p[Sections][kLanes], z2[Sections][kLanes];
     for (int s = 0; s < Sections; ++s) {
-        b0[s] = cascade_.b0[s];
-        b1[s] = cascade_.b1[s];
-        b2[s] = cascade_.b2[s];
-        a1[s] = cascade_.a1[s];
-        a2[s] = cascade_.a2[s];
+        b0[s] = b0_[s];
+        b1[s] = b1_[s];
+        b2[s] = b2_[s];
+        a1[s] = a1_[s];
+        a2[s] = a2_[s];
         for (int l = 0; l < kLanes; ++l) {
-            z1[s][l] = l < kUsed ? cascade_.z1[s][l] : 0.0;
-            z2[s][l] = l < kUsed ? cascade_.z2[s][l] : 0.0;
+            y[s][l] = y_[s][l];
+            p[s][l] = p_[s][l];
+            z2[s][l] = z2_[s][l];
         }
     }
-    alignas(32) double sum[kLanes], sum2[kLanes], shift[kLanes], x[kLanes];
+    alignas(32) double sum[kLanes], sum2[kLanes], shift[kLanes], x[kLanes], held[kLanes];
     for (int l = 0; l < kLanes; ++l) {
-        sum[l] = l < kUsed ? sum_[l] : 0.0;
-        sum2[l] = l < kUsed ? sum2_[l] : 0.0;
-        shift[l] = l < kUsed ? shift_[l] : 0.0;
-        x[l] = l < kUsed ? last_[l] : 0.0;
+        sum[l] = sum_[l];
+        sum2[l] = sum2_[l];
+        shift[l] = shift_[l];
+        held[l] = held_[l];
+        x[l] = 0.0;
     }
     double rc = ref_cos_, rs = ref_sin_;
     const double sc = step_cos_, ss = step_sin_;
@@ -87,21 +99,22 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const uns
     for (int i = 0; i < n; ++i) {
         const double *g = gyro + kCh * i;
         if (bad[i]) {
-            for (int l = 0; l < kUsed; ++l) x[l] = held_[l];
+            for (int l = 0; l < kLanes; ++l) x[l] = held[l];
         } else {
             for (int c = 0; c < kCh; ++c) {
                 x[c] = g[c] * rc;
                 x[kCh + c] = g[c] * rs;
             }
-            for (int l = 0; l < kUsed; ++l) held_[l] = x[l];
+            x[6] = x[7] = 0.0;
+            for (int l = 0; l < kLanes; ++l) held[l] = x[l];
         }
-        x[6] = x[7] = 0.0;
         for (int s = 0; s < Sections; ++s)
             for (int l = 0; l < kLanes; ++l) {
                 const double in = x[l];
-                const double out = b0[s] * in + z1[s][l];
-                z1[s][l] = b1[s] * in - a1[s] * out + z2[s][l];
+                const double out = (b0[s] * in + p[s][l]) - a1[s] * y[s][l];
+                p[s][l] = b1[s] * in + z2[s][l];
                 z2[s][l] = b2[s] * in - a2[s] * out;
+                y[s][l] = out;
                 x[l] = out;
             }
         if (window) {
@@ -128,16 +141,19 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const uns
         }
     }
     for (int s = 0; s < Sections; ++s)
-        for (int l = 0; l < kUsed; ++l) {
-            cascade_.z1[s][l] = z1[s][l];
-            cascade_.z2[s][l] = z2[s][l];
+        for (int l = 0; l < kLanes; ++l) {
+            y_[s][l] = y[s][l];
+            p_[s][l] = p[s][l];
+            z2_[s][l] = z2[s][l];
         }
-    for (int l = 0; l < kUsed; ++l) {
+    for (int l = 0; l < kLanes; ++l) {
         sum_[l] = sum[l];
         sum2_[l] = sum2[l];
         shift_[l] = shift[l];
-        last_[l] = x[l];
+        held_[l] = held[l];
     }
+    if (n > 0)
+        for (int l = 0; l < kLanes; ++l) last_[l] = y[Sections - 1][l];
     ref_cos_ = rc;
     ref_sin_ = rs;
     period_count_ = count;
@@ -148,25 +164,206 @@ void LockIn::run_sections(int n, const double *gyro, const unsigned char *bad) {
     run_body<Sections>(n, gyro, bad);
 }
 
-#if GYROCAL_HAVE_AVX2_DISPATCH
-// The same body compiled for AVX2: six lanes fill one 4-wide and one 2-wide vector instead of
-// three 2-wide ones. Chosen at run time; without it the baseline x86-64 code runs.
+#if GYROCAL_HAVE_DISPATCH
+// AVX2+FMA: the six lanes are [I0 I1 I2 Q0] and [Q1 Q2 0 0]. The recurrence is run_body's,
+// operation for operation, written with vectors held by value: the auto-vectorised run_body
+// keeps its state arrays in memory, so every loop-carried value went through a store and a
+// reload (about 1.7x slower). The read-only coefficients are what the compiler spills when
+// the 16 registers run out.
 template <int Sections>
 __attribute__((target("avx2,fma"))) void LockIn::run_sections_avx2(int n, const double *gyro,
                                                                const unsigned char *bad) {
-    run_body<Sections>(n, gyro, bad);
+    constexpr int kCh = GYROCAL_MAX_CHANNELS;
+    __m256d B0[Sections], B1[Sections], B2[Sections], A1[Sections], A2[Sections];
+    __m256d Ylo[Sections], Yhi[Sections], Plo[Sections], Phi[Sections], Zlo[Sections], Zhi[Sections];
+    for (int s = 0; s < Sections; ++s) {
+        B0[s] = _mm256_set1_pd(b0_[s]);
+        B1[s] = _mm256_set1_pd(b1_[s]);
+        B2[s] = _mm256_set1_pd(b2_[s]);
+        A1[s] = _mm256_set1_pd(a1_[s]);
+        A2[s] = _mm256_set1_pd(a2_[s]);
+        Ylo[s] = _mm256_load_pd(y_[s]);
+        Yhi[s] = _mm256_load_pd(y_[s] + 4);
+        Plo[s] = _mm256_load_pd(p_[s]);
+        Phi[s] = _mm256_load_pd(p_[s] + 4);
+        Zlo[s] = _mm256_load_pd(z2_[s]);
+        Zhi[s] = _mm256_load_pd(z2_[s] + 4);
+    }
+    __m256d sum_lo = _mm256_load_pd(sum_), sum_hi = _mm256_load_pd(sum_ + 4);
+    __m256d sq_lo = _mm256_load_pd(sum2_), sq_hi = _mm256_load_pd(sum2_ + 4);
+    __m256d sh_lo = _mm256_load_pd(shift_), sh_hi = _mm256_load_pd(shift_ + 4);
+    __m256d held_lo = _mm256_load_pd(held_), held_hi = _mm256_load_pd(held_ + 4);
+    const __m256i row_mask = _mm256_set_epi64x(0, -1, -1, -1);  // a staged row has 3 values
+    double rc = ref_cos_, rs = ref_sin_;
+    const double sc = step_cos_, ss = step_sin_;
+    int64_t count = period_count_;
+    const bool window = window_active_;
+    for (int i = 0; i < n; ++i) {
+        const __m256d row = _mm256_maskload_pd(gyro + kCh * i, row_mask);  // [g0 g1 g2 0]
+        const __m256d g_lo = _mm256_permute4x64_pd(row, 0x24);              // [g0 g1 g2 g0]
+        const __m256d g_hi = _mm256_permute4x64_pd(row, 0xF9);              // [g1 g2 0 0]
+        const __m256d vc = _mm256_set1_pd(rc), vs = _mm256_set1_pd(rs);
+        const __m256d ref_lo = _mm256_blend_pd(vc, vs, 0x8);                // [c c c s]
+        __m256d x_lo = _mm256_mul_pd(g_lo, ref_lo);
+        __m256d x_hi = _mm256_mul_pd(g_hi, vs);
+        if (bad[i]) {
+            x_lo = held_lo;
+            x_hi = held_hi;
+        }
+        held_lo = x_lo;
+        held_hi = x_hi;
+        for (int s = 0; s < Sections; ++s) {
+            const __m256d out_lo = _mm256_fnmadd_pd(A1[s], Ylo[s], _mm256_fmadd_pd(B0[s], x_lo, Plo[s]));
+            const __m256d out_hi = _mm256_fnmadd_pd(A1[s], Yhi[s], _mm256_fmadd_pd(B0[s], x_hi, Phi[s]));
+            Plo[s] = _mm256_fmadd_pd(B1[s], x_lo, Zlo[s]);
+            Phi[s] = _mm256_fmadd_pd(B1[s], x_hi, Zhi[s]);
+            Zlo[s] = _mm256_fnmadd_pd(A2[s], out_lo, _mm256_mul_pd(B2[s], x_lo));
+            Zhi[s] = _mm256_fnmadd_pd(A2[s], out_hi, _mm256_mul_pd(B2[s], x_hi));
+            Ylo[s] = x_lo = out_lo;
+            Yhi[s] = x_hi = out_hi;
+        }
+        if (window) {
+            if (count == 0) {
+                sh_lo = x_lo;
+                sh_hi = x_hi;
+            }
+            const __m256d d_lo = _mm256_sub_pd(x_lo, sh_lo), d_hi = _mm256_sub_pd(x_hi, sh_hi);
+            sum_lo = _mm256_add_pd(sum_lo, d_lo);
+            sum_hi = _mm256_add_pd(sum_hi, d_hi);
+            sq_lo = _mm256_fmadd_pd(d_lo, d_lo, sq_lo);
+            sq_hi = _mm256_fmadd_pd(d_hi, d_hi, sq_hi);
+        }
+        ++count;
+        if ((count & 255) == 0) {
+            const double phase =
+                setup_->w0 * (phase_offset_ + static_cast<double>(current_start_m_ + count) * setup_->dt);
+            rc = std::cos(phase);
+            rs = std::sin(phase);
+        } else {
+            const double c = rc * sc - rs * ss;
+            rs = rs * sc + rc * ss;
+            rc = c;
+        }
+    }
+    for (int s = 0; s < Sections; ++s) {
+        _mm256_store_pd(y_[s], Ylo[s]);
+        _mm256_store_pd(y_[s] + 4, Yhi[s]);
+        _mm256_store_pd(p_[s], Plo[s]);
+        _mm256_store_pd(p_[s] + 4, Phi[s]);
+        _mm256_store_pd(z2_[s], Zlo[s]);
+        _mm256_store_pd(z2_[s] + 4, Zhi[s]);
+    }
+    _mm256_store_pd(sum_, sum_lo);
+    _mm256_store_pd(sum_ + 4, sum_hi);
+    _mm256_store_pd(sum2_, sq_lo);
+    _mm256_store_pd(sum2_ + 4, sq_hi);
+    _mm256_store_pd(shift_, sh_lo);
+    _mm256_store_pd(shift_ + 4, sh_hi);
+    _mm256_store_pd(held_, held_lo);
+    _mm256_store_pd(held_ + 4, held_hi);
+    if (n > 0) {
+        _mm256_store_pd(last_, Ylo[Sections - 1]);
+        _mm256_store_pd(last_ + 4, Yhi[Sections - 1]);
+    }
+    ref_cos_ = rc;
+    ref_sin_ = rs;
+    period_count_ = count;
 }
 
-static bool cpu_has_avx2() {
-    static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-    return has;
+// AVX-512: the eight lanes [I0 I1 I2 Q0 Q1 Q2 0 0] are one register, so the whole state (three
+// vectors per section, the window sums, the reference, the held mix) and the coefficients stay
+// in the 32 registers. The arithmetic is run_body's, operation for operation (the compiler
+// contracts run_body's a * b + c into the same fused multiply-adds written out here).
+template <int Sections>
+__attribute__((target("avx512f"))) void LockIn::run_sections_avx512(int n, const double *gyro,
+                                                                 const unsigned char *bad) {
+    constexpr int kCh = GYROCAL_MAX_CHANNELS;
+    __m512d B0[Sections], B1[Sections], B2[Sections], A1[Sections], A2[Sections];
+    __m512d Y[Sections], Pv[Sections], Z2[Sections];
+    for (int s = 0; s < Sections; ++s) {
+        B0[s] = _mm512_set1_pd(b0_[s]);
+        B1[s] = _mm512_set1_pd(b1_[s]);
+        B2[s] = _mm512_set1_pd(b2_[s]);
+        A1[s] = _mm512_set1_pd(a1_[s]);
+        A2[s] = _mm512_set1_pd(a2_[s]);
+        Y[s] = _mm512_load_pd(y_[s]);
+        Pv[s] = _mm512_load_pd(p_[s]);
+        Z2[s] = _mm512_load_pd(z2_[s]);
+    }
+    __m512d sum = _mm512_load_pd(sum_), sum2 = _mm512_load_pd(sum2_);
+    __m512d shift = _mm512_load_pd(shift_), held = _mm512_load_pd(held_);
+    // [g0 g1 g2 g0 g1 g2 0 0] from a masked load of one staged row (lane 7 of it is 0).
+    const __m512i spread = _mm512_set_epi64(7, 7, 2, 1, 0, 2, 1, 0);
+    // The reference as [c c c s s s 0 0]; one rotation step is ref * [cs..] + swap(ref) * [sn..]
+    // with swap exchanging the cosine and sine halves: (c cs - s sn, s cs + c sn).
+    const __m512i swap = _mm512_set_epi64(7, 6, 2, 1, 0, 5, 4, 3);
+    const double sc = step_cos_, ss = step_sin_;
+    const __m512d SC = _mm512_set_pd(0, 0, sc, sc, sc, sc, sc, sc);
+    const __m512d SS = _mm512_set_pd(0, 0, ss, ss, ss, -ss, -ss, -ss);
+    const double c0 = ref_cos_, s0 = ref_sin_;
+    __m512d ref = _mm512_set_pd(0, 0, s0, s0, s0, c0, c0, c0);
+    int64_t count = period_count_;
+    const bool window = window_active_;
+    for (int i = 0; i < n; ++i) {
+        const __m512d g = _mm512_maskz_permutexvar_pd(0xFF, spread, _mm512_maskz_loadu_pd(0x07, gyro + kCh * i));
+        const __mmask8 hold = static_cast<__mmask8>(-static_cast<int>(bad[i] != 0));
+        __m512d x = _mm512_mask_blend_pd(hold, _mm512_mul_pd(g, ref), held);
+        held = x;
+        for (int s = 0; s < Sections; ++s) {
+            const __m512d out = _mm512_fnmadd_pd(A1[s], Y[s], _mm512_fmadd_pd(B0[s], x, Pv[s]));
+            Pv[s] = _mm512_fmadd_pd(B1[s], x, Z2[s]);
+            Z2[s] = _mm512_fnmadd_pd(A2[s], out, _mm512_mul_pd(B2[s], x));
+            Y[s] = out;
+            x = out;
+        }
+        if (window) {
+            if (count == 0) shift = x;
+            const __m512d d = _mm512_sub_pd(x, shift);
+            sum = _mm512_add_pd(sum, d);
+            sum2 = _mm512_fmadd_pd(d, d, sum2);
+        }
+        ++count;
+        if ((count & 255) == 0) {
+            const double phase =
+                setup_->w0 * (phase_offset_ + static_cast<double>(current_start_m_ + count) * setup_->dt);
+            const double c = std::cos(phase), sn = std::sin(phase);
+            ref = _mm512_set_pd(0, 0, sn, sn, sn, c, c, c);
+        } else {
+            ref = _mm512_fmadd_pd(ref, SC, _mm512_mul_pd(_mm512_maskz_permutexvar_pd(0xFF, swap, ref), SS));
+        }
+    }
+    for (int s = 0; s < Sections; ++s) {
+        _mm512_store_pd(y_[s], Y[s]);
+        _mm512_store_pd(p_[s], Pv[s]);
+        _mm512_store_pd(z2_[s], Z2[s]);
+    }
+    _mm512_store_pd(sum_, sum);
+    _mm512_store_pd(sum2_, sum2);
+    _mm512_store_pd(shift_, shift);
+    _mm512_store_pd(held_, held);
+    if (n > 0) _mm512_store_pd(last_, Y[Sections - 1]);
+    alignas(64) double r[kLockInPadded];
+    _mm512_store_pd(r, ref);
+    ref_cos_ = r[0];
+    ref_sin_ = r[3];
+    period_count_ = count;
 }
+
 #endif
 
 void LockIn::run(int n, const double *gyro, const unsigned char *bad) {
-#if GYROCAL_HAVE_AVX2_DISPATCH
-    if (cpu_has_avx2()) {
-        switch (cascade_.sections) {
+#if GYROCAL_HAVE_DISPATCH
+    const Isa isa = dispatch_isa();
+    if (isa == Isa::avx512) {
+        switch (sections_) {
+        case 1: run_sections_avx512<1>(n, gyro, bad); return;
+        case 2: run_sections_avx512<2>(n, gyro, bad); return;
+        case 3: run_sections_avx512<3>(n, gyro, bad); return;
+        default: run_sections_avx512<4>(n, gyro, bad); return;
+        }
+    }
+    if (isa == Isa::avx2) {
+        switch (sections_) {
         case 1: run_sections_avx2<1>(n, gyro, bad); return;
         case 2: run_sections_avx2<2>(n, gyro, bad); return;
         case 3: run_sections_avx2<3>(n, gyro, bad); return;
@@ -174,7 +371,7 @@ void LockIn::run(int n, const double *gyro, const unsigned char *bad) {
         }
     }
 #endif
-    switch (cascade_.sections) {
+    switch (sections_) {
     case 1: run_sections<1>(n, gyro, bad); break;
     case 2: run_sections<2>(n, gyro, bad); break;
     case 3: run_sections<3>(n, gyro, bad); break;

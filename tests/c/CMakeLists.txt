@@ -8,4 +8,10 @@ foreach(_source IN LISTS GYROCAL_C_TESTS)
   target_compile_options(${_name} PRIVATE -Wall -Wextra -Wpedantic)
   target_link_libraries(${_name} PRIVATE gyrocal::gyrocal Threads::Threads m)
   add_test(NAME ${_name} COMMAND ${_name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+  # The same test on each narrower dispatch path (internal/cpu_dispatch.hpp), so a machine
+  # with AVX-512 also checks the AVX2 and portable kernels.
+  foreach(_isa avx2 baseline)
+    add_test(NAME ${_name}.${_isa} COMMAND ${_name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+    set_tests_properties(${_name}.${_isa} PROPERTIES ENVIRONMENT GYROCAL_MAX_ISA=${_isa})
+  endforeach()
 endforeach()

@@ -6,23 +6,21 @@
 
 #include "internal/estimator_setup.hpp"
 
-// Run-time dispatch to an AVX2 build of the lock-in loop (GCC/Clang on x86-64; sanitizer
-// builds keep one path).
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(GYROCAL_NO_DISPATCH)
-#define GYROCAL_HAVE_AVX2_DISPATCH 1
-#else
-#define GYROCAL_HAVE_AVX2_DISPATCH 0
-#endif
+#include "internal/cpu_dispatch.hpp"
+
 #if defined(__GNUC__)
 #define GYROCAL_ALWAYS_INLINE inline __attribute__((always_inline))
 #else
 #define GYROCAL_ALWAYS_INLINE inline
 #endif
-#include "internal/sos_cascade.hpp"
+#include "internal/butterworth.hpp"
 
 namespace gyrocal {
 
 constexpr int kLockInLanes = 2 * GYROCAL_MAX_CHANNELS;  // in-phase and quadrature per channel
+// The six lanes are padded to eight so every per-lane array is one AVX-512 or two AVX vectors;
+// the two extra lanes filter zeros and are never read back.
+constexpr int kLockInPadded = 8;
 
 class LockIn {
 public:
@@ -53,28 +51,40 @@ private:
     void run_body(int n, const double *gyro, const unsigned char *bad);
     template <int Sections>
     void run_sections(int n, const double *gyro, const unsigned char *bad);
-#if GYROCAL_HAVE_AVX2_DISPATCH
+#if GYROCAL_HAVE_DISPATCH
     template <int Sections>
     void run_sections_avx2(int n, const double *gyro, const unsigned char *bad);
+    template <int Sections>
+    void run_sections_avx512(int n, const double *gyro, const unsigned char *bad);
 #endif
     // Sets the reference to sample m exactly; period_start_m is the current period's start.
     void anchor_reference(int64_t m, int64_t period_start_m);
 
     const EstimatorSetup *setup_ = nullptr;
-    SosCascade<kLockInLanes> cascade_;
+    // Butterworth sections (scipy's sos rows) and the recurrence state per section and lane.
+    // The state is kept as (y, p, z2) after sample n: y_n the section's output, z2_n scipy's
+    // second state, p_n = b1 x_n + z2_{n-1} (so scipy's first state is z1_n = p_n - a1 y_n).
+    // Then y_{n+1} = (b0 x_{n+1} + p_n) - a1 y_n has a single multiply-add on the loop-carried
+    // chain instead of two (docs/estimators.md, "Method paper").
+    int sections_ = 0;
+    double b0_[kButterMaxSections], b1_[kButterMaxSections], b2_[kButterMaxSections];
+    double a1_[kButterMaxSections], a2_[kButterMaxSections];
+    alignas(64) double y_[kButterMaxSections][kLockInPadded];
+    alignas(64) double p_[kButterMaxSections][kLockInPadded];
+    alignas(64) double z2_[kButterMaxSections][kLockInPadded];
     int64_t window_first_period_ = 0;  // k_e
     double phase_offset_ = 0.0;        // t_start - t_d, s
     int64_t current_start_m_ = 0;      // first used-sample index of the current period
     double step_cos_ = 1.0, step_sin_ = 0.0;
     double ref_cos_ = 1.0, ref_sin_ = 0.0;
-    double held_[kLockInLanes];
-    double last_[kLockInLanes];
+    alignas(64) double held_[kLockInPadded];
+    alignas(64) double last_[kLockInPadded];
     // Current period's window sums, shifted by the period's first output for accuracy.
     bool window_active_ = false;
     int64_t period_count_ = 0;
-    double shift_[kLockInLanes];
-    double sum_[kLockInLanes];
-    double sum2_[kLockInLanes];
+    alignas(64) double shift_[kLockInPadded];
+    alignas(64) double sum_[kLockInPadded];
+    alignas(64) double sum2_[kLockInPadded];
     // Window so far: count, mean and sum of squared deviations (combined period by period).
     int64_t window_count_ = 0;
     double window_mean_[kLockInLanes];
