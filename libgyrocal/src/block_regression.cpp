@@ -3,6 +3,7 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstring>
+#include <utility>
 
 #include "internal/block_regression.hpp"
 
@@ -423,8 +424,10 @@ void BlockRegression::close_period() {
     }
 
     if (taper_ > 0) {
+        // The first R periods are copied once; every period then trades buffers with its ring
+        // slot (no copy: the old slot's contents are overwritten by the next period's blocks).
         if (period_index_ < taper_) first_[static_cast<size_t>(period_index_)] = current_;
-        ring_[static_cast<size_t>(period_index_ % taper_)] = current_;
+        std::swap(ring_[static_cast<size_t>(period_index_ % taper_)], current_);
     }
     samples_committed_ += period_samples_;
     ++periods_;
