@@ -7,6 +7,15 @@
 
 #include "internal/block_regression.hpp"
 
+// The per-period b sums have an AVX2+FMA build chosen at run time (as the lock-in's loop);
+// GYROCAL_NO_DISPATCH keeps the portable path only (e.g. for sanitizer builds).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(GYROCAL_NO_DISPATCH)
+#define GYROCAL_REGRESSION_AVX2 1
+#include <immintrin.h>
+#else
+#define GYROCAL_REGRESSION_AVX2 0
+#endif
+
 namespace gyrocal {
 
 namespace {
@@ -35,44 +44,113 @@ inline double period_window(int64_t offset, int length, int64_t period_length) {
     return s * s;
 }
 
+// The period's local sums out[k * S + i] = sum_j c[j * S + i] y[j * NS + k] over its nb blocks
+// (S a multiple of 4), each added in block order.
+template <int NS>
+void period_sums_portable(const double *c, int S, const double *y, int nb, double *out) {
+    for (int k = 0; k < NS; ++k)
+        for (int i = 0; i < S; ++i) out[k * S + i] = 0.0;
+    for (int j = 0; j < nb; ++j) {
+        const double *cj = c + static_cast<ptrdiff_t>(j) * S;
+        for (int k = 0; k < NS; ++k) {
+            const double yk = y[j * NS + k];
+            double *o = out + k * S;
+            for (int i = 0; i < S; ++i) o[i] += cj[i] * yk;
+        }
+    }
+}
+
+#if GYROCAL_REGRESSION_AVX2
+// The same sums with NS x T accumulators held in registers over all blocks, for 4 T columns.
+template <int NS, int T>
+__attribute__((target("avx2,fma"))) inline void period_tile_avx2(const double *c, int S, const double *y,
+                                                                 int nb, double *out, int i0) {
+    __m256d acc[NS][T];
+    for (int k = 0; k < NS; ++k)
+        for (int t = 0; t < T; ++t) acc[k][t] = _mm256_setzero_pd();
+    for (int j = 0; j < nb; ++j) {
+        const double *cj = c + static_cast<ptrdiff_t>(j) * S + i0;
+        __m256d cv[T];
+        for (int t = 0; t < T; ++t) cv[t] = _mm256_loadu_pd(cj + 4 * t);
+        for (int k = 0; k < NS; ++k) {
+            const __m256d yk = _mm256_broadcast_sd(y + j * NS + k);
+            for (int t = 0; t < T; ++t) acc[k][t] = _mm256_fmadd_pd(cv[t], yk, acc[k][t]);
+        }
+    }
+    for (int k = 0; k < NS; ++k)
+        for (int t = 0; t < T; ++t) _mm256_storeu_pd(out + k * S + i0 + 4 * t, acc[k][t]);
+}
+
+template <int NS>
+__attribute__((target("avx2,fma"))) void period_sums_avx2(const double *c, int S, const double *y, int nb,
+                                                          double *out) {
+    // 16 vector registers: NS T accumulators, T columns and one broadcast.
+    constexpr int T = NS >= 3 ? 3 : (NS == 2 ? 5 : 7);
+    int i = 0;
+    for (; i + 4 * T <= S; i += 4 * T) period_tile_avx2<NS, T>(c, S, y, nb, out, i);
+    for (; i < S; i += 4) period_tile_avx2<NS, 1>(c, S, y, nb, out, i);
+}
+
+bool cpu_has_avx2_fma() {
+    static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    return has;
+}
+#endif
+
+void period_sums(int ns, const double *c, int S, const double *y, int nb, double *out) {
+#if GYROCAL_REGRESSION_AVX2
+    if (cpu_has_avx2_fma()) {
+        switch (ns) {
+        case 1: period_sums_avx2<1>(c, S, y, nb, out); return;
+        case 2: period_sums_avx2<2>(c, S, y, nb, out); return;
+        case 3: period_sums_avx2<3>(c, S, y, nb, out); return;
+        default: period_sums_avx2<4>(c, S, y, nb, out); return;
+        }
+    }
+#endif
+    switch (ns) {
+    case 1: period_sums_portable<1>(c, S, y, nb, out); return;
+    case 2: period_sums_portable<2>(c, S, y, nb, out); return;
+    case 3: period_sums_portable<3>(c, S, y, nb, out); return;
+    default: period_sums_portable<4>(c, S, y, nb, out); return;
+    }
+}
+
 }  // namespace
 
 void BlockRegression::configure(const EstimatorSetup &setup, int n_series) {
     setup_ = &setup;
     n_series_ = n_series;
     P_ = setup.n_regressors;
+    stride_ = (P_ + 2 + 3) / 4 * 4;
     n_freq_ = setup.cfg.harmonics + setup.n_lines;
     for (int h = 1; h <= setup.cfg.harmonics; ++h) omega_[h - 1] = h * setup.w0;
     for (int l = 0; l < setup.n_lines; ++l)
         omega_[setup.cfg.harmonics + l] = 2.0 * M_PI * setup.line_hz[l];
-    for (int f = 0; f < n_freq_; ++f)
-        full_step_[f] = std::polar(1.0, omega_[f] * (setup.block_length * setup.dt));
     for (auto &k : kernels_) k.length = -1;
 
-    // Everything the taper and the noise batches will ever need is allocated here, once.
+    // Everything the blocks, the taper and the noise batches will ever need is allocated here, once.
     taper_ = setup.cfg.taper_periods;
     const int max_period = static_cast<int>(std::ceil(setup.samples_per_period)) + 1;
     const int max_blocks = max_period / setup.block_length + 2;
     auto shape = [&](PeriodStore &p) {
-        p.r.assign(static_cast<size_t>(max_blocks) * static_cast<size_t>(P_), 0.0);
+        p.n_blocks = 0;
         p.y.assign(static_cast<size_t>(max_blocks) * static_cast<size_t>(n_series_), 0.0);
-        p.len.assign(static_cast<size_t>(max_blocks), 0.0);
-        p.start.assign(static_cast<size_t>(max_blocks), 0.0);
+        p.bad.assign(static_cast<size_t>(max_blocks), 0);
     };
     shape(current_);
     first_.assign(static_cast<size_t>(taper_), PeriodStore());
     ring_.assign(static_cast<size_t>(taper_), PeriodStore());
     for (auto &p : first_) shape(p);
     for (auto &p : ring_) shape(p);
-    for (auto &t : windows_) {
-        t.length = -1;
-        t.h.assign(static_cast<size_t>(max_blocks), 0.0);
-    }
     for (auto &c : local_) {
         c.length = -1;
+        c.n_blocks = 0;
         c.a.assign(static_cast<size_t>(P_) * static_cast<size_t>(P_), 0.0);
         c.ah.assign(static_cast<size_t>(2 * P_), 0.0);
+        c.c.assign(static_cast<size_t>(max_blocks) * static_cast<size_t>(stride_), 0.0);
     }
+    local_next_ = 0;
     for (auto &level : levels_) {
         level.a_kept.assign(static_cast<size_t>(kBatchesKept * 2 * P_), 0.0);
         level.a2_kept.assign(static_cast<size_t>(kBatchesKept * 4), 0.0);
@@ -104,48 +182,25 @@ void BlockRegression::start_period() {
     block_start_ = m_;
     period_end_ = round_half_away(static_cast<double>(period_index_ + 1) * n0);
     block_end_ = std::min<int64_t>(block_start_ + setup_->block_length, period_end_);
-    // Re-anchor the phasors exactly at every period so no rounding accumulates over the record.
-    const double tau = static_cast<double>(m_) * setup_->dt;
-    for (int f = 0; f < n_freq_; ++f) period_phase_[f] = phase_[f] = std::polar(1.0, omega_[f] * tau);
     period_start_ = m_;
     period_length_ = period_end_ - m_;
-    // The noise window's weights depend only on the period's length: computed once per length.
-    WindowTable *table = windows_[0].length == period_length_   ? &windows_[0]
-                         : windows_[1].length == period_length_ ? &windows_[1]
-                                                                : nullptr;
-    if (!table) {
-        table = windows_[0].length < 0 ? &windows_[0] : &windows_[1];
-        table->length = period_length_;
-        const int D = setup_->block_length;
-        size_t j = 0;
-        for (int64_t start = 0; start < period_length_; start += D, ++j)
-            table->h[j] = period_window(start, static_cast<int>(std::min<int64_t>(D, period_length_ - start)),
-                                        period_length_);
-    }
-    window_ = table->h.data();
-    std::memset(a_period_, 0, sizeof a_period_);
+    // The period's local regressors depend only on its length: built once per length.
+    local_cur_ = &local_normal(period_length_);
     std::memset(ah_period_, 0, sizeof ah_period_);
     std::memset(ah2_period_, 0, sizeof ah2_period_);
-    std::memset(bh_period_, 0, sizeof bh_period_);
-    std::memset(b_period_, 0, sizeof b_period_);
     std::memset(block_sum_, 0, sizeof block_sum_);
     block_count_ = 0;
     block_bad_ = false;
     period_samples_ = 0;
     current_.n_blocks = 0;
+    current_.start = period_start_;
+    current_.length = period_length_;
 }
 
 // g[f] = sum_{m<L} e^{i w_f m dt}, g_ramp = sum_{m<L} m e^{i w0 m dt}, by direct recurrence
 // (accurate to L ulps, unlike the closed forms, whose (1 - z)^2 denominator loses digits).
-const BlockRegression::Kernel &BlockRegression::kernel(int length) {
-    if (kernels_[0].length == length) return kernels_[0];
-    for (auto &k : kernels_)
-        if (k.length == length) return k;
-    // Slot 0 holds the full length; the others rotate.
-    Kernel *hit = (length == setup_->block_length) ? &kernels_[0]
-                                                   : (kernels_[1].length < 0 ? &kernels_[1] : &kernels_[2]);
-    if (hit == &kernels_[2]) kernels_[1] = kernels_[2];
-    hit->length = length;
+void BlockRegression::kernel_sums(int length, Kernel &k) const {
+    k.length = length;
     for (int f = 0; f < n_freq_; ++f) {
         const cplx z = std::polar(1.0, omega_[f] * setup_->dt);
         cplx zm(1.0, 0.0), sum(0.0, 0.0), ramp(0.0, 0.0);
@@ -155,50 +210,79 @@ const BlockRegression::Kernel &BlockRegression::kernel(int length) {
             // Re-evaluate exactly every 64 terms to bound the recurrence's drift.
             zm = ((m + 1) % 64 == 0) ? std::polar(1.0, omega_[f] * setup_->dt * (m + 1)) : zm * z;
         }
-        hit->g[f] = sum;
-        if (f == 0) hit->g_ramp = ramp;
+        k.g[f] = sum;
+        if (f == 0) k.g_ramp = ramp;
     }
+}
+
+const BlockRegression::Kernel &BlockRegression::kernel(int length) {
+    if (kernels_[0].length == length) return kernels_[0];
+    for (auto &k : kernels_)
+        if (k.length == length) return k;
+    // Slot 0 holds the full length; the others rotate.
+    Kernel *hit = (length == setup_->block_length) ? &kernels_[0]
+                                                   : (kernels_[1].length < 0 ? &kernels_[1] : &kernels_[2]);
+    if (hit == &kernels_[2]) kernels_[1] = kernels_[2];
+    kernel_sums(length, *hit);
     return *hit;
 }
 
-// The normal matrix of a whole period of `length` samples laid out from a start at tau = 0,
-// u = 0 (cached per length: a fractional N0 gives two lengths).
-const BlockRegression::LocalNormal &BlockRegression::local_normal(int64_t length) {
+const BlockRegression::LocalNormal *BlockRegression::find_local(int64_t length) const {
     for (auto &c : local_)
-        if (c.length == length) return c;
+        if (c.length == length) return &c;
+    return nullptr;
+}
+
+// The normal matrix of a whole period of `length` samples laid out from a start at tau = 0,
+// u = 0, its noise rows and its blocks' local regressors (cached per length: a fractional N0
+// gives two lengths).
+const BlockRegression::LocalNormal &BlockRegression::local_normal(int64_t length) {
+    if (const LocalNormal *hit = find_local(length)) return *hit;
     LocalNormal &c = local_[local_next_];
     local_next_ = (local_next_ + 1) % static_cast<int>(sizeof local_ / sizeof local_[0]);
     c.length = length;
     const int P = P_;
+    const int S = stride_;
     std::fill(c.a.begin(), c.a.end(), 0.0);
     std::fill(c.ah.begin(), c.ah.end(), 0.0);
     for (double &v : c.ah2) v = 0.0;
     const int D = setup_->block_length;
     cplx phase[1 + kMaxHarmonics + kMaxLines];
     double r[kMaxRegressors];
-    for (int64_t start = 0; start < length; start += D) {
+    int j = 0;
+    for (int64_t start = 0; start < length; start += D, ++j) {
         const int L = static_cast<int>(std::min<int64_t>(D, length - start));
         const double tau = static_cast<double>(start) * setup_->dt;
         for (int f = 0; f < n_freq_; ++f) phase[f] = std::polar(1.0, omega_[f] * tau);
         block_regressors(phase, static_cast<double>(start) / setup_->samples_per_period, L, r);
         const double w = 1.0 / static_cast<double>(L);
         for (int i = 0; i < P; ++i)
-            for (int j = 0; j < P; ++j) c.a[static_cast<size_t>(i * P + j)] += r[i] * w * r[j];
+            for (int q = 0; q < P; ++q) c.a[static_cast<size_t>(i * P + q)] += r[i] * w * r[q];
         const double h = period_window(start, L, length);
         for (int f = 0; f < 2; ++f) {
-            for (int j = 0; j < P; ++j) c.ah[static_cast<size_t>(f * P + j)] += h * r[f] * w * r[j];
+            for (int q = 0; q < P; ++q) c.ah[static_cast<size_t>(f * P + q)] += h * r[f] * w * r[q];
             c.ah2[2 * f] += h * h * r[f] * w * r[0];
             c.ah2[2 * f + 1] += h * h * r[f] * w * r[1];
         }
+        // The b side multiplies these by the block means.
+        double *cj = c.c.data() + static_cast<size_t>(j) * static_cast<size_t>(S);
+        for (int i = 0; i < P; ++i) cj[i] = r[i];
+        cj[P] = h * r[0];
+        cj[P + 1] = h * r[1];
+        for (int i = P + 2; i < S; ++i) cj[i] = 0.0;
     }
+    c.n_blocks = j;
     return c;
 }
 
 // The block's regressor sums from the phasors at its first sample, its start in periods (ub)
 // and its length: sums of e^{i w tau} are e^{i w tau_b} g(L), and u e^{i w tau} adds the ramp.
 void BlockRegression::block_regressors(const cplx *phase, double ub, int L, double *r) {
+    block_regressors(phase, ub, L, kernel(L), r);
+}
+
+void BlockRegression::block_regressors(const cplx *phase, double ub, int L, const Kernel &k, double *r) const {
     const EstimatorSetup &s = *setup_;
-    const Kernel &k = kernel(L);
     const double n0 = s.samples_per_period;
     const cplx e0 = mul(phase[0], k.g[0]);
     const cplx e0u = mul(phase[0], ub * k.g[0] + k.g_ramp / n0);
@@ -232,44 +316,34 @@ bool BlockRegression::close_block() {
     const EstimatorSetup &s = *setup_;
     const int P = P_;
     if (L > 0) {
-        const double ub = static_cast<double>(block_start_) / s.samples_per_period;
-        double r[kMaxRegressors];
-        block_regressors(phase_, ub, L, r);
+        // Only the block's means are kept here; its regressors are fixed by its place in the
+        // period, so b is formed once per period from them (close_period).
+        const int j = static_cast<int>((block_start_ - period_start_) / s.block_length);
+        double *y = current_.y.data() + static_cast<size_t>(j) * static_cast<size_t>(n_series_);
         const double w = 1.0 / static_cast<double>(L);
         if (!block_bad_) {
-            // Only the data side runs per block; the normal matrix depends on nothing but the
-            // sample grid and is formed once per period (close_period).
-            for (int k = 0; k < n_series_; ++k) {
-                const double y = block_sum_[k] * w;
-                double *b = b_period_[k];
-                for (int i = 0; i < P; ++i) b[i] += r[i] * y;
-            }
-            // The data side of the noise rows, Hann-windowed over the period (the matrix side
-            // comes from the period's template in close_period).
-            const double h = window_[(block_start_ - period_start_) / s.block_length];
-            for (int f = 0; f < 2; ++f) {
-                const double hr = h * r[f] * w;
-                for (int k = 0; k < n_series_; ++k) bh_period_[k][f] += hr * block_sum_[k];
-            }
+            for (int k = 0; k < n_series_; ++k) y[k] = block_sum_[k] * w;
+            current_.bad[static_cast<size_t>(j)] = 0;
             period_samples_ += L;
-            // Keep the block for the taper, which is applied when a result is asked for.
-            if (taper_ > 0) {
-                const size_t j = static_cast<size_t>(current_.n_blocks++);
-                std::copy(r, r + P, current_.r.begin() + static_cast<ptrdiff_t>(j * static_cast<size_t>(P)));
-                for (int k = 0; k < n_series_; ++k)
-                    current_.y[j * static_cast<size_t>(n_series_) + static_cast<size_t>(k)] = block_sum_[k];
-                current_.len[j] = static_cast<double>(L);
-                current_.start[j] = static_cast<double>(block_start_);
-            }
         } else {
-            // A dropped block: take its share back out of the period's normal matrix and of
-            // the noise rows (rare).
+            // A dropped block: no data contribution (its means count as 0), and its share taken
+            // back out of the normal matrix and of the noise rows (rare).
+            for (int k = 0; k < n_series_; ++k) y[k] = 0.0;
+            current_.bad[static_cast<size_t>(j)] = 1;
+            cplx phase[1 + kMaxHarmonics + kMaxLines];
+            const double tau = static_cast<double>(block_start_) * s.dt;
+            for (int f = 0; f < n_freq_; ++f) phase[f] = std::polar(1.0, omega_[f] * tau);
+            double r[kMaxRegressors];
+            block_regressors(phase, static_cast<double>(block_start_) / s.samples_per_period, L, r);
             for (int i = 0; i < P; ++i) {
                 const double ri = r[i] * w;
-                double *row = a_period_ + i * P;
-                for (int j = i; j < P; ++j) row[j] -= ri * r[j];
+                for (int q = i; q < P; ++q) {
+                    const double v = ri * r[q];
+                    a_[i * P + q] -= v;
+                    if (q != i) a_[q * P + i] -= v;
+                }
             }
-            const double h = window_[(block_start_ - period_start_) / s.block_length];
+            const double h = period_window(block_start_ - period_start_, L, period_length_);
             for (int f = 0; f < 2; ++f) {
                 const double hr = h * r[f] * w;
                 for (int i = 0; i < P; ++i) ah_period_[f][i] -= hr * r[i];
@@ -277,8 +351,8 @@ bool BlockRegression::close_block() {
                 ah2_period_[f][1] -= h * hr * r[1];
             }
         }
+        current_.n_blocks = j + 1;
     }
-    const bool full = (L == s.block_length);
     block_start_ = block_end_;
     std::memset(block_sum_, 0, sizeof block_sum_);
     block_count_ = 0;
@@ -289,108 +363,127 @@ bool BlockRegression::close_block() {
         start_period();
         return true;
     }
-    if (full) {
-        for (int f = 0; f < n_freq_; ++f) phase_[f] = mul(phase_[f], full_step_[f]);
-    } else {
-        const double tau = static_cast<double>(block_start_) * s.dt;
-        for (int f = 0; f < n_freq_; ++f) phase_[f] = std::polar(1.0, omega_[f] * tau);
-    }
     block_end_ = std::min<int64_t>(block_start_ + s.block_length, period_end_);
     return false;
 }
 
+// T_k of the period starting at used sample `start`: every regressor of the period is this
+// fixed linear map of the same regressor laid out from tau = 0 (phasor rotations by w tau_k,
+// and u -> u_k + u for the ramp and polynomial terms).
+BlockRegression::PeriodMap BlockRegression::period_map(int64_t start) const {
+    PeriodMap t;
+    t.uk = static_cast<double>(start) / setup_->samples_per_period;
+    const double tau = static_cast<double>(start) * setup_->dt;
+    for (int f = 0; f < n_freq_; ++f) {
+        const cplx p = std::polar(1.0, omega_[f] * tau);
+        t.c[f] = p.real();
+        t.s[f] = p.imag();
+    }
+    return t;
+}
+
+// out_i (+)= sum_m T[i][m] in_m, where element i is the row of n values at in + i * stride
+// (n = 1, stride = 1: a vector). T is block diagonal: 2 x 2 rotations, the dither line's
+// [R 0; u_k R R] and the polynomial's shear, so every row operation runs along whole rows.
+template <bool Accumulate>
+void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *out, int n, int stride) const {
+    const EstimatorSetup &s = *setup_;
+    auto row = [&](int i) { return in + static_cast<ptrdiff_t>(i) * stride; };
+    auto orow = [&](int i) { return out + static_cast<ptrdiff_t>(i) * stride; };
+    auto put = [](double &o, double v) {
+        if (Accumulate) o += v;
+        else o = v;
+    };
+    const double u = t.uk;
+    {
+        const double c = t.c[0], sn = t.s[0];
+        const double *__restrict i0 = row(0), *__restrict i1 = row(1), *__restrict i2 = row(2),
+                     *__restrict i3 = row(3);
+        double *__restrict o0 = orow(0), *__restrict o1 = orow(1), *__restrict o2 = orow(2),
+               *__restrict o3 = orow(3);
+        for (int q = 0; q < n; ++q) {
+            const double v0 = c * i0[q] - sn * i1[q], v1 = sn * i0[q] + c * i1[q];
+            put(o0[q], v0);
+            put(o1[q], v1);
+            put(o2[q], u * v0 + (c * i2[q] - sn * i3[q]));
+            put(o3[q], u * v1 + (sn * i2[q] + c * i3[q]));
+        }
+    }
+    auto rot = [&](int i, double c, double sn) {
+        const double *__restrict ia = row(i), *__restrict ib = row(i + 1);
+        double *__restrict oa = orow(i), *__restrict ob = orow(i + 1);
+        for (int q = 0; q < n; ++q) {
+            const double a = ia[q], b = ib[q];
+            put(oa[q], c * a - sn * b);
+            put(ob[q], sn * a + c * b);
+        }
+    };
+    for (int h = 0; h < s.n_harmonic_pairs; ++h) rot(4 + 2 * h, t.c[1 + h], t.s[1 + h]);
+    {
+        const int p0 = s.poly_offset;
+        const double *__restrict i0 = row(p0);
+        double *__restrict o0 = orow(p0);
+        if (s.n_poly == 1) {
+            for (int q = 0; q < n; ++q) put(o0[q], i0[q]);
+        } else if (s.n_poly == 2) {
+            const double *__restrict i1 = row(p0 + 1);
+            double *__restrict o1 = orow(p0 + 1);
+            for (int q = 0; q < n; ++q) {
+                put(o0[q], i0[q]);
+                put(o1[q], u * i0[q] + i1[q]);
+            }
+        } else {
+            const double *__restrict i1 = row(p0 + 1), *__restrict i2 = row(p0 + 2);
+            double *__restrict o1 = orow(p0 + 1), *__restrict o2 = orow(p0 + 2);
+            for (int q = 0; q < n; ++q) {
+                put(o0[q], i0[q]);
+                put(o1[q], u * i0[q] + i1[q]);
+                put(o2[q], u * u * i0[q] + 2.0 * u * i1[q] + i2[q]);
+            }
+        }
+    }
+    const int l0 = s.poly_offset + s.n_poly;
+    for (int l = 0; l < s.n_lines; ++l) rot(l0 + 2 * l, t.c[s.cfg.harmonics + l], t.s[s.cfg.harmonics + l]);
+}
+
 void BlockRegression::close_period() {
     const int P = P_;
-    const EstimatorSetup &s = *setup_;
-    // a_period_ holds the (upper-triangle) downdates of dropped blocks; mirror them.
+    const int S = stride_;
+    const LocalNormal &loc = *local_cur_;
+    const PeriodMap t = period_map(period_start_);
+    // A_k = T_k A_loc T_k^T = T_k (T_k A_loc)^T (A_loc is symmetric): O(P^2) per period instead
+    // of O(P^2) per block, by row operations on T_k A_loc and on its transpose. Dropped blocks
+    // were already taken out of a_ (close_block).
+    double *m = scratch_[0], *mt = scratch_[1];
+    apply_map<false>(t, loc.a.data(), m, P, P);
     for (int i = 0; i < P; ++i)
-        for (int j = 0; j < i; ++j) a_period_[i * P + j] = a_period_[j * P + i];
-    // A_k = T_k A_loc T_k^T: every regressor of this period is a fixed linear map T_k of the
-    // same regressor laid out from tau = 0 (phasor rotations by w tau_k, and u -> u_k + u for
-    // the ramp and polynomial terms). T_k is block diagonal with blocks of at most 4, so this
-    // costs O(P^2) per period instead of O(P^2) per block.
-    const LocalNormal &loc = local_normal(period_length_);
-    const double *a_loc = loc.a.data();
-    const double uk = static_cast<double>(period_start_) / s.samples_per_period;
-    struct Block {
-        int offset, size;
-        double t[4][4];
-    };
-    Block blocks[2 + kMaxHarmonics + kMaxLines];
-    int nb = 0;
-    auto rot = [&](int offset, cplx ph) {
-        Block &b = blocks[nb++];
-        b = Block{offset, 2, {{0}}};
-        b.t[0][0] = ph.real(); b.t[0][1] = -ph.imag();
-        b.t[1][0] = ph.imag(); b.t[1][1] = ph.real();
-    };
-    {
-        Block &b = blocks[nb++];
-        b = Block{0, 4, {{0}}};
-        const double c = period_phase_[0].real(), sn = period_phase_[0].imag();
-        const double rr[2][2] = {{c, -sn}, {sn, c}};
-        for (int i = 0; i < 2; ++i)
-            for (int j = 0; j < 2; ++j) {
-                b.t[i][j] = rr[i][j];
-                b.t[2 + i][j] = uk * rr[i][j];
-                b.t[2 + i][2 + j] = rr[i][j];
-            }
-    }
-    for (int h = 0; h < s.n_harmonic_pairs; ++h) rot(4 + 2 * h, period_phase_[1 + h]);
-    {
-        Block &b = blocks[nb++];
-        b = Block{s.poly_offset, s.n_poly, {{0}}};
-        b.t[0][0] = 1.0;
-        if (s.n_poly > 1) { b.t[1][0] = uk; b.t[1][1] = 1.0; }
-        if (s.n_poly > 2) { b.t[2][0] = uk * uk; b.t[2][1] = 2.0 * uk; b.t[2][2] = 1.0; }
-    }
-    for (int l = 0; l < s.n_lines; ++l)
-        rot(s.poly_offset + s.n_poly + 2 * l, period_phase_[s.cfg.harmonics + l]);
-    for (int bi = 0; bi < nb; ++bi) {
-        const Block &I = blocks[bi];
-        for (int bj = 0; bj < nb; ++bj) {
-            const Block &J = blocks[bj];
-            double tmp[4][4];
-            for (int i = 0; i < I.size; ++i)
-                for (int j = 0; j < J.size; ++j) {
-                    double acc = 0.0;
-                    for (int m = 0; m < I.size; ++m) acc += I.t[i][m] * a_loc[(I.offset + m) * P + J.offset + j];
-                    tmp[i][j] = acc;
-                }
-            for (int i = 0; i < I.size; ++i)
-                for (int j = 0; j < J.size; ++j) {
-                    double acc = 0.0;
-                    for (int m = 0; m < J.size; ++m) acc += tmp[i][m] * J.t[j][m];
-                    a_period_[(I.offset + i) * P + J.offset + j] += acc;
-                }
-        }
-    }
+        for (int q = 0; q < P; ++q) mt[q * P + i] = m[i * P + q];
+    apply_map<true>(t, mt, a_, P, P);
     // The noise rows: F rows of T_k AH_loc T_k^T = Rot (AH_loc[F,:] T_k^T), and Rot AH2 Rot^T.
+    const double r0[2][2] = {{t.c[0], -t.s[0]}, {t.s[0], t.c[0]}};  // the f0 rotation
     {
-        const double(&r0)[4][4] = blocks[0].t;  // its top-left 2 x 2 is the f0 rotation
         double right[2][kMaxRegressors];
-        for (int bj = 0; bj < nb; ++bj) {
-            const Block &J = blocks[bj];
-            for (int f = 0; f < 2; ++f)
-                for (int j = 0; j < J.size; ++j) {
-                    double acc = 0.0;
-                    for (int m = 0; m < J.size; ++m) acc += loc.ah[static_cast<size_t>(f * P + J.offset + m)] * J.t[j][m];
-                    right[f][J.offset + j] = acc;
-                }
-        }
+        for (int f = 0; f < 2; ++f) apply_map<false>(t, loc.ah.data() + f * P, right[f], 1, 1);
         for (int f = 0; f < 2; ++f)
             for (int i = 0; i < P; ++i) ah_period_[f][i] += r0[f][0] * right[0][i] + r0[f][1] * right[1][i];
         for (int f = 0; f < 2; ++f)
             for (int g = 0; g < 2; ++g) {
                 double acc = 0.0;
-                for (int m = 0; m < 2; ++m)
-                    for (int q = 0; q < 2; ++q) acc += r0[f][m] * loc.ah2[2 * m + q] * r0[g][q];
+                for (int q = 0; q < 2; ++q)
+                    for (int p = 0; p < 2; ++p) acc += r0[f][q] * loc.ah2[2 * q + p] * r0[g][p];
                 ah2_period_[f][g] += acc;
             }
     }
-    for (int i = 0; i < P * P; ++i) a_[i] += a_period_[i];
-    for (int k = 0; k < n_series_; ++k)
-        for (int i = 0; i < P; ++i) b_[k][i] += b_period_[k][i];
+    // The data side: b_k = T_k sum_j r_loc_j y_j over the kept blocks (a dropped block's means
+    // are 0), and its Hann-windowed F rows Rot sum_j h_j r_loc_j[F] y_j.
+    alignas(32) double bl[kMaxSeries * (kMaxRegressors + 8)];
+    period_sums(n_series_, loc.c.data(), S, current_.y.data(), current_.n_blocks, bl);
+    double bh[kMaxSeries][2];
+    for (int k = 0; k < n_series_; ++k) {
+        const double *v = bl + k * S;
+        apply_map<true>(t, v, b_[k], 1, 1);
+        for (int f = 0; f < 2; ++f) bh[k][f] = r0[f][0] * v[P] + r0[f][1] * v[P + 1];
+    }
 
     // Noise batches: each level collects the F rows of A and b over 2^level periods and keeps
     // the completed batch while the level can still be chosen (fewer than 16 batches).
@@ -402,7 +495,7 @@ void BlockRegression::close_period() {
             level.a2_part[f][1] += ah2_period_[f][1];
         }
         for (int k = 0; k < n_series_; ++k)
-            for (int f = 0; f < 2; ++f) level.b_part[k][f] += bh_period_[k][f];
+            for (int f = 0; f < 2; ++f) level.b_part[k][f] += bh[k][f];
         if (++level.periods_in_part < (int64_t{1} << l)) continue;
         if (level.batches < kBatchesKept) {
             const size_t j = static_cast<size_t>(level.batches);
@@ -431,6 +524,25 @@ void BlockRegression::close_period() {
     }
     samples_committed_ += period_samples_;
     ++periods_;
+}
+
+// The regressors of block j of a stored period: T_k of its local ones, or (should its length's
+// table have been replaced) computed directly.
+void BlockRegression::stored_regressors(const PeriodStore &p, const PeriodMap &t, int j, double *r) const {
+    const int D = setup_->block_length;
+    const int64_t offset = static_cast<int64_t>(j) * D;
+    if (const LocalNormal *loc = find_local(p.length)) {
+        apply_map<false>(t, loc->c.data() + static_cast<size_t>(j) * static_cast<size_t>(stride_), r, 1, 1);
+        return;
+    }
+    const int L = static_cast<int>(std::min<int64_t>(D, p.length - offset));
+    Kernel k;
+    kernel_sums(L, k);
+    cplx phase[1 + kMaxHarmonics + kMaxLines];
+    const int64_t start = p.start + offset;
+    const double tau = static_cast<double>(start) * setup_->dt;
+    for (int f = 0; f < n_freq_; ++f) phase[f] = std::polar(1.0, omega_[f] * tau);
+    block_regressors(phase, static_cast<double>(start) / setup_->samples_per_period, L, k, r);
 }
 
 const BlockRegression::PeriodStore *BlockRegression::stored_period(int64_t k) const {
@@ -468,27 +580,31 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
         for (int64_t k = 0; k < K; ++k) {
             if (k >= R && k < K - R) continue;
             const PeriodStore *p = stored_period(k);
+            const PeriodMap t = period_map(p->start);
+            const int D = setup_->block_length;
             const int slot_index = k < R ? static_cast<int>(k) : static_cast<int>(R + (k - (K - R)));
             for (int j = 0; j < p->n_blocks; ++j) {
-                const double L = p->len[static_cast<size_t>(j)];
-                const double centre = (p->start[static_cast<size_t>(j)] + 0.5 * (L - 1.0)) / n0;
+                if (p->bad[static_cast<size_t>(j)]) continue;
+                const int64_t offset = static_cast<int64_t>(j) * D;
+                const int Li = static_cast<int>(std::min<int64_t>(D, p->length - offset));
+                const double L = static_cast<double>(Li);
+                const double centre = (static_cast<double>(p->start + offset) + 0.5 * (L - 1.0)) / n0;
                 const double w = ramp(centre) * ramp(u_end - centre);
-                const double *r = p->r.data() + static_cast<size_t>(j) * static_cast<size_t>(P);
+                double r[kMaxRegressors];
+                stored_regressors(*p, t, j, r);
                 const double c1 = (w - 1.0) / L, c2 = (w * w - 1.0) / L;
                 for (int a = 0; a < P; ++a)
                     for (int b = 0; b < P; ++b) {
                         aw(a, b) += c1 * r[a] * r[b];
                         aw2(a, b) += c2 * r[a] * r[b];
                     }
-                const int64_t ps = round_half_away(static_cast<double>(k) * n0);
-                const int64_t pe = round_half_away(static_cast<double>(k + 1) * n0);
-                const double h = period_window(static_cast<int64_t>(p->start[static_cast<size_t>(j)]) - ps,
-                                               static_cast<int>(L), pe - ps);
+                const double h = period_window(offset, Li, p->length);
                 for (int f = 0; f < 2; ++f)
                     for (int b = 0; b < P; ++b) rows.w1[slot_index][f][b] += c1 * h * r[f] * r[b];
+                // The store holds block means: c1 R y_sum = (w - 1) R y_mean.
                 for (int k2 = 0; k2 < n_series_; ++k2) {
                     const double y = p->y[static_cast<size_t>(j) * static_cast<size_t>(n_series_) + static_cast<size_t>(k2)];
-                    for (int a = 0; a < P; ++a) bw(a, k2) += c1 * r[a] * y;
+                    for (int a = 0; a < P; ++a) bw(a, k2) += (w - 1.0) * r[a] * y;
                 }
             }
         }

@@ -62,13 +62,15 @@ public:
     gyrocal_status solve(RegressionSolution &out, ErrorSlot &slot) const;
 
 private:
-    // The blocks of one period, kept for the taper (first and last taper_periods periods).
+    // The blocks of one period: only the data side (the regressors follow from the period's
+    // start and length, see LocalNormal). Kept for the taper (first and last taper_periods
+    // periods); the current period's store is also what close_period forms b from.
     struct PeriodStore {
         int n_blocks = 0;
-        std::vector<double> r;      // n_blocks x P block regressor sums
-        std::vector<double> y;      // n_blocks x n_series block data sums
-        std::vector<double> len;    // samples per block
-        std::vector<double> start;  // first used-sample index of each block
+        int64_t start = 0;          // first used-sample index of the period
+        int64_t length = 0;         // its length in samples
+        std::vector<double> y;      // n_blocks x n_series block data sums (0 for a dropped block)
+        std::vector<unsigned char> bad;  // 1 for a dropped block
     };
     // Batches of 2^level periods for the noise estimate: the dither-line rows F = {0, 1} of
     // each batch's A and b, kept so the residual projections can be formed directly (no
@@ -86,10 +88,22 @@ private:
 
     struct Kernel;
     struct LocalNormal;
+    // T_k of a period: the phasors at its start and its start in periods.
+    struct PeriodMap {
+        double uk;
+        double c[1 + kMaxHarmonics + kMaxLines], s[1 + kMaxHarmonics + kMaxLines];
+    };
     void start_period();
     const Kernel &kernel(int length);
     void block_regressors(const cplx *phase, double ub, int length, double *r);
+    void block_regressors(const cplx *phase, double ub, int length, const Kernel &k, double *r) const;
     const LocalNormal &local_normal(int64_t length);
+    const LocalNormal *find_local(int64_t length) const;
+    PeriodMap period_map(int64_t start) const;
+    template <bool Accumulate>
+    void apply_map(const PeriodMap &t, const double *in, double *out, int n, int stride) const;
+    void stored_regressors(const PeriodStore &p, const PeriodMap &t, int j, double *r) const;
+    void kernel_sums(int length, Kernel &k) const;
     void close_period();
 
     const EstimatorSetup *setup_ = nullptr;
@@ -106,26 +120,24 @@ private:
         cplx g_ramp;
     };
     Kernel kernels_[3];
-    // Normal matrices of a whole period laid out from tau = 0, per period length.
+    // Everything per period length (a fractional N0 gives two lengths) for a period laid out
+    // from tau = 0, u = 0: its normal matrix and noise rows, and each block's regressors, from
+    // which every period's b is formed at its close (b_k = T_k sum_j c_j y_j).
     struct LocalNormal {
         int64_t length = -1;
+        int n_blocks = 0;
         std::vector<double> a;   // P x P
         std::vector<double> ah;  // 2 x P: Hann-windowed dither-line rows
         double ah2[4] = {0, 0, 0, 0};  // 2 x 2: h^2-windowed [F,F]
+        // n_blocks x stride: r_loc / L (P values), h r_loc[F] / L (2 values), zero padding.
+        std::vector<double> c;
     };
-    LocalNormal local_[3];
-    // Hann weights of the blocks of a period, per period length (two lengths at most).
-    struct WindowTable {
-        int64_t length = -1;
-        std::vector<double> h;
-    };
-    WindowTable windows_[2];
-    const double *window_ = nullptr;  // the current period's table
+    LocalNormal local_[2];
+    int stride_ = 0;                  // of LocalNormal::c: P + 2 rounded up to 4
+    const LocalNormal *local_cur_ = nullptr;  // the current period's
     int local_next_ = 0;
     int64_t period_start_ = 0;    // first used-sample index of the current period
     int64_t period_length_ = 0;   // its length in samples
-    cplx period_phase_[1 + kMaxHarmonics + kMaxLines];  // e^{i w tau} at its start
-    cplx full_step_[1 + kMaxHarmonics + kMaxLines];  // e^{i w D dt}
 
     // Clock (used-sample indices m from t_start).
     int64_t m_ = 0;
@@ -133,22 +145,20 @@ private:
     int64_t period_end_ = 0;
     int64_t block_start_ = 0;
     int64_t block_end_ = 0;
-    cplx phase_[1 + kMaxHarmonics + kMaxLines];  // e^{i w tau} at the block start
 
     // Current block.
     double block_sum_[kMaxSeries] = {0};
     int block_count_ = 0;
     bool block_bad_ = false;
 
-    // Current period.
-    double a_period_[kMaxRegressors * kMaxRegressors];
+    // Current period (its A goes straight into a_, dropped blocks' downdates too).
     // The period's dither-line rows with a Hann window h over the period, for the noise
     // batches: their projections must not see far-off lines through rectangular sidelobes.
     double ah_period_[2][kMaxRegressors];
     double ah2_period_[2][2];
-    double bh_period_[kMaxSeries][2];
-    double b_period_[kMaxSeries][kMaxRegressors];
     int64_t period_samples_ = 0;
+    // close_period's scratch: T_k A_loc and its transpose.
+    double scratch_[2][kMaxRegressors * kMaxRegressors];
 
     // Complete periods.
     int64_t periods_ = 0;
@@ -157,7 +167,7 @@ private:
     double b_[kMaxSeries][kMaxRegressors];
     NoiseLevel levels_[kNoiseLevels];
 
-    // Taper storage: the current period, the first R periods, a ring of the last R.
+    // Block storage: the current period, and for the taper the first R and a ring of the last R.
     int taper_ = 0;
     PeriodStore current_;
     std::vector<PeriodStore> first_;
