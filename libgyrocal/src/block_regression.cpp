@@ -192,6 +192,7 @@ void BlockRegression::start_period() {
     block_count_ = 0;
     block_bad_ = false;
     period_samples_ = 0;
+    period_dropped_ = 0;
     current_.n_blocks = 0;
     current_.start = period_start_;
     current_.length = period_length_;
@@ -314,7 +315,6 @@ void BlockRegression::block_regressors(const cplx *phase, double ub, int L, cons
 bool BlockRegression::close_block() {
     const int L = block_count_;
     const EstimatorSetup &s = *setup_;
-    const int P = P_;
     if (L > 0) {
         // Only the block's means are kept here; its regressors are fixed by its place in the
         // period, so b is formed once per period from them (close_period).
@@ -326,30 +326,12 @@ bool BlockRegression::close_block() {
             current_.bad[static_cast<size_t>(j)] = 0;
             period_samples_ += L;
         } else {
-            // A dropped block: no data contribution (its means count as 0), and its share taken
-            // back out of the normal matrix and of the noise rows (rare).
+            // A dropped block: no data contribution (its means count as 0); its share of the
+            // normal matrix and of the noise rows is taken back out when the period completes
+            // (a_ holds complete periods only).
             for (int k = 0; k < n_series_; ++k) y[k] = 0.0;
             current_.bad[static_cast<size_t>(j)] = 1;
-            cplx phase[1 + kMaxHarmonics + kMaxLines];
-            const double tau = static_cast<double>(block_start_) * s.dt;
-            for (int f = 0; f < n_freq_; ++f) phase[f] = std::polar(1.0, omega_[f] * tau);
-            double r[kMaxRegressors];
-            block_regressors(phase, static_cast<double>(block_start_) / s.samples_per_period, L, r);
-            for (int i = 0; i < P; ++i) {
-                const double ri = r[i] * w;
-                for (int q = i; q < P; ++q) {
-                    const double v = ri * r[q];
-                    a_[i * P + q] -= v;
-                    if (q != i) a_[q * P + i] -= v;
-                }
-            }
-            const double h = period_window(block_start_ - period_start_, L, period_length_);
-            for (int f = 0; f < 2; ++f) {
-                const double hr = h * r[f] * w;
-                for (int i = 0; i < P; ++i) ah_period_[f][i] -= hr * r[i];
-                ah2_period_[f][0] -= h * hr * r[0];
-                ah2_period_[f][1] -= h * hr * r[1];
-            }
+            ++period_dropped_;
         }
         current_.n_blocks = j + 1;
     }
@@ -365,6 +347,39 @@ bool BlockRegression::close_block() {
     }
     block_end_ = std::min<int64_t>(block_start_ + s.block_length, period_end_);
     return false;
+}
+
+// Takes the current period's dropped blocks out of a_ and of the noise rows (rare).
+void BlockRegression::downdate_dropped() {
+    const EstimatorSetup &s = *setup_;
+    const int P = P_;
+    for (int j = 0; j < current_.n_blocks; ++j) {
+        if (!current_.bad[static_cast<size_t>(j)]) continue;
+        const int64_t offset = static_cast<int64_t>(j) * s.block_length;
+        const int L = static_cast<int>(std::min<int64_t>(s.block_length, period_length_ - offset));
+        const int64_t start = period_start_ + offset;
+        cplx phase[1 + kMaxHarmonics + kMaxLines];
+        const double tau = static_cast<double>(start) * s.dt;
+        for (int f = 0; f < n_freq_; ++f) phase[f] = std::polar(1.0, omega_[f] * tau);
+        double r[kMaxRegressors];
+        block_regressors(phase, static_cast<double>(start) / s.samples_per_period, L, r);
+        const double w = 1.0 / static_cast<double>(L);
+        for (int i = 0; i < P; ++i) {
+            const double ri = r[i] * w;
+            for (int q = i; q < P; ++q) {
+                const double v = ri * r[q];
+                a_[i * P + q] -= v;
+                if (q != i) a_[q * P + i] -= v;
+            }
+        }
+        const double h = period_window(offset, L, period_length_);
+        for (int f = 0; f < 2; ++f) {
+            const double hr = h * r[f] * w;
+            for (int i = 0; i < P; ++i) ah_period_[f][i] -= hr * r[i];
+            ah2_period_[f][0] -= h * hr * r[0];
+            ah2_period_[f][1] -= h * hr * r[1];
+        }
+    }
 }
 
 // T_k of the period starting at used sample `start`: every regressor of the period is this
@@ -452,13 +467,14 @@ void BlockRegression::close_period() {
     const LocalNormal &loc = *local_cur_;
     const PeriodMap t = period_map(period_start_);
     // A_k = T_k A_loc T_k^T = T_k (T_k A_loc)^T (A_loc is symmetric): O(P^2) per period instead
-    // of O(P^2) per block, by row operations on T_k A_loc and on its transpose. Dropped blocks
-    // were already taken out of a_ (close_block).
+    // of O(P^2) per block, by row operations on T_k A_loc and on its transpose; then the
+    // dropped blocks come back out.
     double *m = scratch_[0], *mt = scratch_[1];
     apply_map<false>(t, loc.a.data(), m, P, P);
     for (int i = 0; i < P; ++i)
         for (int q = 0; q < P; ++q) mt[q * P + i] = m[i * P + q];
     apply_map<true>(t, mt, a_, P, P);
+    if (period_dropped_ > 0) downdate_dropped();
     // The noise rows: F rows of T_k AH_loc T_k^T = Rot (AH_loc[F,:] T_k^T), and Rot AH2 Rot^T.
     const double r0[2][2] = {{t.c[0], -t.s[0]}, {t.s[0], t.c[0]}};  // the f0 rotation
     {

@@ -105,6 +105,7 @@ private:
     void stored_regressors(const PeriodStore &p, const PeriodMap &t, int j, double *r) const;
     void kernel_sums(int length, Kernel &k) const;
     void close_period();
+    void downdate_dropped();
 
     const EstimatorSetup *setup_ = nullptr;
     int n_series_ = 0;
@@ -151,12 +152,13 @@ private:
     int block_count_ = 0;
     bool block_bad_ = false;
 
-    // Current period (its A goes straight into a_, dropped blocks' downdates too).
+    // Current period (its A goes straight into a_ when it completes).
     // The period's dither-line rows with a Hann window h over the period, for the noise
     // batches: their projections must not see far-off lines through rectangular sidelobes.
     double ah_period_[2][kMaxRegressors];
     double ah2_period_[2][2];
     int64_t period_samples_ = 0;
+    int period_dropped_ = 0;      // dropped blocks in the current period
     // close_period's scratch: T_k A_loc and its transpose.
     double scratch_[2][kMaxRegressors * kMaxRegressors];
 
