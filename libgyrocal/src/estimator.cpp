@@ -198,9 +198,10 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
         // A run never crosses a block end, so block and period bookkeeping stays outside.
         const int64_t room = e->regression.block_room();
         const int run = static_cast<int>(std::min(std::min(static_cast<int64_t>(n - i), room), static_cast<int64_t>(kRun)));
-        double sums[1 + GYROCAL_MAX_CHANNELS] = {0.0, 0.0, 0.0, 0.0};
-        const int n_series = paper ? 1 : 1 + nch;
-        for (int k = 0; k < n_series; ++k) sums[k] = e->regression.block_sums()[k];
+        // All kMaxSeries sums are carried (the unused ones are never read): a fixed-size copy
+        // is four moves, the n_series-long one compiled to a memcpy call per run (13 % of push).
+        double sums[kMaxSeries];
+        for (int k = 0; k < kMaxSeries; ++k) sums[k] = e->regression.block_sums()[k];
         bool any_bad = false;
         const Input in{t_s, t_stride, dither_rad, dither_stride, gyro_rad_s, gyro_row_stride,
                        gyro_channel_stride};

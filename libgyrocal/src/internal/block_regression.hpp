@@ -43,7 +43,7 @@ public:
     // `count` more used samples and hands them back here.
     const double *block_sums() const { return block_sum_; }
     inline void add_run(const double *sums, int count, bool bad) {
-        for (int s = 0; s < n_series_; ++s) block_sum_[s] = sums[s];
+        for (int s = 0; s < kMaxSeries; ++s) block_sum_[s] = sums[s];  // fixed size: no memcpy call
         block_bad_ |= bad;
         block_count_ += count;
         m_ += count;
