@@ -6,14 +6,11 @@
 #include <utility>
 
 #include "internal/block_regression.hpp"
+#include "internal/cpu_dispatch.hpp"
 
-// The per-period b sums have an AVX2+FMA build chosen at run time (as the lock-in's loop);
-// GYROCAL_NO_DISPATCH keeps the portable path only (e.g. for sanitizer builds).
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(GYROCAL_NO_DISPATCH)
-#define GYROCAL_REGRESSION_AVX2 1
+// The per-period b sums have an AVX2+FMA build chosen at run time (internal/cpu_dispatch.hpp).
+#if GYROCAL_HAVE_DISPATCH
 #include <immintrin.h>
-#else
-#define GYROCAL_REGRESSION_AVX2 0
 #endif
 
 namespace gyrocal {
@@ -60,7 +57,7 @@ void period_sums_portable(const double *c, int S, const double *y, int nb, doubl
     }
 }
 
-#if GYROCAL_REGRESSION_AVX2
+#if GYROCAL_HAVE_DISPATCH
 // The same sums with NS x T accumulators held in registers over all blocks, for 4 T columns.
 template <int NS, int T>
 __attribute__((target("avx2,fma"))) inline void period_tile_avx2(const double *c, int S, const double *y,
@@ -90,16 +87,11 @@ __attribute__((target("avx2,fma"))) void period_sums_avx2(const double *c, int S
     for (; i + 4 * T <= S; i += 4 * T) period_tile_avx2<NS, T>(c, S, y, nb, out, i);
     for (; i < S; i += 4) period_tile_avx2<NS, 1>(c, S, y, nb, out, i);
 }
-
-bool cpu_has_avx2_fma() {
-    static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-    return has;
-}
 #endif
 
 void period_sums(int ns, const double *c, int S, const double *y, int nb, double *out) {
-#if GYROCAL_REGRESSION_AVX2
-    if (cpu_has_avx2_fma()) {
+#if GYROCAL_HAVE_DISPATCH
+    if (dispatch_isa() >= Isa::avx2) {
         switch (ns) {
         case 1: period_sums_avx2<1>(c, S, y, nb, out); return;
         case 2: period_sums_avx2<2>(c, S, y, nb, out); return;

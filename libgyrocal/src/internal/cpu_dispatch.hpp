@@ -20,4 +20,6 @@ enum class Isa { baseline = 0, avx2 = 1, avx512 = 2 };
 
 Isa dispatch_isa() noexcept;
 
+inline bool operator>=(Isa a, Isa b) noexcept { return static_cast<int>(a) >= static_cast<int>(b); }
+
 }  // namespace gyrocal
