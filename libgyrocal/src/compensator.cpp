@@ -16,12 +16,8 @@
 #include <mutex>
 #include <new>
 
-#if defined(__SSE2__) || defined(_M_X64)
-#include <emmintrin.h>
-#include <xmmintrin.h>
-#define GYROCAL_COMP_SSE2 1
-#endif
-
+#include "internal/compensator_kernels.hpp"
+#include "internal/compensator_testing.h"
 #include "internal/error.hpp"
 #include "internal/inverse3.hpp"
 #include "internal/triple_buffer.hpp"
@@ -49,117 +45,35 @@ struct PublishedCalibration {
 // them. (Measured on the development machine: ordinary stores fall to ~55 % of memcpy between
 // 24 and 48 MB, streaming stores keep ~80-100 %.)
 constexpr std::size_t kStreamingBytes = std::size_t{32} << 20;
-// Contiguous kernels prefetch the input this far ahead (bytes); the hardware prefetcher alone
-// leaves the memory-bound case ~20 % slower.
-constexpr std::uintptr_t kPrefetchBytes = 3072;
 
-// ---- kernels: out = K (in - beta), evaluated as (K_r0 x + K_r1 y) + K_r2 z in every path, so
-// the contiguous (SIMD), streaming and strided paths give bitwise identical results.
+// The contiguous kernels in use: chosen once from the CPU (comp::best_isa), or forced by the
+// internal test hook gyrocal_internal_compensator_kernel. One relaxed load per block call.
+std::atomic<const gyrocal::comp::ContiguousKernels *> g_kernels{nullptr};
 
-inline void transform_one(const double *k, const double *beta, const double *p, double *q) noexcept {
-    const double x = p[0] - beta[0];
-    const double y = p[1] - beta[1];
-    const double z = p[2] - beta[2];
-    const double o0 = k[0] * x + k[1] * y + k[2] * z;
-    const double o1 = k[3] * x + k[4] * y + k[5] * z;
-    const double o2 = k[6] * x + k[7] * y + k[8] * z;
-    q[0] = o0;
-    q[1] = o1;
-    q[2] = o2;
+const gyrocal::comp::ContiguousKernels &active_kernels() noexcept {
+    const gyrocal::comp::ContiguousKernels *k = g_kernels.load(std::memory_order_relaxed);
+    if (GYROCAL_TB_UNLIKELY(k == nullptr)) {
+        k = gyrocal::comp::contiguous_kernels(gyrocal::comp::best_isa());
+        g_kernels.store(k, std::memory_order_relaxed);
+    }
+    return *k;
 }
 
-void transform_strided(std::size_t n, const double *in, std::ptrdiff_t is, double *out,
-                       std::ptrdiff_t os, const double *K, const double *beta) noexcept {
-    const double k00 = K[0], k01 = K[1], k02 = K[2], k10 = K[3], k11 = K[4], k12 = K[5],
-                 k20 = K[6], k21 = K[7], k22 = K[8];
-    const double b0 = beta[0], b1 = beta[1], b2 = beta[2];
-    for (std::size_t i = 0; i < n; ++i) {
-        const std::ptrdiff_t s = static_cast<std::ptrdiff_t>(i);
-        const double *p = in + s * is;
-        double *q = out + s * os;
-        const double x = p[0] - b0;
-        const double y = p[1] - b1;
-        const double z = p[2] - b2;
-        const double o0 = k00 * x + k01 * y + k02 * z;
-        const double o1 = k10 * x + k11 * y + k12 * z;
-        const double o2 = k20 * x + k21 * y + k22 * z;
-        q[0] = o0;
-        q[1] = o1;
-        q[2] = o2;
-    }
-}
-
-#if defined(GYROCAL_COMP_SSE2)
-// Contiguous samples (stride 3), two at a time: the six doubles of a pair are transposed into
-// X = (x0, x1), Y, Z, combined with broadcast coefficients and transposed back. Each pair is
-// fully loaded before it is stored, so in == out works.
-template <bool Streaming>
-void transform_contiguous(std::size_t n, const double *in, double *out, const double *K,
-                          const double *beta) noexcept {
-    std::size_t i = 0;
-    if (Streaming) {
-        // _mm_stream_pd needs 16-byte alignment; one scalar sample fixes an 8-byte offset.
-        if ((reinterpret_cast<std::uintptr_t>(out) & 15u) != 0u && n > 0) {
-            transform_one(K, beta, in, out);
-            i = 1;
-        }
-    }
-    const __m128d k00 = _mm_set1_pd(K[0]), k01 = _mm_set1_pd(K[1]), k02 = _mm_set1_pd(K[2]);
-    const __m128d k10 = _mm_set1_pd(K[3]), k11 = _mm_set1_pd(K[4]), k12 = _mm_set1_pd(K[5]);
-    const __m128d k20 = _mm_set1_pd(K[6]), k21 = _mm_set1_pd(K[7]), k22 = _mm_set1_pd(K[8]);
-    const __m128d b0 = _mm_set1_pd(beta[0]), b1 = _mm_set1_pd(beta[1]),
-                  b2 = _mm_set1_pd(beta[2]);
-    for (; i + 2 <= n; i += 2) {
-        const double *p = in + 3 * i;
-        double *q = out + 3 * i;
-        // Integer arithmetic: the prefetched address may lie past the end of the input.
-        _mm_prefetch(reinterpret_cast<const char *>(reinterpret_cast<std::uintptr_t>(p) +
-                                                    kPrefetchBytes),
-                     _MM_HINT_T0);
-        const __m128d v0 = _mm_loadu_pd(p);      // x0 y0
-        const __m128d v1 = _mm_loadu_pd(p + 2);  // z0 x1
-        const __m128d v2 = _mm_loadu_pd(p + 4);  // y1 z1
-        const __m128d x = _mm_sub_pd(_mm_shuffle_pd(v0, v1, 2), b0);  // x0 x1
-        const __m128d y = _mm_sub_pd(_mm_shuffle_pd(v0, v2, 1), b1);  // y0 y1
-        const __m128d z = _mm_sub_pd(_mm_shuffle_pd(v1, v2, 2), b2);  // z0 z1
-        const __m128d o0 =
-            _mm_add_pd(_mm_add_pd(_mm_mul_pd(k00, x), _mm_mul_pd(k01, y)), _mm_mul_pd(k02, z));
-        const __m128d o1 =
-            _mm_add_pd(_mm_add_pd(_mm_mul_pd(k10, x), _mm_mul_pd(k11, y)), _mm_mul_pd(k12, z));
-        const __m128d o2 =
-            _mm_add_pd(_mm_add_pd(_mm_mul_pd(k20, x), _mm_mul_pd(k21, y)), _mm_mul_pd(k22, z));
-        const __m128d w0 = _mm_unpacklo_pd(o0, o1);     // ox0 oy0
-        const __m128d w1 = _mm_shuffle_pd(o2, o0, 2);   // oz0 ox1
-        const __m128d w2 = _mm_unpackhi_pd(o1, o2);     // oy1 oz1
-        if (Streaming) {
-            _mm_stream_pd(q, w0);
-            _mm_stream_pd(q + 2, w1);
-            _mm_stream_pd(q + 4, w2);
-        } else {
-            _mm_storeu_pd(q, w0);
-            _mm_storeu_pd(q + 2, w1);
-            _mm_storeu_pd(q + 4, w2);
-        }
-    }
-    if (Streaming) _mm_sfence();
-    if (i < n) transform_one(K, beta, in + 3 * i, out + 3 * i);
-}
-#endif
-
+// out = K (in - beta), evaluated as (K_r0 x + K_r1 y) + K_r2 z in every path, so the
+// contiguous (SIMD), streaming and strided paths give bitwise identical results.
 void transform(std::size_t n, const double *in, std::ptrdiff_t is, double *out,
                std::ptrdiff_t os, const double *K, const double *beta) noexcept {
-#if defined(GYROCAL_COMP_SSE2)
     if (is == 3 && os == 3) {
+        const gyrocal::comp::ContiguousKernels &k = active_kernels();
         if (n >= kStreamingBytes / (3 * sizeof(double)) && in != out &&
             (reinterpret_cast<std::uintptr_t>(out) & 7u) == 0u) {
-            transform_contiguous<true>(n, in, out, K, beta);
+            k.streaming(n, in, out, K, beta);
         } else {
-            transform_contiguous<false>(n, in, out, K, beta);
+            k.plain(n, in, out, K, beta);
         }
         return;
     }
-#endif
-    transform_strided(n, in, is, out, os, K, beta);
+    gyrocal::comp::transform_strided(n, in, is, out, os, K, beta);
 }
 
 bool stride_ok(std::ptrdiff_t s) noexcept { return s >= 3 || s <= -3; }
@@ -351,6 +265,21 @@ gyrocal_status gyrocal_compensator_update_model(gyrocal_compensator *comp,
     return update("gyrocal_compensator_update_model", comp, forward_model_M, true, bias_rad_s);
 }
 
+int gyrocal_internal_compensator_kernel(int isa) {
+    namespace comp = gyrocal::comp;
+    if (isa == -1) {
+        g_kernels.store(comp::contiguous_kernels(comp::best_isa()), std::memory_order_relaxed);
+    } else if (isa >= 0 && isa < comp::kIsaCount) {
+        const comp::ContiguousKernels *k = comp::contiguous_kernels(static_cast<comp::Isa>(isa));
+        if (k != nullptr) g_kernels.store(k, std::memory_order_relaxed);
+    }
+    const comp::ContiguousKernels *now = &active_kernels();
+    for (int i = 0; i < comp::kIsaCount; ++i) {
+        if (comp::contiguous_kernels(static_cast<comp::Isa>(i)) == now) return i;
+    }
+    return -1;
+}
+
 // The apply functions cannot throw (no allocation, no locks), so they need no guarded().
 
 gyrocal_status gyrocal_compensator_apply_rate(gyrocal_compensator *comp, size_t n,
@@ -385,7 +314,7 @@ gyrocal_status gyrocal_compensator_apply_increment(gyrocal_compensator *comp, si
 
 void gyrocal_compensator_apply1(gyrocal_compensator *comp, const double in[3], double out[3]) {
     const AppliedCalibration &cal = comp->buffer.read();
-    transform_one(cal.C, cal.bias, in, out);
+    gyrocal::comp::transform_one(cal.C, cal.bias, in, out);
 }
 
 gyrocal_status gyrocal_compensator_drift_equivalent(gyrocal_compensator *comp, size_t n,

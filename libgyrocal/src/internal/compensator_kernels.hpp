@@ -1,0 +1,69 @@
+// The compensator's arithmetic: out = K (in - beta) on one sample, on strided blocks and on
+// contiguous blocks (stride 3) with SIMD kernels chosen at run time (compensator_kernels.cpp).
+//
+// Every path evaluates (K_r0 x + K_r1 y) + K_r2 z with x = p - beta, as separate roundings
+// (no fused multiply-add): compensator.cpp and compensator_kernels.cpp are compiled with
+// -ffp-contract=off, so contiguous (any ISA), streaming, strided and single-sample results
+// are bitwise identical.
+#pragma once
+
+#include <cstddef>
+
+// GCC gets -ffp-contract=off from CMakeLists.txt; clang (e.g. the fuzz build, which compiles
+// the sources in its own directory) honours the standard pragma, here for every includer.
+#if defined(__clang__)
+#pragma STDC FP_CONTRACT OFF
+#endif
+
+// Run-time dispatch to AVX2 / AVX-512F builds of the contiguous kernels (GCC/Clang on
+// x86-64); GYROCAL_NO_DISPATCH keeps the baseline path only.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(GYROCAL_NO_DISPATCH)
+#define GYROCAL_COMP_HAVE_DISPATCH 1
+#else
+#define GYROCAL_COMP_HAVE_DISPATCH 0
+#endif
+#if defined(__SSE2__) || defined(_M_X64)
+#define GYROCAL_COMP_HAVE_SSE2 1
+#else
+#define GYROCAL_COMP_HAVE_SSE2 0
+#endif
+
+namespace gyrocal {
+namespace comp {
+
+inline void transform_one(const double *k, const double *beta, const double *p,
+                          double *q) noexcept {
+    const double x = p[0] - beta[0];
+    const double y = p[1] - beta[1];
+    const double z = p[2] - beta[2];
+    const double o0 = k[0] * x + k[1] * y + k[2] * z;
+    const double o1 = k[3] * x + k[4] * y + k[5] * z;
+    const double o2 = k[6] * x + k[7] * y + k[8] * z;
+    q[0] = o0;
+    q[1] = o1;
+    q[2] = o2;
+}
+
+void transform_strided(std::size_t n, const double *in, std::ptrdiff_t is, double *out,
+                       std::ptrdiff_t os, const double *K, const double *beta) noexcept;
+
+// Contiguous kernels (stride 3 in and out; in == out allowed; any 8-byte-aligned pointers).
+// Streaming ones write with non-temporal stores and end with a store fence.
+using ContiguousFn = void (*)(std::size_t n, const double *in, double *out, const double *K,
+                              const double *beta) noexcept;
+
+// Instruction sets of the contiguous kernels, in order of preference.
+enum Isa : int { kScalar = 0, kSse2 = 1, kAvx2 = 2, kAvx512 = 3, kIsaCount = 4 };
+
+struct ContiguousKernels {
+    ContiguousFn plain;
+    ContiguousFn streaming;
+};
+
+// Kernels of `isa`, or nullptr if this build or this CPU lacks it.
+const ContiguousKernels *contiguous_kernels(Isa isa) noexcept;
+// The best kernels this CPU runs (decided once).
+Isa best_isa() noexcept;
+
+}  // namespace comp
+}  // namespace gyrocal
