@@ -7,5 +7,7 @@ foreach(_source IN LISTS GYROCAL_C_TESTS)
   target_include_directories(${_name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_options(${_name} PRIVATE -Wall -Wextra -Wpedantic)
   target_link_libraries(${_name} PRIVATE gyrocal::gyrocal Threads::Threads m)
+  # test_compensator selects kernels through internal/compensator_testing.h.
+  target_include_directories(${_name} PRIVATE ${PROJECT_SOURCE_DIR}/libgyrocal/src)
   add_test(NAME ${_name} COMMAND ${_name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
 endforeach()

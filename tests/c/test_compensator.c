@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "internal/compensator_testing.h" /* library-internal kernel selection */
 #include "testing.h"
 
 static const double kC[9] = {1.0002, -3.1e-4, 2.2e-4, 4.5e-4, 0.9997, -1.3e-4,
@@ -173,6 +174,107 @@ static void test_large_block(void) {
     free(in), free(big), free(small);
 }
 
+/* Every contiguous kernel this CPU runs (scalar, SSE2, AVX2, AVX-512F, forced through the
+ * internal hook) against apply1, the scalar reference, BITWISE: every length 0..40 and odd
+ * ones, unaligned input and output, in place, all three block functions, and blocks on both
+ * sides of the 32 MB streaming threshold with every output alignment. The inputs include
+ * -0.0 and infinities (not NaN: which NaN payload survives an add of two NaNs depends on
+ * operand order, which the compiler may commute). */
+static void reference_block(gyrocal_compensator *comp, size_t n, const double *in, double *out) {
+    size_t i;
+    for (i = 0; i < n; ++i) gyrocal_compensator_apply1(comp, in + 3 * i, out + 3 * i);
+}
+
+static void test_kernels_bitwise(void) {
+    static const char *const names[] = {"scalar", "SSE2", "AVX2", "AVX-512F"};
+    const size_t big = 1398102; /* 32 MiB / 24 rounded up: the first streaming size */
+    const size_t cap = 3 * (big + 2) + 16;
+    gyrocal_compensator *comp = NULL, *drift = NULL, *incr = NULL;
+    double *in = malloc(cap * sizeof(double));
+    double *out = malloc(cap * sizeof(double));
+    double *ref = malloc(cap * sizeof(double));
+    double M[9], D[9], zero[3] = {0, 0, 0}, beta[3];
+    const double dt = 0.005;
+    int isa, tested = 0, j;
+    if (in == NULL || out == NULL || ref == NULL) {
+        CHECK(0, "allocation for the kernel test");
+        free(in), free(out), free(ref);
+        return;
+    }
+    fill(in, cap);
+    in[7] = -0.0, in[20] = INFINITY, in[33] = -INFINITY, in[46] = 0.0, in[47] = -0.0;
+    CHECK_STATUS(gyrocal_compensator_create_from_correction(kC, kBias, &comp), GYROCAL_OK);
+    /* drift_equivalent and apply_increment run the same kernels with K = M - I, beta = 0 and
+     * beta = b dt: their references are compensators created with exactly those. */
+    CHECK_STATUS(gyrocal_compensator_get(comp, NULL, M, NULL), GYROCAL_OK);
+    for (j = 0; j < 9; ++j) D[j] = M[j] - (j % 4 == 0 ? 1.0 : 0.0);
+    for (j = 0; j < 3; ++j) beta[j] = kBias[j] * dt;
+    CHECK_STATUS(gyrocal_compensator_create_from_correction(D, zero, &drift), GYROCAL_OK);
+    CHECK_STATUS(gyrocal_compensator_create_from_correction(kC, beta, &incr), GYROCAL_OK);
+
+    for (isa = 0; isa < 4; ++isa) {
+        size_t n, k;
+        int ioff, ooff, same = 1;
+        if (gyrocal_internal_compensator_kernel(isa) != isa) {
+            fprintf(stderr, "  kernel %s: not available here, skipped\n", names[isa]);
+            continue;
+        }
+        ++tested;
+        /* short and odd lengths, every 8-byte offset of input and output in a 64-byte line */
+        for (n = 0; n <= 40 && same; ++n) {
+            for (ioff = 0; ioff < 8 && same; ++ioff) {
+                for (ooff = 0; ooff < 8 && same; ++ooff) {
+                    memset(out, 0, (3 * n + 16) * sizeof(double));
+                    reference_block(comp, n, in + ioff, ref);
+                    gyrocal_compensator_apply_rate(comp, n, in + ioff, 3, out + ooff, 3);
+                    same = memcmp(out + ooff, ref, 3 * n * sizeof(double)) == 0 &&
+                           out[ooff + 3 * n] == 0.0 && (ooff == 0 || out[ooff - 1] == 0.0);
+                }
+            }
+        }
+        CHECK(same, "contiguous kernel == apply1 bitwise, short blocks, all offsets");
+        {
+            static const size_t odd[] = {101, 1001, 4097, 10007};
+            for (k = 0; k < sizeof odd / sizeof odd[0]; ++k) {
+                n = odd[k];
+                reference_block(comp, n, in + 1, ref);
+                gyrocal_compensator_apply_rate(comp, n, in + 1, 3, out + 3, 3);
+                CHECK(memcmp(out + 3, ref, 3 * n * sizeof(double)) == 0, "odd length, unaligned");
+                memcpy(out, in + 1, 3 * n * sizeof(double)); /* in place, unaligned */
+                gyrocal_compensator_apply_rate(comp, n, out, 3, out, 3);
+                CHECK(memcmp(out, ref, 3 * n * sizeof(double)) == 0, "in place");
+                reference_block(drift, n, in, ref);
+                gyrocal_compensator_drift_equivalent(comp, n, in, 3, out, 3);
+                CHECK(memcmp(out, ref, 3 * n * sizeof(double)) == 0, "drift_equivalent");
+                reference_block(incr, n, in + 2, ref);
+                gyrocal_compensator_apply_increment(comp, n, in + 2, 3, out + 5, 3, dt);
+                CHECK(memcmp(out + 5, ref, 3 * n * sizeof(double)) == 0, "apply_increment");
+            }
+        }
+        /* both sides of the streaming threshold; streaming: every output alignment */
+        reference_block(comp, big + 1, in + 1, ref);
+        for (n = big - 1; n <= big + 1; ++n) {
+            for (ooff = 0; ooff < 8; ++ooff) {
+                if (n < big && ooff > 0) break;
+                gyrocal_compensator_apply_rate(comp, n, in + 1, 3, out + ooff, 3);
+                same = memcmp(out + ooff, ref, 3 * n * sizeof(double)) == 0;
+                if (!same) fprintf(stderr, "  %s: n %zu, output offset %d\n", names[isa], n, ooff);
+                CHECK(same, "large block (streaming from 32 MiB) == apply1 bitwise");
+            }
+        }
+        memcpy(out, in + 1, 3 * big * sizeof(double)); /* in place never streams */
+        gyrocal_compensator_apply_rate(comp, big, out, 3, out, 3);
+        CHECK(memcmp(out, ref, 3 * big * sizeof(double)) == 0, "large block in place");
+        fprintf(stderr, "  kernel %s: bitwise equal to apply1\n", names[isa]);
+    }
+    CHECK(tested >= 1, "at least the scalar kernel ran");
+    CHECK(gyrocal_internal_compensator_kernel(-1) >= 0, "back to the automatic kernel");
+    gyrocal_compensator_destroy(comp);
+    gyrocal_compensator_destroy(drift);
+    gyrocal_compensator_destroy(incr);
+    free(in), free(out), free(ref);
+}
+
 static void test_inversion(void) {
     static const double M[9] = {1.0003, 3.006e-4, -1.697e-4, 2.327e-4, 0.9998, -3.442e-4,
                                 1.115e-4, 4.363e-4, 1.0005};
@@ -302,6 +404,7 @@ static void test_rejected(void) {
 int main(void) {
     test_apply_layouts();
     test_large_block();
+    test_kernels_bitwise();
     test_inversion();
     test_rejected();
     return gyrocal_test_finish("test_compensator");
