@@ -7,3 +7,5 @@ foreach(_bench bench_compensation bench_estimator)
   target_compile_definitions(${_bench} PRIVATE _GNU_SOURCE)
   target_link_libraries(${_bench} PRIVATE gyrocal::gyrocal m)
 endforeach()
+# bench_compensation --kernel uses the library's internal test hook.
+target_include_directories(bench_compensation PRIVATE ${PROJECT_SOURCE_DIR}/libgyrocal/src)

@@ -12,7 +12,10 @@
  * (A, B, A, B, ...), pinned to one CPU. Reported: ns per sample (minimum over repetitions)
  * and the ratio, both as ratio of the minima and as median of the per-pair ratios.
  *
- * Usage: bench_compensation [--quick] [--profile-apply N SECONDS] [--profile-apply1 SECONDS]
+ * Usage: bench_compensation [--quick] [--kernel ISA] [--profile-apply N SECONDS]
+ *                           [--profile-apply1 SECONDS]
+ *   --kernel ISA  force the contiguous kernels (0 scalar, 1 SSE2, 2 AVX2, 3 AVX-512F; default:
+ *                 the library's automatic choice), through the library's internal test hook
  */
 #include <gyrocal/gyrocal.h>
 
@@ -26,6 +29,7 @@
 #include <time.h>
 
 #include "bench_util.h"
+#include "internal/compensator_testing.h"
 
 /* ---------------------------------------------------------------------------------------- */
 /* Timing harness                                                                            */
@@ -242,9 +246,13 @@ int main(int argc, char **argv) {
     size_t profile_n = 0;
     double profile_s = 0.0;
     int profile_apply1 = 0;
+    int kernel = -1;
     for (int i = 1; i < argc; ++i) {
         if (strcmp(argv[i], "--quick") == 0) {
             quick = 1;
+        } else if (strcmp(argv[i], "--kernel") == 0 && i + 1 < argc) {
+            kernel = atoi(argv[i + 1]);
+            i += 1;
         } else if (strcmp(argv[i], "--profile-apply") == 0 && i + 2 < argc) {
             profile_n = (size_t)atof(argv[i + 1]);
             profile_s = atof(argv[i + 2]);
@@ -255,12 +263,19 @@ int main(int argc, char **argv) {
             i += 1;
         } else {
             fprintf(stderr,
-                    "usage: %s [--quick] [--profile-apply N SECONDS] [--profile-apply1 SECONDS]\n",
+                    "usage: %s [--quick] [--kernel ISA] [--profile-apply N SECONDS] "
+                    "[--profile-apply1 SECONDS]\n",
                     argv[0]);
             return 2;
         }
     }
     const int cpu = pin_to_one_cpu();
+    static const char *const kernel_names[] = {"scalar", "SSE2", "AVX2", "AVX-512F"};
+    const int kernel_used = gyrocal_internal_compensator_kernel(kernel);
+    if (kernel >= 0 && kernel_used != kernel) {
+        fprintf(stderr, "--kernel %d: not available in this build or on this CPU\n", kernel);
+        return 2;
+    }
 
     /* A forward model with scale errors of +1000..1200 ppm and misalignments of 4-40 arcsec:
      * C = M^-1 then contracts slightly, so the in-place passes and the dependent chain
@@ -298,8 +313,10 @@ int main(int argc, char **argv) {
         return 0;
     }
 
-    printf("# bench_compensation: libgyrocal %s, pinned to cpu %d%s\n",
-           gyrocal_version_string(), cpu, quick ? ", --quick" : "");
+    printf("# bench_compensation: libgyrocal %s, pinned to cpu %d, contiguous kernels %s%s%s\n",
+           gyrocal_version_string(), cpu,
+           kernel_used >= 0 && kernel_used < 4 ? kernel_names[kernel_used] : "?",
+           kernel >= 0 ? " (forced)" : "", quick ? ", --quick" : "");
     printf("# ratio columns: (ratio of the minima) / [median of the per-pair ratios]\n\n");
 
     /* ---- block throughput ---- */
