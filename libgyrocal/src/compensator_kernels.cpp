@@ -5,6 +5,7 @@
 // -ffp-contract=fast), and the SIMD results would differ from the scalar ones in the last bit.
 // No kernel enables the "fma" target either.
 #include "internal/compensator_kernels.hpp"
+#include "internal/cpu_dispatch.hpp"
 
 #include <cstdint>
 
@@ -352,8 +353,12 @@ const ContiguousKernels *contiguous_kernels(Isa isa) noexcept {
 }
 
 Isa best_isa() noexcept {
+    // The best kernels the CPU runs, capped like every dispatched kernel by GYROCAL_MAX_ISA
+    // (internal/cpu_dispatch.hpp; "baseline" leaves SSE2, part of x86-64).
     static const Isa best = [] {
-        for (int isa = kIsaCount - 1; isa > kScalar; --isa) {
+        const gyrocal::Isa cap = gyrocal::dispatch_isa();
+        const int limit = cap >= gyrocal::Isa::avx512 ? kAvx512 : cap >= gyrocal::Isa::avx2 ? kAvx2 : kSse2;
+        for (int isa = limit; isa > kScalar; --isa) {
             if (contiguous_kernels(static_cast<Isa>(isa)) != nullptr) return static_cast<Isa>(isa);
         }
         return kScalar;

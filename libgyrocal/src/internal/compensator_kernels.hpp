@@ -15,13 +15,10 @@
 #pragma STDC FP_CONTRACT OFF
 #endif
 
-// Run-time dispatch to AVX2 / AVX-512F builds of the contiguous kernels (GCC/Clang on
-// x86-64); GYROCAL_NO_DISPATCH keeps the baseline path only.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(GYROCAL_NO_DISPATCH)
-#define GYROCAL_COMP_HAVE_DISPATCH 1
-#else
-#define GYROCAL_COMP_HAVE_DISPATCH 0
-#endif
+// Run-time dispatch to AVX2 / AVX-512F builds of the contiguous kernels: the library's one
+// switch (internal/cpu_dispatch.hpp; GYROCAL_NO_DISPATCH keeps the baseline path only).
+#include "internal/cpu_dispatch.hpp"
+#define GYROCAL_COMP_HAVE_DISPATCH GYROCAL_HAVE_DISPATCH
 #if defined(__SSE2__) || defined(_M_X64)
 #define GYROCAL_COMP_HAVE_SSE2 1
 #else
