@@ -76,3 +76,26 @@ def test_c_equals_reference_with_bad_samples(session):
         assert (c.n_nonfinite, c.n_saturated) == (r.n_nonfinite, r.n_saturated)
         assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with bad samples",
                      scale=np.maximum(np.abs(r.coupling), 1e-3))
+
+
+@pytest.mark.parametrize("method", ["ls", "paper"])
+def test_c_equals_reference_with_bad_samples_in_unfinished_period(session, method):
+    # Results asked for while the period holding a bad sample is still being pushed: only
+    # complete periods count, so that bad sample must not change anything yet (a dropped block
+    # once leaked into the normal matrix at the block, before its period had completed).
+    exp = session.experiments[1]
+    fs, n0 = 100.0, int(round(exp.dither_period_s * 100.0))
+    start = int(round((exp.settle_s + 1.0) * fs))
+    gyro = exp.gyro.copy()
+    gyro[start + 3, 2] = np.nan                      # first (ramp) period
+    gyro[start + 7 * n0 + 15, 0] = np.inf            # mid-record, twice in one block
+    gyro[start + 7 * n0 + 17, 1] = np.nan
+    cut = start + 18 * n0 + n0 // 2                  # half-way into period 18
+    gyro[cut - 40, 0] = np.nan                       # inside the unfinished period
+    bad = sim.SimExperiment(**{**exp.__dict__, "t": exp.t[:cut], "dither": exp.dither[:cut],
+                               "gyro": gyro[:cut]})
+    c, r = run_both(bad, method)
+    assert (c.n_nonfinite, c.periods) == (r.n_nonfinite, r.periods) == (4, 18)
+    assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling, bad sample in open period",
+                 scale=np.maximum(np.abs(r.coupling), 1e-3))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, f"{method} std, bad sample in open period")
