@@ -7,9 +7,14 @@
 #include <new>
 
 #include "internal/block_regression.hpp"
+#include "internal/cpu_dispatch.hpp"
 #include "internal/error.hpp"
 #include "internal/estimator_setup.hpp"
 #include "internal/lockin.hpp"
+
+#if GYROCAL_HAVE_DISPATCH
+#include <immintrin.h>
+#endif
 
 struct gyrocal_estimator {
     gyrocal::ErrorSlot error;
@@ -60,12 +65,13 @@ struct GatherResult {
 };
 
 // The per-sample loop: timestamp check, one comparison per value for non-finite or saturated,
-// and the block's running sums continued in sample order. Stage = the lock-in needs the gyro
-// values and bad marks copied to the staging buffers.
-template <bool Stage>
-GatherResult gather(const Input &in, size_t first, int run, int nch, double t_first,
-                    int64_t n_total, double dt, double tol, double limit, double *sums,
-                    double *staged, unsigned char *bad) {
+// and either (ls) the block's running sums continued in sample order, or (paper) the values
+// staged for the lock-in and for the dither-angle block sums. NCH = channels, a template
+// parameter so the loop carries no per-sample channel tests.
+template <int NCH, bool Paper>
+GatherResult gather(const Input &in, size_t first, int run, double t_first, int64_t n_total,
+                    double dt, double tol, double limit, double *sums, double *staged,
+                    double *staged_theta, unsigned char *bad) {
     GatherResult r{0, 0, 0};
     double s0 = sums[0], s1 = sums[1], s2 = sums[2], s3 = sums[3];
     for (; r.done < run; ++r.done) {
@@ -75,10 +81,11 @@ GatherResult gather(const Input &in, size_t first, int run, int nch, double t_fi
         const double theta = in.dither[ii * in.dither_stride];
         const double *row = in.gyro + ii * in.row_stride;
         const double g0 = row[0];
-        const double g1 = nch > 1 ? row[in.channel_stride] : 0.0;
-        const double g2 = nch > 2 ? row[2 * in.channel_stride] : 0.0;
-        const bool ok = std::fabs(theta) < INFINITY && std::fabs(g0) < limit && std::fabs(g1) < limit &&
-                        std::fabs(g2) < limit;
+        const double g1 = NCH > 1 ? row[in.channel_stride] : 0.0;
+        const double g2 = NCH > 2 ? row[2 * in.channel_stride] : 0.0;
+        bool ok = std::fabs(theta) < INFINITY && std::fabs(g0) < limit;
+        if (NCH > 1) ok = ok && std::fabs(g1) < limit;
+        if (NCH > 2) ok = ok && std::fabs(g2) < limit;
         if (!ok) {
             // Rare path: tell non-finite from saturated, as the counters do.
             const bool finite = std::isfinite(theta) && std::isfinite(g0) && std::isfinite(g1) &&
@@ -86,23 +93,90 @@ GatherResult gather(const Input &in, size_t first, int run, int nch, double t_fi
             if (finite) ++r.saturated;
             else ++r.nonfinite;
         }
-        if (Stage) {
+        if (Paper) {
             double *dst = staged + GYROCAL_MAX_CHANNELS * r.done;
             dst[0] = g0;
             dst[1] = g1;
             dst[2] = g2;
+            staged_theta[r.done] = theta;
             bad[r.done] = ok ? 0 : 1;
+        } else {
+            s0 += theta;
+            s1 += g0;
+            if (NCH > 1) s2 += g1;
+            if (NCH > 2) s3 += g2;
         }
-        s0 += theta;
-        s1 += g0;
-        s2 += g1;
-        s3 += g2;
     }
     sums[0] = s0;
     sums[1] = s1;
     sums[2] = s2;
     sums[3] = s3;
     return r;
+}
+
+// paper, every array contiguous (t and dither stride 1, gyro rows of NCH values: numpy's
+// and most loggers' layout): the lock-in and the dither-angle sums read the caller's arrays
+// directly, so only the checks remain, done four samples at a time. The expected time is
+// t_first + double(m) dt exactly as in gather() (m + k is exact in a double, and this code is
+// built without FMA so nothing is contracted): every sample is classified as gather() would.
+// A group of four with anything wrong is redone by gather() itself.
+#if GYROCAL_HAVE_DISPATCH
+template <int NCH>
+__attribute__((target("avx2"))) GatherResult check_contiguous_avx2(
+    const Input &in, size_t first, int run, double t_first, int64_t n_total, double dt, double tol,
+    double limit, unsigned char *bad) {
+    const __m256d abs_mask = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffffLL));
+    const __m256d v_tol = _mm256_set1_pd(tol), v_dt = _mm256_set1_pd(dt);
+    const __m256d v_t0 = _mm256_set1_pd(t_first), v_lim = _mm256_set1_pd(limit);
+    const __m256d v_inf = _mm256_set1_pd(INFINITY), steps = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
+    const double *t = in.t + first, *th = in.dither + first, *g = in.gyro + NCH * first;
+    int i = 0;
+    for (; i + 4 <= run; i += 4) {
+        _mm_prefetch(reinterpret_cast<const char *>(t + i + 64), _MM_HINT_T0);
+        _mm_prefetch(reinterpret_cast<const char *>(th + i + 64), _MM_HINT_T0);
+        for (int c = 0; c < NCH; ++c)
+            _mm_prefetch(reinterpret_cast<const char *>(g + NCH * (i + 64) + 8 * c), _MM_HINT_T0);
+        const __m256d m = _mm256_add_pd(_mm256_set1_pd(static_cast<double>(n_total + i)), steps);
+        const __m256d expected = _mm256_add_pd(v_t0, _mm256_mul_pd(m, v_dt));
+        const __m256d dev = _mm256_and_pd(_mm256_sub_pd(_mm256_loadu_pd(t + i), expected), abs_mask);
+        __m256d ok = _mm256_cmp_pd(dev, v_tol, _CMP_LE_OQ);
+        ok = _mm256_and_pd(ok, _mm256_cmp_pd(_mm256_and_pd(_mm256_loadu_pd(th + i), abs_mask), v_inf, _CMP_LT_OQ));
+        // Four rows are NCH whole vectors; a group passes only if all its values do, so the
+        // lanes need not be matched to samples.
+        const double *gi = g + NCH * i;
+        __m256d ok_g = _mm256_cmp_pd(_mm256_and_pd(_mm256_loadu_pd(gi), abs_mask), v_lim, _CMP_LT_OQ);
+        for (int c = 1; c < NCH; ++c)
+            ok_g = _mm256_and_pd(ok_g, _mm256_cmp_pd(_mm256_and_pd(_mm256_loadu_pd(gi + 4 * c), abs_mask), v_lim, _CMP_LT_OQ));
+        if ((_mm256_movemask_pd(ok) & _mm256_movemask_pd(ok_g)) != 0xF) break;
+        std::memset(bad + i, 0, 4);
+    }
+    GatherResult r{i, 0, 0};
+    if (i < run) {
+        // The rest (a group with a bad time or value, and the last < 4 samples) sample by sample.
+        double sums[kMaxSeries] = {0.0, 0.0, 0.0, 0.0};
+        double staged[3 * 256];
+        double staged_theta[256];
+        const GatherResult tail = gather<NCH, true>(in, first + static_cast<size_t>(i), run - i, t_first,
+                                                  n_total + i, dt, tol, limit, sums, staged,
+                                                  staged_theta, bad + i);
+        r.done += tail.done;
+        r.nonfinite = tail.nonfinite;
+        r.saturated = tail.saturated;
+    }
+    return r;
+}
+#endif
+
+// One call site per instantiation, so each is inlined into the push loop.
+inline GatherResult gather_any(bool paper, int nch, const Input &in, size_t first, int run,
+                               double t_first, int64_t n_total, double dt, double tol, double limit,
+                               double *sums, double *staged, double *staged_theta,
+                               unsigned char *bad) {
+#define GYROCAL_GATHER(NCH, PAPER) \
+    gather<NCH, PAPER>(in, first, run, t_first, n_total, dt, tol, limit, sums, staged, staged_theta, bad)
+    if (paper) return nch == 1 ? GYROCAL_GATHER(1, true) : nch == 2 ? GYROCAL_GATHER(2, true) : GYROCAL_GATHER(3, true);
+    return nch == 1 ? GYROCAL_GATHER(1, false) : nch == 2 ? GYROCAL_GATHER(2, false) : GYROCAL_GATHER(3, false);
+#undef GYROCAL_GATHER
 }
 
 void fill_nan(gyrocal_dither_result &r) {
@@ -176,11 +250,22 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
     const double limit = sat > 0.0 ? sat : INFINITY;
     constexpr int kRun = 256;
     double staged[kRun * GYROCAL_MAX_CHANNELS];
+    double staged_theta[kRun];
     unsigned char bad[kRun];
+    const Input in{t_s, t_stride, dither_rad, dither_stride, gyro_rad_s, gyro_row_stride,
+                   gyro_channel_stride};
     size_t i = 0;
     gyrocal_status status = GYROCAL_OK;
     int64_t bad_index = -1;
     double bad_time = 0.0;
+    gyrocal::BlockRegression &reg = e->regression;
+#if GYROCAL_HAVE_DISPATCH
+    const bool direct = paper && t_stride == 1 && dither_stride == 1 && gyro_row_stride == nch &&
+                        (nch == 1 || gyro_channel_stride == 1) &&
+                        gyrocal::dispatch_isa() >= gyrocal::Isa::avx2;
+#else
+    const bool direct = false;
+#endif
     while (i < n && status == GYROCAL_OK) {
         // Coarse alignment: time-checked only.
         while (i < n && n_total < s.settle_samples) {
@@ -195,33 +280,57 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
             ++i;
         }
         if (i >= n || status != GYROCAL_OK) break;
-        // A run never crosses a block end, so block and period bookkeeping stays outside.
-        const int64_t room = e->regression.block_room();
+        // ls: a run never crosses a block end, so block and period bookkeeping stays outside.
+        // paper: a run may span blocks but never a period end; the lock-in takes it whole and
+        // the dither-angle block sums are formed from the staged values afterwards, in the
+        // same sample order.
+        const int64_t room = paper ? reg.period_room() : reg.block_room();
         const int run = static_cast<int>(std::min(std::min(static_cast<int64_t>(n - i), room), static_cast<int64_t>(kRun)));
         // All kMaxSeries sums are carried (the unused ones are never read): a fixed-size copy
         // is four moves, the n_series-long one compiled to a memcpy call per run (13 % of push).
         double sums[kMaxSeries];
-        for (int k = 0; k < kMaxSeries; ++k) sums[k] = e->regression.block_sums()[k];
-        bool any_bad = false;
-        const Input in{t_s, t_stride, dither_rad, dither_stride, gyro_rad_s, gyro_row_stride,
-                       gyro_channel_stride};
-        const GatherResult g =
-            paper ? gather<true>(in, i, run, nch, t_first, n_total, dt, tol, limit, sums, staged, bad)
-                  : gather<false>(in, i, run, nch, t_first, n_total, dt, tol, limit, sums, staged, bad);
+        for (int k = 0; k < kMaxSeries; ++k) sums[k] = reg.block_sums()[k];
+        GatherResult g;
+#if GYROCAL_HAVE_DISPATCH
+        if (direct)
+            g = nch == 1   ? check_contiguous_avx2<1>(in, i, run, t_first, n_total, dt, tol, limit, bad)
+                : nch == 2 ? check_contiguous_avx2<2>(in, i, run, t_first, n_total, dt, tol, limit, bad)
+                           : check_contiguous_avx2<3>(in, i, run, t_first, n_total, dt, tol, limit, bad);
+        else
+#endif
+            g = gather_any(paper, nch, in, i, run, t_first, n_total, dt, tol, limit, sums, staged,
+                           staged_theta, bad);
         const int done = g.done;
         e->n_nonfinite += g.nonfinite;
         e->n_saturated += g.saturated;
-        any_bad = g.nonfinite + g.saturated > 0;
         if (done < run) {
             status = GYROCAL_E_TIME;
             bad_index = n_total + done;
             bad_time = t_s[(static_cast<ptrdiff_t>(i) + done) * t_stride];
         }
-        if (done > 0) {
-            if (paper) e->lockin.run(done, staged, bad);
-            e->regression.add_run(sums, done, any_bad);
-            if (e->regression.block_full() && e->regression.close_block() && paper)
-                e->lockin.close_period(e->regression.periods(), e->regression.used_samples());
+        if (done > 0 && !paper) {
+            reg.add_run(sums, done, g.nonfinite + g.saturated > 0);
+            if (reg.block_full()) reg.close_block();
+        } else if (done > 0) {
+            // Where the lock-in and the sums read: the caller's arrays or the staged copies.
+            const double *gyro_rows = direct ? gyro_rad_s + nch * static_cast<ptrdiff_t>(i) : staged;
+            const double *theta_run = direct ? dither_rad + i : staged_theta;
+            if (direct) e->lockin.run(done, gyro_rows, nch, nch, bad);
+            else e->lockin.run(done, gyro_rows, GYROCAL_MAX_CHANNELS, GYROCAL_MAX_CHANNELS, bad);
+            for (int j = 0; j < done;) {
+                const int piece = static_cast<int>(std::min<int64_t>(done - j, reg.block_room()));
+                double theta_sum[kMaxSeries];
+                for (int k = 0; k < kMaxSeries; ++k) theta_sum[k] = reg.block_sums()[k];
+                bool piece_bad = false;
+                for (int q = j; q < j + piece; ++q) {
+                    theta_sum[0] += theta_run[q];
+                    piece_bad |= bad[q] != 0;
+                }
+                reg.add_run(theta_sum, piece, piece_bad);
+                j += piece;
+                if (reg.block_full() && reg.close_block())
+                    e->lockin.close_period(reg.periods(), reg.used_samples());
+            }
         }
         n_total += done;
         i += static_cast<size_t>(done);

@@ -24,6 +24,9 @@ void LockIn::configure(const EstimatorSetup &setup) {
         a1_[s] = sos[6 * s + 4];
         a2_[s] = sos[6 * s + 5];
     }
+    // Odd orders: Butterworth's real pole gives a section with a2 = 0, and scipy's pairing puts
+    // the lone zero (b2 = 0) in the last one; the AVX-512 loop skips those exact-zero products.
+    odd_ = (c.lpf_order % 2 == 1) && a2_[0] == 0.0 && b2_[sections_ - 1] == 0.0;
     // k_e: the first period that starts at least lpf_settle_s after t_start.
     window_first_period_ = 0;
     while (round_half_away(static_cast<double>(window_first_period_) * setup.samples_per_period) <
@@ -67,7 +70,8 @@ void LockIn::anchor_reference(int64_t m, int64_t period_start_m) {
 // The filter state, the reference phasor and the window sums live in locals for the whole run
 // so the compiler keeps them in registers; lanes are innermost so it vectorises across them.
 template <int Sections>
-GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const unsigned char *bad) {
+GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, int row_stride, int row_values,
+                                           const unsigned char *bad) {
     constexpr int kLanes = kLockInPadded;
     constexpr int kCh = GYROCAL_MAX_CHANNELS;
     double b0[Sections], b1[Sections], b2[Sections], a1[Sections], a2[Sections];
@@ -97,13 +101,14 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const uns
     int64_t count = period_count_;
     const bool window = window_active_;
     for (int i = 0; i < n; ++i) {
-        const double *g = gyro + kCh * i;
+        const double *g = gyro + static_cast<ptrdiff_t>(row_stride) * i;
         if (bad[i]) {
             for (int l = 0; l < kLanes; ++l) x[l] = held[l];
         } else {
             for (int c = 0; c < kCh; ++c) {
-                x[c] = g[c] * rc;
-                x[kCh + c] = g[c] * rs;
+                const double v = c < row_values ? g[c] : 0.0;
+                x[c] = v * rc;
+                x[kCh + c] = v * rs;
             }
             x[6] = x[7] = 0.0;
             for (int l = 0; l < kLanes; ++l) held[l] = x[l];
@@ -160,8 +165,9 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, const uns
 }
 
 template <int Sections>
-void LockIn::run_sections(int n, const double *gyro, const unsigned char *bad) {
-    run_body<Sections>(n, gyro, bad);
+void LockIn::run_sections(int n, const double *gyro, int row_stride, int row_values,
+                          const unsigned char *bad) {
+    run_body<Sections>(n, gyro, row_stride, row_values, bad);
 }
 
 #if GYROCAL_HAVE_DISPATCH
@@ -172,8 +178,8 @@ void LockIn::run_sections(int n, const double *gyro, const unsigned char *bad) {
 // the 16 registers run out.
 template <int Sections>
 __attribute__((target("avx2,fma"))) void LockIn::run_sections_avx2(int n, const double *gyro,
+                                                               int row_stride, int row_values,
                                                                const unsigned char *bad) {
-    constexpr int kCh = GYROCAL_MAX_CHANNELS;
     __m256d B0[Sections], B1[Sections], B2[Sections], A1[Sections], A2[Sections];
     __m256d Ylo[Sections], Yhi[Sections], Plo[Sections], Phi[Sections], Zlo[Sections], Zhi[Sections];
     for (int s = 0; s < Sections; ++s) {
@@ -193,13 +199,14 @@ __attribute__((target("avx2,fma"))) void LockIn::run_sections_avx2(int n, const 
     __m256d sq_lo = _mm256_load_pd(sum2_), sq_hi = _mm256_load_pd(sum2_ + 4);
     __m256d sh_lo = _mm256_load_pd(shift_), sh_hi = _mm256_load_pd(shift_ + 4);
     __m256d held_lo = _mm256_load_pd(held_), held_hi = _mm256_load_pd(held_ + 4);
-    const __m256i row_mask = _mm256_set_epi64x(0, -1, -1, -1);  // a staged row has 3 values
+    // A row has row_values (1 to 3) values; masked loads read no further (and cannot fault).
+    const __m256i row_mask = _mm256_set_epi64x(0, row_values > 2 ? -1 : 0, row_values > 1 ? -1 : 0, -1);
     double rc = ref_cos_, rs = ref_sin_;
     const double sc = step_cos_, ss = step_sin_;
     int64_t count = period_count_;
     const bool window = window_active_;
     for (int i = 0; i < n; ++i) {
-        const __m256d row = _mm256_maskload_pd(gyro + kCh * i, row_mask);  // [g0 g1 g2 0]
+        const __m256d row = _mm256_maskload_pd(gyro + static_cast<ptrdiff_t>(row_stride) * i, row_mask);  // [g0 g1 g2 0]
         const __m256d g_lo = _mm256_permute4x64_pd(row, 0x24);              // [g0 g1 g2 g0]
         const __m256d g_hi = _mm256_permute4x64_pd(row, 0xF9);              // [g1 g2 0 0]
         const __m256d vc = _mm256_set1_pd(rc), vs = _mm256_set1_pd(rs);
@@ -274,10 +281,10 @@ __attribute__((target("avx2,fma"))) void LockIn::run_sections_avx2(int n, const 
 // vectors per section, the window sums, the reference, the held mix) and the coefficients stay
 // in the 32 registers. The arithmetic is run_body's, operation for operation (the compiler
 // contracts run_body's a * b + c into the same fused multiply-adds written out here).
-template <int Sections>
+template <int Sections, bool Odd>
 __attribute__((target("avx512f"))) void LockIn::run_sections_avx512(int n, const double *gyro,
+                                                                 int row_stride, int row_values,
                                                                  const unsigned char *bad) {
-    constexpr int kCh = GYROCAL_MAX_CHANNELS;
     __m512d B0[Sections], B1[Sections], B2[Sections], A1[Sections], A2[Sections];
     __m512d Y[Sections], Pv[Sections], Z2[Sections];
     for (int s = 0; s < Sections; ++s) {
@@ -292,7 +299,9 @@ __attribute__((target("avx512f"))) void LockIn::run_sections_avx512(int n, const
     }
     __m512d sum = _mm512_load_pd(sum_), sum2 = _mm512_load_pd(sum2_);
     __m512d shift = _mm512_load_pd(shift_), held = _mm512_load_pd(held_);
-    // [g0 g1 g2 g0 g1 g2 0 0] from a masked load of one staged row (lane 7 of it is 0).
+    // [g0 g1 g2 g0 g1 g2 0 0] from a masked load of one row (lane 7 of it is 0); the mask
+    // reads row_values values and nothing beyond (masked-off elements cannot fault).
+    const __mmask8 row_mask = static_cast<__mmask8>((1u << row_values) - 1u);
     const __m512i spread = _mm512_set_epi64(7, 7, 2, 1, 0, 2, 1, 0);
     // The reference as [c c c s s s 0 0]; one rotation step is ref * [cs..] + swap(ref) * [sn..]
     // with swap exchanging the cosine and sine halves: (c cs - s sn, s cs + c sn).
@@ -305,14 +314,20 @@ __attribute__((target("avx512f"))) void LockIn::run_sections_avx512(int n, const
     int64_t count = period_count_;
     const bool window = window_active_;
     for (int i = 0; i < n; ++i) {
-        const __m512d g = _mm512_maskz_permutexvar_pd(0xFF, spread, _mm512_maskz_loadu_pd(0x07, gyro + kCh * i));
-        const __mmask8 hold = static_cast<__mmask8>(-static_cast<int>(bad[i] != 0));
-        __m512d x = _mm512_mask_blend_pd(hold, _mm512_mul_pd(g, ref), held);
+        const __m512d g = _mm512_maskz_permutexvar_pd(0xFF, spread, _mm512_maskz_loadu_pd(row_mask, gyro + static_cast<ptrdiff_t>(row_stride) * i));
+        __m512d x = _mm512_mul_pd(g, ref);
+        if (bad[i]) x = held;  // rare: a branch costs less than a blend every sample
         held = x;
         for (int s = 0; s < Sections; ++s) {
             const __m512d out = _mm512_fnmadd_pd(A1[s], Y[s], _mm512_fmadd_pd(B0[s], x, Pv[s]));
             Pv[s] = _mm512_fmadd_pd(B1[s], x, Z2[s]);
-            Z2[s] = _mm512_fnmadd_pd(A2[s], out, _mm512_mul_pd(B2[s], x));
+            // Odd orders: the real-pole section (the first) has a2 = 0 and the last b2 = 0, so
+            // one product of b2 x - a2 y is an exact zero; dropping it changes no bit.
+            const bool a2_zero = Odd && s == 0, b2_zero = Odd && s == Sections - 1;
+            if (a2_zero && b2_zero) Z2[s] = _mm512_setzero_pd();
+            else if (a2_zero) Z2[s] = _mm512_mul_pd(B2[s], x);
+            else if (b2_zero) Z2[s] = _mm512_mul_pd(_mm512_sub_pd(_mm512_setzero_pd(), A2[s]), out);
+            else Z2[s] = _mm512_fnmadd_pd(A2[s], out, _mm512_mul_pd(B2[s], x));
             Y[s] = out;
             x = out;
         }
@@ -351,31 +366,35 @@ __attribute__((target("avx512f"))) void LockIn::run_sections_avx512(int n, const
 
 #endif
 
-void LockIn::run(int n, const double *gyro, const unsigned char *bad) {
+void LockIn::run(int n, const double *gyro, int row_stride, int row_values, const unsigned char *bad) {
 #if GYROCAL_HAVE_DISPATCH
     const Isa isa = dispatch_isa();
     if (isa == Isa::avx512) {
-        switch (sections_) {
-        case 1: run_sections_avx512<1>(n, gyro, bad); return;
-        case 2: run_sections_avx512<2>(n, gyro, bad); return;
-        case 3: run_sections_avx512<3>(n, gyro, bad); return;
-        default: run_sections_avx512<4>(n, gyro, bad); return;
+        switch (sections_ * 2 + (odd_ ? 1 : 0)) {
+        case 2: run_sections_avx512<1, false>(n, gyro, row_stride, row_values, bad); return;
+        case 3: run_sections_avx512<1, true>(n, gyro, row_stride, row_values, bad); return;
+        case 4: run_sections_avx512<2, false>(n, gyro, row_stride, row_values, bad); return;
+        case 5: run_sections_avx512<2, true>(n, gyro, row_stride, row_values, bad); return;
+        case 6: run_sections_avx512<3, false>(n, gyro, row_stride, row_values, bad); return;
+        case 7: run_sections_avx512<3, true>(n, gyro, row_stride, row_values, bad); return;
+        case 9: run_sections_avx512<4, true>(n, gyro, row_stride, row_values, bad); return;
+        default: run_sections_avx512<4, false>(n, gyro, row_stride, row_values, bad); return;
         }
     }
     if (isa == Isa::avx2) {
         switch (sections_) {
-        case 1: run_sections_avx2<1>(n, gyro, bad); return;
-        case 2: run_sections_avx2<2>(n, gyro, bad); return;
-        case 3: run_sections_avx2<3>(n, gyro, bad); return;
-        default: run_sections_avx2<4>(n, gyro, bad); return;
+        case 1: run_sections_avx2<1>(n, gyro, row_stride, row_values, bad); return;
+        case 2: run_sections_avx2<2>(n, gyro, row_stride, row_values, bad); return;
+        case 3: run_sections_avx2<3>(n, gyro, row_stride, row_values, bad); return;
+        default: run_sections_avx2<4>(n, gyro, row_stride, row_values, bad); return;
         }
     }
 #endif
     switch (sections_) {
-    case 1: run_sections<1>(n, gyro, bad); break;
-    case 2: run_sections<2>(n, gyro, bad); break;
-    case 3: run_sections<3>(n, gyro, bad); break;
-    default: run_sections<4>(n, gyro, bad); break;
+    case 1: run_sections<1>(n, gyro, row_stride, row_values, bad); break;
+    case 2: run_sections<2>(n, gyro, row_stride, row_values, bad); break;
+    case 3: run_sections<3>(n, gyro, row_stride, row_values, bad); break;
+    default: run_sections<4>(n, gyro, row_stride, row_values, bad); break;
     }
 }
 

@@ -38,6 +38,11 @@ static int same_result(const gyrocal_dither_result *a, const gyrocal_dither_resu
 
 static void test_chunking_is_invisible(gyrocal_method method) {
     signal_data d = noisy_signal(20.0 + 200.0);
+    /* A few bad values, one pair inside one group of four samples, so the vectorised checks
+     * and their sample-by-sample fallback are compared with the strided path below. */
+    d.gyro[3 * 5001 + 1] = NAN;
+    d.gyro[3 * 5002 + 2] = INFINITY;
+    d.dither[9003] = -INFINITY;
     gyrocal_estimator_config cfg = config(method);
     gyrocal_estimator *whole = NULL, *single = NULL, *chunked = NULL;
     gyrocal_estimator_create(&cfg, &whole);

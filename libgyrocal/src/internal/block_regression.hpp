@@ -50,6 +50,8 @@ public:
     }
     // Samples the current block still needs.
     int64_t block_room() const { return block_end_ - m_; }
+    // Samples the current period still needs.
+    int64_t period_room() const { return period_end_ - m_; }
     // True when the last add_run() filled the current block: the owner then calls close_block().
     bool block_full() const { return m_ == block_end_; }
     // Closes the block; returns true when that also completed a period.

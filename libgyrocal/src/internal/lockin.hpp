@@ -27,9 +27,10 @@ public:
     void configure(const EstimatorSetup &setup);
     void reset();
 
-    // Hot path: n used samples, gyro rows of 3 values (row-major), bad[i] != 0 for samples
-    // to hold over. The caller never lets a run cross a period boundary.
-    void run(int n, const double *gyro, const unsigned char *bad);
+    // Hot path: n used samples; row i of the gyro values starts at gyro + row_stride i and
+    // holds row_values (1 to 3) consecutive channel values (missing channels count as 0);
+    // bad[i] != 0 for samples to hold over. The caller never lets a run cross a period end.
+    void run(int n, const double *gyro, int row_stride, int row_values, const unsigned char *bad);
 
     // The owner calls this when a period ends; next_start_m is the first used-sample index of
     // the next period and next_index that period's number.
@@ -48,14 +49,18 @@ public:
 
 private:
     template <int Sections>
-    void run_body(int n, const double *gyro, const unsigned char *bad);
+    void run_body(int n, const double *gyro, int row_stride, int row_values,
+                  const unsigned char *bad);
     template <int Sections>
-    void run_sections(int n, const double *gyro, const unsigned char *bad);
+    void run_sections(int n, const double *gyro, int row_stride, int row_values,
+                  const unsigned char *bad);
 #if GYROCAL_HAVE_DISPATCH
     template <int Sections>
-    void run_sections_avx2(int n, const double *gyro, const unsigned char *bad);
-    template <int Sections>
-    void run_sections_avx512(int n, const double *gyro, const unsigned char *bad);
+    void run_sections_avx2(int n, const double *gyro, int row_stride, int row_values,
+                  const unsigned char *bad);
+    template <int Sections, bool Odd>
+    void run_sections_avx512(int n, const double *gyro, int row_stride, int row_values,
+                  const unsigned char *bad);
 #endif
     // Sets the reference to sample m exactly; period_start_m is the current period's start.
     void anchor_reference(int64_t m, int64_t period_start_m);
@@ -67,6 +72,7 @@ private:
     // Then y_{n+1} = (b0 x_{n+1} + p_n) - a1 y_n has a single multiply-add on the loop-carried
     // chain instead of two (docs/estimators.md, "Method paper").
     int sections_ = 0;
+    bool odd_ = false;  // odd order with the exact zeros a2[0] = 0 and b2[last] = 0
     double b0_[kButterMaxSections], b1_[kButterMaxSections], b2_[kButterMaxSections];
     double a1_[kButterMaxSections], a2_[kButterMaxSections];
     alignas(64) double y_[kButterMaxSections][kLockInPadded];
