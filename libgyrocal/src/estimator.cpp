@@ -381,9 +381,16 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
         const double f0 = 1.0 / cfg.dither_period_s;
         if (amplitude < 0.05 * cfg.dither_amplitude_rad) {
             r->flags |= GYROCAL_FLAG_NO_DITHER;
+            // The regression follows the dither's phase only to first order over the record, so
+            // a dither whose frequency is off the configured one by more than ~1/(K T0) also
+            // averages to nothing: say so, with the number for this record.
             return e->error.set(GYROCAL_E_NO_DITHER,
-                                "no dither: measured amplitude %.3g rad is below 5 %% of the nominal %.3g rad",
-                                amplitude, cfg.dither_amplitude_rad);
+                                "no dither: measured amplitude %.3g rad is below 5 %% of the nominal %.3g rad "
+                                "(no dither in the record, or its frequency is off the configured %.6g Hz "
+                                "by more than about %.2g Hz over these %lld periods)",
+                                amplitude, cfg.dither_amplitude_rad, f0,
+                                f0 / static_cast<double>(std::max<int64_t>(r->periods, 1)),
+                                static_cast<long long>(r->periods));
         }
         const double f_meas = f0 + (theta_slope / theta).imag() / (2.0 * M_PI * cfg.dither_period_s);
         const double t_d = std::isnan(cfg.dither_start_s) ? e->t_start : cfg.dither_start_s;

@@ -296,6 +296,9 @@ static void test_dither_off_nominal(void) {
         CHECK(st == GYROCAL_E_NO_DITHER ||
                   (st == GYROCAL_OK && (r.flags & (GYROCAL_FLAG_FREQUENCY_OFF | GYROCAL_FLAG_AMPLITUDE_OFF))),
               "50 % off: NO_DITHER or flagged");
+        if (st == GYROCAL_E_NO_DITHER)
+            CHECK(contains(gyrocal_estimator_last_error(e), "frequency is off the configured 0.05 Hz"),
+                  "NO_DITHER message names the off-frequency possibility and the configured frequency");
         gyrocal_estimator_destroy(e);
         signal_free(&d);
     }
