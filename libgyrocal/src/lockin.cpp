@@ -67,6 +67,27 @@ void LockIn::anchor_reference(int64_t m, int64_t period_start_m) {
     ref_sin_ = std::sin(phase);
 }
 
+// The reference's phase at sample `count` of the current period (rad).
+inline double LockIn::reference_phase(int64_t count) const {
+    return setup_->w0 * (phase_offset_ + static_cast<double>(current_start_m_ + count) * setup_->dt);
+}
+
+// The reference (rc, rs) moved on to sample `count`: one-sample rotation by (sc, ss), with an
+// exact recomputation every 256 samples so the recurrence's rounding does not accumulate. It
+// depends on `count` only, never on where a run started.
+GYROCAL_ALWAYS_INLINE void LockIn::advance_reference(int64_t count, double sc, double ss, double &rc,
+                                                     double &rs) const {
+    if ((count & 255) == 0) {
+        const double phase = reference_phase(count);
+        rc = std::cos(phase);
+        rs = std::sin(phase);
+    } else {
+        const double c = rc * sc - rs * ss;
+        rs = rs * sc + rc * ss;
+        rc = c;
+    }
+}
+
 // The filter state, the reference phasor and the window sums live in locals for the whole run
 // so the compiler keeps them in registers; lanes are innermost so it vectorises across them.
 template <int Sections>
@@ -132,18 +153,7 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, int row_s
             }
         }
         ++count;
-        // One-sample rotation of the reference; exact recomputation every 256 samples keeps
-        // the recurrence's rounding from accumulating.
-        if ((count & 255) == 0) {
-            const double phase =
-                setup_->w0 * (phase_offset_ + static_cast<double>(current_start_m_ + count) * setup_->dt);
-            rc = std::cos(phase);
-            rs = std::sin(phase);
-        } else {
-            const double c = rc * sc - rs * ss;
-            rs = rs * sc + rc * ss;
-            rc = c;
-        }
+        advance_reference(count, sc, ss, rc, rs);
     }
     for (int s = 0; s < Sections; ++s)
         for (int l = 0; l < kLanes; ++l) {
@@ -241,16 +251,7 @@ __attribute__((target("avx2,fma"))) void LockIn::run_sections_avx2(int n, const 
             sq_hi = _mm256_fmadd_pd(d_hi, d_hi, sq_hi);
         }
         ++count;
-        if ((count & 255) == 0) {
-            const double phase =
-                setup_->w0 * (phase_offset_ + static_cast<double>(current_start_m_ + count) * setup_->dt);
-            rc = std::cos(phase);
-            rs = std::sin(phase);
-        } else {
-            const double c = rc * sc - rs * ss;
-            rs = rs * sc + rc * ss;
-            rc = c;
-        }
+        advance_reference(count, sc, ss, rc, rs);
     }
     for (int s = 0; s < Sections; ++s) {
         _mm256_store_pd(y_[s], Ylo[s]);
@@ -339,8 +340,7 @@ __attribute__((target("avx512f"))) void LockIn::run_sections_avx512(int n, const
         }
         ++count;
         if ((count & 255) == 0) {
-            const double phase =
-                setup_->w0 * (phase_offset_ + static_cast<double>(current_start_m_ + count) * setup_->dt);
+            const double phase = reference_phase(count);
             const double c = std::cos(phase), sn = std::sin(phase);
             ref = _mm512_set_pd(0, 0, sn, sn, sn, c, c, c);
         } else {

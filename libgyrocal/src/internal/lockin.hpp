@@ -62,6 +62,8 @@ private:
     void run_sections_avx512(int n, const double *gyro, int row_stride, int row_values,
                   const unsigned char *bad);
 #endif
+    double reference_phase(int64_t count) const;
+    void advance_reference(int64_t count, double sc, double ss, double &rc, double &rs) const;
     // Sets the reference to sample m exactly; period_start_m is the current period's start.
     void anchor_reference(int64_t m, int64_t period_start_m);
 
