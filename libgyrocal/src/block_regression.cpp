@@ -110,11 +110,14 @@ void period_sums(int ns, const double *c, int S, const double *y, int nb, double
 
 }  // namespace
 
-void BlockRegression::configure(const EstimatorSetup &setup, int n_series) {
+void BlockRegression::configure(const EstimatorSetup &setup, int n_series, bool need_noise) {
     setup_ = &setup;
     n_series_ = n_series;
+    need_noise_ = need_noise;
     P_ = setup.n_regressors;
-    stride_ = (P_ + 2 + 3) / 4 * 4;
+    // Each column of the b sums is formed on its own, so dropping the two noise columns
+    // changes no other column's bits.
+    stride_ = (P_ + (need_noise ? 2 : 0) + 3) / 4 * 4;
     n_freq_ = setup.cfg.harmonics + setup.n_lines;
     for (int h = 1; h <= setup.cfg.harmonics; ++h) omega_[h - 1] = h * setup.w0;
     for (int l = 0; l < setup.n_lines; ++l)
@@ -144,6 +147,12 @@ void BlockRegression::configure(const EstimatorSetup &setup, int n_series) {
     }
     local_next_ = 0;
     for (auto &level : levels_) {
+        if (!need_noise_) {
+            level.a_kept.clear();
+            level.a2_kept.clear();
+            level.b_kept.clear();
+            continue;
+        }
         level.a_kept.assign(static_cast<size_t>(kBatchesKept * 2 * P_), 0.0);
         level.a2_kept.assign(static_cast<size_t>(kBatchesKept * 4), 0.0);
         level.b_kept.assign(static_cast<size_t>(kBatchesKept * n_series_ * 2), 0.0);
@@ -260,9 +269,12 @@ const BlockRegression::LocalNormal &BlockRegression::local_normal(int64_t length
         // The b side multiplies these by the block means.
         double *cj = c.c.data() + static_cast<size_t>(j) * static_cast<size_t>(S);
         for (int i = 0; i < P; ++i) cj[i] = r[i];
-        cj[P] = h * r[0];
-        cj[P + 1] = h * r[1];
-        for (int i = P + 2; i < S; ++i) cj[i] = 0.0;
+        int i = P;
+        if (need_noise_) {
+            cj[i++] = h * r[0];
+            cj[i++] = h * r[1];
+        }
+        for (; i < S; ++i) cj[i] = 0.0;
     }
     c.n_blocks = j;
     return c;
@@ -364,6 +376,7 @@ void BlockRegression::downdate_dropped() {
                 if (q != i) a_[q * P + i] -= v;
             }
         }
+        if (!need_noise_) continue;
         const double h = period_window(offset, L, period_length_);
         for (int f = 0; f < 2; ++f) {
             const double hr = h * r[f] * w;
@@ -467,6 +480,15 @@ void BlockRegression::close_period() {
         for (int q = 0; q < P; ++q) mt[q * P + i] = m[i * P + q];
     apply_map<true>(t, mt, a_, P, P);
     if (period_dropped_ > 0) downdate_dropped();
+    // The data side: b_k = T_k sum_j r_loc_j y_j over the kept blocks (a dropped block's means
+    // are 0), and (with the noise) its Hann-windowed F rows Rot sum_j h_j r_loc_j[F] y_j.
+    alignas(32) double bl[kMaxSeries * (kMaxRegressors + 8)];
+    period_sums(n_series_, loc.c.data(), S, current_.y.data(), current_.n_blocks, bl);
+    if (!need_noise_) {
+        for (int k = 0; k < n_series_; ++k) apply_map<true>(t, bl + k * S, b_[k], 1, 1);
+        commit_period();
+        return;
+    }
     // The noise rows: F rows of T_k AH_loc T_k^T = Rot (AH_loc[F,:] T_k^T), and Rot AH2 Rot^T.
     const double r0[2][2] = {{t.c[0], -t.s[0]}, {t.s[0], t.c[0]}};  // the f0 rotation
     {
@@ -482,10 +504,6 @@ void BlockRegression::close_period() {
                 ah2_period_[f][g] += acc;
             }
     }
-    // The data side: b_k = T_k sum_j r_loc_j y_j over the kept blocks (a dropped block's means
-    // are 0), and its Hann-windowed F rows Rot sum_j h_j r_loc_j[F] y_j.
-    alignas(32) double bl[kMaxSeries * (kMaxRegressors + 8)];
-    period_sums(n_series_, loc.c.data(), S, current_.y.data(), current_.n_blocks, bl);
     double bh[kMaxSeries][2];
     for (int k = 0; k < n_series_; ++k) {
         const double *v = bl + k * S;
@@ -523,7 +541,11 @@ void BlockRegression::close_period() {
         std::memset(level.a2_part, 0, sizeof level.a2_part);
         std::memset(level.b_part, 0, sizeof level.b_part);
     }
+    commit_period();
+}
 
+// Keeps the completed period's blocks for the taper and counts it.
+void BlockRegression::commit_period() {
     if (taper_ > 0) {
         // The first R periods are copied once; every period then trades buffers with its ring
         // slot (no copy: the old slot's contents are overwritten by the next period's blocks).
@@ -601,14 +623,19 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
                 double r[kMaxRegressors];
                 stored_regressors(*p, t, j, r);
                 const double c1 = (w - 1.0) / L, c2 = (w * w - 1.0) / L;
-                for (int a = 0; a < P; ++a)
-                    for (int b = 0; b < P; ++b) {
-                        aw(a, b) += c1 * r[a] * r[b];
-                        aw2(a, b) += c2 * r[a] * r[b];
-                    }
-                const double h = period_window(offset, Li, p->length);
-                for (int f = 0; f < 2; ++f)
-                    for (int b = 0; b < P; ++b) rows.w1[slot_index][f][b] += c1 * h * r[f] * r[b];
+                if (need_noise_) {
+                    for (int a = 0; a < P; ++a)
+                        for (int b = 0; b < P; ++b) {
+                            aw(a, b) += c1 * r[a] * r[b];
+                            aw2(a, b) += c2 * r[a] * r[b];
+                        }
+                    const double h = period_window(offset, Li, p->length);
+                    for (int f = 0; f < 2; ++f)
+                        for (int b = 0; b < P; ++b) rows.w1[slot_index][f][b] += c1 * h * r[f] * r[b];
+                } else {
+                    for (int a = 0; a < P; ++a)
+                        for (int b = 0; b < P; ++b) aw(a, b) += c1 * r[a] * r[b];
+                }
                 // The store holds block means: c1 R y_sum = (w - 1) R y_mean.
                 for (int k2 = 0; k2 < n_series_; ++k2) {
                     const double y = p->y[static_cast<size_t>(j) * static_cast<size_t>(n_series_) + static_cast<size_t>(k2)];
@@ -630,12 +657,23 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
                         "the regressors are not separable over %lld periods (a disturbance line too "
                         "close to the dither line for this record length?)",
                         static_cast<long long>(K));
+    const double ubar = 0.5 * static_cast<double>(K);
+    out.ubar = ubar;
+    if (!need_noise_) {
+        // Only the coefficients: no inverse, no covariance, no noise batches.
+        for (int k = 0; k < n_series_; ++k) {
+            const Vector x = scale.asDiagonal() * llt.solve(scale.asDiagonal() * bw.col(k));
+            for (int i = 0; i < P; ++i) out.x[k][i] = x(i);
+        }
+        for (auto &row : out.cov_unit) row[0] = row[1] = NAN;
+        for (int k = 0; k < n_series_; ++k) out.sigma2[k] = NAN;
+        out.batch_periods = 0;
+        return GYROCAL_OK;
+    }
     const Matrix identity = Matrix::Identity(P, P);
     const Matrix ainv = scale.asDiagonal() * llt.solve(identity) * scale.asDiagonal();
     const Matrix cov = ainv * aw2 * ainv;  // covariance of x per unit noise variance
 
-    const double ubar = 0.5 * static_cast<double>(K);
-    out.ubar = ubar;
     const double w[2][4] = {{1.0, 0.0, ubar, 0.0}, {0.0, 1.0, 0.0, ubar}};
     for (int r = 0; r < 2; ++r)
         for (int c = 0; c < 2; ++c) {

@@ -206,7 +206,7 @@ gyrocal_status gyrocal_estimator_create(const gyrocal_estimator_config *cfg, gyr
         }
         e->paper = e->setup.cfg.method == GYROCAL_METHOD_PAPER;
         // The regression always measures the dither angle; ls regresses the gyros too.
-        e->regression.configure(e->setup, e->paper ? 1 : 1 + e->setup.cfg.channels);
+        e->regression.configure(e->setup, e->paper ? 1 : 1 + e->setup.cfg.channels, !e->paper);
         if (e->paper) e->lockin.configure(e->setup);
         estimator_reset(*e);
         *out = e;

@@ -31,7 +31,9 @@ public:
     using cplx = std::complex<double>;
 
     // n_series: the dither angle plus the gyro channels that go through the regression.
-    void configure(const EstimatorSetup &setup, int n_series);
+    // need_noise = false (the paper method, which only reads the dither angle's coefficients):
+    // no noise rows or batches are formed, and solve() leaves cov_unit and sigma2 NaN.
+    void configure(const EstimatorSetup &setup, int n_series, bool need_noise = true);
     void reset();
 
     int64_t periods() const { return periods_; }
@@ -107,10 +109,12 @@ private:
     void stored_regressors(const PeriodStore &p, const PeriodMap &t, int j, double *r) const;
     void kernel_sums(int length, Kernel &k) const;
     void close_period();
+    void commit_period();
     void downdate_dropped();
 
     const EstimatorSetup *setup_ = nullptr;
     int n_series_ = 0;
+    bool need_noise_ = true;
     int P_ = 0;
     int n_freq_ = 0;                 // f0, 2f0..Hf0, then the lines
     double omega_[1 + kMaxHarmonics + kMaxLines] = {0};
@@ -136,7 +140,7 @@ private:
         std::vector<double> c;
     };
     LocalNormal local_[2];
-    int stride_ = 0;                  // of LocalNormal::c: P + 2 rounded up to 4
+    int stride_ = 0;                  // of LocalNormal::c: P (+ 2 with the noise rows) rounded up to 4
     const LocalNormal *local_cur_ = nullptr;  // the current period's
     int local_next_ = 0;
     int64_t period_start_ = 0;    // first used-sample index of the current period
