@@ -511,18 +511,26 @@ void BlockRegression::close_period() {
         for (int f = 0; f < 2; ++f) bh[k][f] = r0[f][0] * v[P] + r0[f][1] * v[P + 1];
     }
 
-    // Noise batches: each level collects the F rows of A and b over 2^level periods and keeps
-    // the completed batch while the level can still be chosen (fewer than 16 batches).
+    // Noise batches: level 0 takes each period's F rows of A and b; every batch a level
+    // completes (2^level periods) feeds the level above, which completes after two, so a
+    // period touches about two levels. A level keeps its completed batches while it can still
+    // be chosen (fewer than 16).
+    double carry_a[2][kMaxRegressors], carry_a2[2][2], carry_b[kMaxSeries][2];
+    std::memcpy(carry_a, ah_period_, sizeof carry_a);
+    std::memcpy(carry_a2, ah2_period_, sizeof carry_a2);
+    for (int k = 0; k < n_series_; ++k)
+        for (int f = 0; f < 2; ++f) carry_b[k][f] = bh[k][f];
     for (int l = 0; l < kNoiseLevels; ++l) {
         NoiseLevel &level = levels_[l];
         for (int f = 0; f < 2; ++f) {
-            for (int i = 0; i < P; ++i) level.a_part[f][i] += ah_period_[f][i];
-            level.a2_part[f][0] += ah2_period_[f][0];
-            level.a2_part[f][1] += ah2_period_[f][1];
+            for (int i = 0; i < P; ++i) level.a_part[f][i] += carry_a[f][i];
+            level.a2_part[f][0] += carry_a2[f][0];
+            level.a2_part[f][1] += carry_a2[f][1];
         }
         for (int k = 0; k < n_series_; ++k)
-            for (int f = 0; f < 2; ++f) level.b_part[k][f] += bh[k][f];
-        if (++level.periods_in_part < (int64_t{1} << l)) continue;
+            for (int f = 0; f < 2; ++f) level.b_part[k][f] += carry_b[k][f];
+        level.periods_in_part += l == 0 ? 1 : int64_t{1} << (l - 1);
+        if (level.periods_in_part < (int64_t{1} << l)) break;
         if (level.batches < kBatchesKept) {
             const size_t j = static_cast<size_t>(level.batches);
             double *a = level.a_kept.data() + j * static_cast<size_t>(2 * P);
@@ -537,6 +545,9 @@ void BlockRegression::close_period() {
         }
         ++level.batches;
         level.periods_in_part = 0;
+        std::memcpy(carry_a, level.a_part, sizeof carry_a);
+        std::memcpy(carry_a2, level.a2_part, sizeof carry_a2);
+        std::memcpy(carry_b, level.b_part, sizeof carry_b);
         std::memset(level.a_part, 0, sizeof level.a_part);
         std::memset(level.a2_part, 0, sizeof level.a2_part);
         std::memset(level.b_part, 0, sizeof level.b_part);
