@@ -405,9 +405,12 @@ BlockRegression::PeriodMap BlockRegression::period_map(int64_t start) const {
 // out_i (+)= sum_m T[i][m] in_m, where element i is the row of n values at in + i * stride
 // (n = 1, stride = 1: a vector). T is block diagonal: 2 x 2 rotations, the dither line's
 // [R 0; u_k R R] and the polynomial's shear, so every row operation runs along whole rows.
-template <bool Accumulate>
+// Upper: the rows of each diagonal block of T only from that block's first column on (the
+// block upper triangle of a P x P matrix, all a symmetric product needs).
+template <bool Accumulate, bool Upper>
 void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *out, int n, int stride) const {
     const EstimatorSetup &s = *setup_;
+    auto lo = [](int g0) { return Upper ? g0 : 0; };
     auto row = [&](int i) { return in + static_cast<ptrdiff_t>(i) * stride; };
     auto orow = [&](int i) { return out + static_cast<ptrdiff_t>(i) * stride; };
     auto put = [](double &o, double v) {
@@ -421,7 +424,7 @@ void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *ou
                      *__restrict i3 = row(3);
         double *__restrict o0 = orow(0), *__restrict o1 = orow(1), *__restrict o2 = orow(2),
                *__restrict o3 = orow(3);
-        for (int q = 0; q < n; ++q) {
+        for (int q = 0; q < n; ++q) {  // lo(0) == 0
             const double v0 = c * i0[q] - sn * i1[q], v1 = sn * i0[q] + c * i1[q];
             put(o0[q], v0);
             put(o1[q], v1);
@@ -432,7 +435,7 @@ void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *ou
     auto rot = [&](int i, double c, double sn) {
         const double *__restrict ia = row(i), *__restrict ib = row(i + 1);
         double *__restrict oa = orow(i), *__restrict ob = orow(i + 1);
-        for (int q = 0; q < n; ++q) {
+        for (int q = lo(i); q < n; ++q) {
             const double a = ia[q], b = ib[q];
             put(oa[q], c * a - sn * b);
             put(ob[q], sn * a + c * b);
@@ -444,18 +447,18 @@ void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *ou
         const double *__restrict i0 = row(p0);
         double *__restrict o0 = orow(p0);
         if (s.n_poly == 1) {
-            for (int q = 0; q < n; ++q) put(o0[q], i0[q]);
+            for (int q = lo(p0); q < n; ++q) put(o0[q], i0[q]);
         } else if (s.n_poly == 2) {
             const double *__restrict i1 = row(p0 + 1);
             double *__restrict o1 = orow(p0 + 1);
-            for (int q = 0; q < n; ++q) {
+            for (int q = lo(p0); q < n; ++q) {
                 put(o0[q], i0[q]);
                 put(o1[q], u * i0[q] + i1[q]);
             }
         } else {
             const double *__restrict i1 = row(p0 + 1), *__restrict i2 = row(p0 + 2);
             double *__restrict o1 = orow(p0 + 1), *__restrict o2 = orow(p0 + 2);
-            for (int q = 0; q < n; ++q) {
+            for (int q = lo(p0); q < n; ++q) {
                 put(o0[q], i0[q]);
                 put(o1[q], u * i0[q] + i1[q]);
                 put(o2[q], u * u * i0[q] + 2.0 * u * i1[q] + i2[q]);
@@ -466,19 +469,67 @@ void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *ou
     for (int l = 0; l < s.n_lines; ++l) rot(l0 + 2 * l, t.c[s.cfg.harmonics + l], t.s[s.cfg.harmonics + l]);
 }
 
+// out_i[q] += (in_i T^T)[q] for every row i of the P x P matrix `in`, only for the columns q of
+// the block upper triangle (from the first column of row i's diagonal block of T): the same
+// maps as apply_map as column operations along each row, so all accesses are contiguous.
+void BlockRegression::right_map_upper(const PeriodMap &t, const double *in, double *out) const {
+    const EstimatorSetup &s = *setup_;
+    const int P = P_;
+    const int p0 = s.poly_offset, np = s.n_poly, l0 = p0 + np;
+    const int nh = s.n_harmonic_pairs, nl = s.n_lines;
+    const double u = t.uk;
+    const double c0 = t.c[0], s0 = t.s[0];
+    const double *__restrict hc = t.c + 1, *__restrict hs = t.s + 1;
+    const double *__restrict lc = t.c + s.cfg.harmonics, *__restrict ls = t.s + s.cfg.harmonics;
+    for (int i = 0; i < P; ++i) {
+        const double *__restrict x = in + static_cast<ptrdiff_t>(i) * P;
+        double *__restrict o = out + static_cast<ptrdiff_t>(i) * P;
+        const int g = i < 4 ? 0 : i < p0 ? 4 + ((i - 4) & ~1) : i < l0 ? p0 : l0 + ((i - l0) & ~1);
+        if (g == 0) {
+            const double v0 = c0 * x[0] - s0 * x[1], v1 = s0 * x[0] + c0 * x[1];
+            o[0] += v0;
+            o[1] += v1;
+            o[2] += u * v0 + (c0 * x[2] - s0 * x[3]);
+            o[3] += u * v1 + (s0 * x[2] + c0 * x[3]);
+        }
+        if (g < p0) {
+            for (int h = g <= 4 ? 0 : (g - 4) / 2; h < nh; ++h) {
+                const double a = x[4 + 2 * h], b = x[5 + 2 * h];
+                o[4 + 2 * h] += hc[h] * a - hs[h] * b;
+                o[5 + 2 * h] += hs[h] * a + hc[h] * b;
+            }
+        }
+        if (g <= p0) {
+            o[p0] += x[p0];
+            if (np == 2) {
+                o[p0 + 1] += u * x[p0] + x[p0 + 1];
+            } else if (np == 3) {
+                o[p0 + 1] += u * x[p0] + x[p0 + 1];
+                o[p0 + 2] += u * u * x[p0] + 2.0 * u * x[p0 + 1] + x[p0 + 2];
+            }
+        }
+        const double *__restrict xl = x + l0;
+        double *__restrict ol = o + l0;
+        for (int l = g <= l0 ? 0 : (g - l0) / 2; l < nl; ++l) {
+            const double a = xl[2 * l], b = xl[2 * l + 1];
+            ol[2 * l] += lc[l] * a - ls[l] * b;
+            ol[2 * l + 1] += ls[l] * a + lc[l] * b;
+        }
+    }
+}
+
 void BlockRegression::close_period() {
     const int P = P_;
     const int S = stride_;
     const LocalNormal &loc = *local_cur_;
     const PeriodMap t = period_map(period_start_);
-    // A_k = T_k A_loc T_k^T = T_k (T_k A_loc)^T (A_loc is symmetric): O(P^2) per period instead
-    // of O(P^2) per block, by row operations on T_k A_loc and on its transpose; then the
-    // dropped blocks come back out.
-    double *m = scratch_[0], *mt = scratch_[1];
-    apply_map<false>(t, loc.a.data(), m, P, P);
-    for (int i = 0; i < P; ++i)
-        for (int q = 0; q < P; ++q) mt[q * P + i] = m[i * P + q];
-    apply_map<true>(t, mt, a_, P, P);
+    // A_k = T_k A_loc T_k^T: O(P^2) per period instead of O(P^2) per block, by row operations
+    // (T_k A_loc) and then column operations along each row (. T_k^T), both only over the
+    // block upper triangle (A_k is symmetric; solve() mirrors it); then the dropped blocks
+    // come back out.
+    double *m = scratch_;
+    apply_map<false, true>(t, loc.a.data(), m, P, P);
+    right_map_upper(t, m, a_);
     if (period_dropped_ > 0) downdate_dropped();
     // The data side: b_k = T_k sum_j r_loc_j y_j over the kept blocks (a dropped block's means
     // are 0), and (with the noise) its Hann-windowed F rows Rot sum_j h_j r_loc_j[F] y_j.
@@ -604,7 +655,7 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
     // and last R periods are corrected by (w - 1) and (w^2 - 1) for the raised-cosine ramps.
     Matrix aw(P, P), aw2(P, P);
     for (int i = 0; i < P; ++i)
-        for (int j = 0; j < P; ++j) aw(i, j) = aw2(i, j) = a_[i * P + j];
+        for (int j = 0; j < P; ++j) aw(i, j) = aw2(i, j) = a_[i <= j ? i * P + j : j * P + i];
     Matrix bw(P, n_series_);
     for (int k = 0; k < n_series_; ++k)
         for (int i = 0; i < P; ++i) bw(i, k) = b_[k][i];

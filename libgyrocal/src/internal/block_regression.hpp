@@ -104,8 +104,9 @@ private:
     const LocalNormal &local_normal(int64_t length);
     const LocalNormal *find_local(int64_t length) const;
     PeriodMap period_map(int64_t start) const;
-    template <bool Accumulate>
+    template <bool Accumulate, bool Upper = false>
     void apply_map(const PeriodMap &t, const double *in, double *out, int n, int stride) const;
+    void right_map_upper(const PeriodMap &t, const double *in, double *out) const;
     void stored_regressors(const PeriodStore &p, const PeriodMap &t, int j, double *r) const;
     void kernel_sums(int length, Kernel &k) const;
     void close_period();
@@ -165,13 +166,13 @@ private:
     double ah2_period_[2][2];
     int64_t period_samples_ = 0;
     int period_dropped_ = 0;      // dropped blocks in the current period
-    // close_period's scratch: T_k A_loc and its transpose.
-    double scratch_[2][kMaxRegressors * kMaxRegressors];
+    // close_period's scratch: T_k A_loc (block upper triangle).
+    double scratch_[kMaxRegressors * kMaxRegressors];
 
     // Complete periods.
     int64_t periods_ = 0;
     int64_t samples_committed_ = 0;
-    double a_[kMaxRegressors * kMaxRegressors];
+    double a_[kMaxRegressors * kMaxRegressors];  // P x P, block upper triangle (the rest unused)
     double b_[kMaxSeries][kMaxRegressors];
     NoiseLevel levels_[kNoiseLevels];
 
