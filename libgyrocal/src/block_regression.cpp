@@ -115,6 +115,8 @@ void BlockRegression::configure(const EstimatorSetup &setup, int n_series, bool 
     n_series_ = n_series;
     need_noise_ = need_noise;
     P_ = setup.n_regressors;
+    full_block_ = setup.block_length;
+    inv_full_block_ = 1.0 / static_cast<double>(full_block_);
     // Each column of the b sums is formed on its own, so dropping the two noise columns
     // changes no other column's bits.
     stride_ = (P_ + (need_noise ? 2 : 0) + 3) / 4 * 4;
@@ -192,6 +194,7 @@ void BlockRegression::start_period() {
     std::memset(block_sum_, 0, sizeof block_sum_);
     block_count_ = 0;
     block_bad_ = false;
+    block_index_ = 0;
     period_samples_ = 0;
     period_dropped_ = 0;
     current_.n_blocks = 0;
@@ -316,41 +319,11 @@ void BlockRegression::block_regressors(const cplx *phase, double ub, int L, cons
     }
 }
 
-bool BlockRegression::close_block() {
-    const int L = block_count_;
-    const EstimatorSetup &s = *setup_;
-    if (L > 0) {
-        // Only the block's means are kept here; its regressors are fixed by its place in the
-        // period, so b is formed once per period from them (close_period).
-        const int j = static_cast<int>((block_start_ - period_start_) / s.block_length);
-        double *y = current_.y.data() + static_cast<size_t>(j) * static_cast<size_t>(n_series_);
-        const double w = 1.0 / static_cast<double>(L);
-        if (!block_bad_) {
-            for (int k = 0; k < n_series_; ++k) y[k] = block_sum_[k] * w;
-            current_.bad[static_cast<size_t>(j)] = 0;
-            period_samples_ += L;
-        } else {
-            // A dropped block: no data contribution (its means count as 0); its share of the
-            // normal matrix and of the noise rows is taken back out when the period completes
-            // (a_ holds complete periods only).
-            for (int k = 0; k < n_series_; ++k) y[k] = 0.0;
-            current_.bad[static_cast<size_t>(j)] = 1;
-            ++period_dropped_;
-        }
-        current_.n_blocks = j + 1;
-    }
-    block_start_ = block_end_;
-    std::memset(block_sum_, 0, sizeof block_sum_);
-    block_count_ = 0;
-    block_bad_ = false;
-    if (block_start_ == period_end_) {
-        close_period();
-        ++period_index_;
-        start_period();
-        return true;
-    }
-    block_end_ = std::min<int64_t>(block_start_ + s.block_length, period_end_);
-    return false;
+// The out-of-line part of close_block(): the period's end.
+void BlockRegression::end_period() {
+    close_period();
+    ++period_index_;
+    start_period();
 }
 
 // Takes the current period's dropped blocks out of a_ and of the noise rows (rare).

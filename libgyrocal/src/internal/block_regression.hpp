@@ -2,6 +2,7 @@
 // the uncertainty needs (docs/estimators.md, "Method ls"). Fixed storage, no allocation.
 #pragma once
 
+#include <algorithm>
 #include <complex>
 #include <cstdint>
 #include <vector>
@@ -56,8 +57,42 @@ public:
     int64_t period_room() const { return period_end_ - m_; }
     // True when the last add_run() filled the current block: the owner then calls close_block().
     bool block_full() const { return m_ == block_end_; }
-    // Closes the block; returns true when that also completed a period.
-    bool close_block();
+    // Closes the block; returns true when that also completed a period. Inline: it runs once
+    // per block (every D samples); only a period's end leaves this function.
+    inline bool close_block() {
+        const int L = block_count_;
+        if (L > 0) {
+            // Only the block's means are kept here; its regressors are fixed by its place in
+            // the period, so b is formed once per period from them (close_period).
+            const int j = block_index_;
+            double *y = current_.y.data() + static_cast<size_t>(j) * static_cast<size_t>(n_series_);
+            if (!block_bad_) {
+                const double w = L == full_block_ ? inv_full_block_ : 1.0 / static_cast<double>(L);
+                for (int k = 0; k < n_series_; ++k) y[k] = block_sum_[k] * w;
+                current_.bad[static_cast<size_t>(j)] = 0;
+                period_samples_ += L;
+            } else {
+                // A dropped block: no data contribution (its means count as 0); its share of
+                // the normal matrix and of the noise rows is taken back out when the period
+                // completes (a_ holds complete periods only).
+                for (int k = 0; k < n_series_; ++k) y[k] = 0.0;
+                current_.bad[static_cast<size_t>(j)] = 1;
+                ++period_dropped_;
+            }
+            current_.n_blocks = j + 1;
+        }
+        ++block_index_;
+        block_start_ = block_end_;
+        for (int s = 0; s < kMaxSeries; ++s) block_sum_[s] = 0.0;
+        block_count_ = 0;
+        block_bad_ = false;
+        if (block_start_ == period_end_) {
+            end_period();
+            return true;
+        }
+        block_end_ = std::min<int64_t>(block_start_ + full_block_, period_end_);
+        return false;
+    }
     int64_t block_end() const { return block_end_; }
     int64_t used_samples() const { return m_; }
 
@@ -109,6 +144,7 @@ private:
     void right_map_upper(const PeriodMap &t, const double *in, double *out) const;
     void stored_regressors(const PeriodStore &p, const PeriodMap &t, int j, double *r) const;
     void kernel_sums(int length, Kernel &k) const;
+    void end_period();
     void close_period();
     void commit_period();
     void downdate_dropped();
@@ -155,6 +191,9 @@ private:
     int64_t block_end_ = 0;
 
     // Current block.
+    int block_index_ = 0;         // within the period: (block_start_ - period_start_) / D
+    int full_block_ = 1;          // D
+    double inv_full_block_ = 1.0; // 1 / D
     double block_sum_[kMaxSeries] = {0};
     int block_count_ = 0;
     bool block_bad_ = false;
