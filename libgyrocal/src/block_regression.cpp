@@ -189,6 +189,21 @@ void BlockRegression::start_period() {
     period_length_ = period_end_ - m_;
     // The period's local regressors depend only on its length: built once per length.
     local_cur_ = &local_normal(period_length_);
+    if (period_index_ % kMapAnchor == 0) {
+        map_cur_ = period_map(period_start_);
+    } else {
+        map_cur_.uk = static_cast<double>(period_start_) / setup_->samples_per_period;
+        for (int f = 0; f < n_freq_; ++f) {
+            const double c = map_cur_.c[f], sn = map_cur_.s[f];
+            map_cur_.c[f] = c * step_c_[f] - sn * step_s_[f];
+            map_cur_.s[f] = c * step_s_[f] + sn * step_c_[f];
+        }
+    }
+    // The next period's map advances this one by its length.
+    for (int f = 0; f < n_freq_; ++f) {
+        step_c_[f] = local_cur_->step_c[f];
+        step_s_[f] = local_cur_->step_s[f];
+    }
     std::memset(ah_period_, 0, sizeof ah_period_);
     std::memset(ah2_period_, 0, sizeof ah2_period_);
     std::memset(block_sum_, 0, sizeof block_sum_);
@@ -246,6 +261,11 @@ const BlockRegression::LocalNormal &BlockRegression::local_normal(int64_t length
     LocalNormal &c = local_[local_next_];
     local_next_ = (local_next_ + 1) % static_cast<int>(sizeof local_ / sizeof local_[0]);
     c.length = length;
+    for (int f = 0; f < n_freq_; ++f) {
+        const cplx z = std::polar(1.0, omega_[f] * (static_cast<double>(length) * setup_->dt));
+        c.step_c[f] = z.real();
+        c.step_s[f] = z.imag();
+    }
     const int P = P_;
     const int S = stride_;
     std::fill(c.a.begin(), c.a.end(), 0.0);
@@ -495,7 +515,7 @@ void BlockRegression::close_period() {
     const int P = P_;
     const int S = stride_;
     const LocalNormal &loc = *local_cur_;
-    const PeriodMap t = period_map(period_start_);
+    const PeriodMap &t = map_cur_;
     // A_k = T_k A_loc T_k^T: O(P^2) per period instead of O(P^2) per block, by row operations
     // (T_k A_loc) and then column operations along each row (. T_k^T), both only over the
     // block upper triangle (A_k is symmetric; solve() mirrors it); then the dropped blocks

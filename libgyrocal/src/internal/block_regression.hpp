@@ -173,12 +173,20 @@ private:
         std::vector<double> a;   // P x P
         std::vector<double> ah;  // 2 x P: Hann-windowed dither-line rows
         double ah2[4] = {0, 0, 0, 0};  // 2 x 2: h^2-windowed [F,F]
+        // e^{i w L dt} per frequency: advances T_k over a period of this length.
+        double step_c[1 + kMaxHarmonics + kMaxLines], step_s[1 + kMaxHarmonics + kMaxLines];
         // n_blocks x stride: r_loc / L (P values), h r_loc[F] / L (2 values), zero padding.
         std::vector<double> c;
     };
     LocalNormal local_[2];
     int stride_ = 0;                  // of LocalNormal::c: P (+ 2 with the noise rows) rounded up to 4
     const LocalNormal *local_cur_ = nullptr;  // the current period's
+    // T_k of the current period: exact (polar) every kMapAnchor periods, in between the
+    // previous period's phasors times the step over its length. It depends only on the period
+    // index, never on the push chunking.
+    static constexpr int kMapAnchor = 16;
+    PeriodMap map_cur_;
+    double step_c_[1 + kMaxHarmonics + kMaxLines], step_s_[1 + kMaxHarmonics + kMaxLines];
     int local_next_ = 0;
     int64_t period_start_ = 0;    // first used-sample index of the current period
     int64_t period_length_ = 0;   // its length in samples
