@@ -110,11 +110,16 @@ void period_sums(int ns, const double *c, int S, const double *y, int nb, double
 
 }  // namespace
 
-void BlockRegression::configure(const EstimatorSetup &setup, int n_series) {
+void BlockRegression::configure(const EstimatorSetup &setup, int n_series, bool need_noise) {
     setup_ = &setup;
     n_series_ = n_series;
+    need_noise_ = need_noise;
     P_ = setup.n_regressors;
-    stride_ = (P_ + 2 + 3) / 4 * 4;
+    full_block_ = setup.block_length;
+    inv_full_block_ = 1.0 / static_cast<double>(full_block_);
+    // Each column of the b sums is formed on its own, so dropping the two noise columns
+    // changes no other column's bits.
+    stride_ = (P_ + (need_noise ? 2 : 0) + 3) / 4 * 4;
     n_freq_ = setup.cfg.harmonics + setup.n_lines;
     for (int h = 1; h <= setup.cfg.harmonics; ++h) omega_[h - 1] = h * setup.w0;
     for (int l = 0; l < setup.n_lines; ++l)
@@ -144,6 +149,12 @@ void BlockRegression::configure(const EstimatorSetup &setup, int n_series) {
     }
     local_next_ = 0;
     for (auto &level : levels_) {
+        if (!need_noise_) {
+            level.a_kept.clear();
+            level.a2_kept.clear();
+            level.b_kept.clear();
+            continue;
+        }
         level.a_kept.assign(static_cast<size_t>(kBatchesKept * 2 * P_), 0.0);
         level.a2_kept.assign(static_cast<size_t>(kBatchesKept * 4), 0.0);
         level.b_kept.assign(static_cast<size_t>(kBatchesKept * n_series_ * 2), 0.0);
@@ -178,11 +189,27 @@ void BlockRegression::start_period() {
     period_length_ = period_end_ - m_;
     // The period's local regressors depend only on its length: built once per length.
     local_cur_ = &local_normal(period_length_);
+    if (period_index_ % kMapAnchor == 0) {
+        map_cur_ = period_map(period_start_);
+    } else {
+        map_cur_.uk = static_cast<double>(period_start_) / setup_->samples_per_period;
+        for (int f = 0; f < n_freq_; ++f) {
+            const double c = map_cur_.c[f], sn = map_cur_.s[f];
+            map_cur_.c[f] = c * step_c_[f] - sn * step_s_[f];
+            map_cur_.s[f] = c * step_s_[f] + sn * step_c_[f];
+        }
+    }
+    // The next period's map advances this one by its length.
+    for (int f = 0; f < n_freq_; ++f) {
+        step_c_[f] = local_cur_->step_c[f];
+        step_s_[f] = local_cur_->step_s[f];
+    }
     std::memset(ah_period_, 0, sizeof ah_period_);
     std::memset(ah2_period_, 0, sizeof ah2_period_);
     std::memset(block_sum_, 0, sizeof block_sum_);
     block_count_ = 0;
     block_bad_ = false;
+    block_index_ = 0;
     period_samples_ = 0;
     period_dropped_ = 0;
     current_.n_blocks = 0;
@@ -234,6 +261,11 @@ const BlockRegression::LocalNormal &BlockRegression::local_normal(int64_t length
     LocalNormal &c = local_[local_next_];
     local_next_ = (local_next_ + 1) % static_cast<int>(sizeof local_ / sizeof local_[0]);
     c.length = length;
+    for (int f = 0; f < n_freq_; ++f) {
+        const cplx z = std::polar(1.0, omega_[f] * (static_cast<double>(length) * setup_->dt));
+        c.step_c[f] = z.real();
+        c.step_s[f] = z.imag();
+    }
     const int P = P_;
     const int S = stride_;
     std::fill(c.a.begin(), c.a.end(), 0.0);
@@ -260,9 +292,12 @@ const BlockRegression::LocalNormal &BlockRegression::local_normal(int64_t length
         // The b side multiplies these by the block means.
         double *cj = c.c.data() + static_cast<size_t>(j) * static_cast<size_t>(S);
         for (int i = 0; i < P; ++i) cj[i] = r[i];
-        cj[P] = h * r[0];
-        cj[P + 1] = h * r[1];
-        for (int i = P + 2; i < S; ++i) cj[i] = 0.0;
+        int i = P;
+        if (need_noise_) {
+            cj[i++] = h * r[0];
+            cj[i++] = h * r[1];
+        }
+        for (; i < S; ++i) cj[i] = 0.0;
     }
     c.n_blocks = j;
     return c;
@@ -304,41 +339,11 @@ void BlockRegression::block_regressors(const cplx *phase, double ub, int L, cons
     }
 }
 
-bool BlockRegression::close_block() {
-    const int L = block_count_;
-    const EstimatorSetup &s = *setup_;
-    if (L > 0) {
-        // Only the block's means are kept here; its regressors are fixed by its place in the
-        // period, so b is formed once per period from them (close_period).
-        const int j = static_cast<int>((block_start_ - period_start_) / s.block_length);
-        double *y = current_.y.data() + static_cast<size_t>(j) * static_cast<size_t>(n_series_);
-        const double w = 1.0 / static_cast<double>(L);
-        if (!block_bad_) {
-            for (int k = 0; k < n_series_; ++k) y[k] = block_sum_[k] * w;
-            current_.bad[static_cast<size_t>(j)] = 0;
-            period_samples_ += L;
-        } else {
-            // A dropped block: no data contribution (its means count as 0); its share of the
-            // normal matrix and of the noise rows is taken back out when the period completes
-            // (a_ holds complete periods only).
-            for (int k = 0; k < n_series_; ++k) y[k] = 0.0;
-            current_.bad[static_cast<size_t>(j)] = 1;
-            ++period_dropped_;
-        }
-        current_.n_blocks = j + 1;
-    }
-    block_start_ = block_end_;
-    std::memset(block_sum_, 0, sizeof block_sum_);
-    block_count_ = 0;
-    block_bad_ = false;
-    if (block_start_ == period_end_) {
-        close_period();
-        ++period_index_;
-        start_period();
-        return true;
-    }
-    block_end_ = std::min<int64_t>(block_start_ + s.block_length, period_end_);
-    return false;
+// The out-of-line part of close_block(): the period's end.
+void BlockRegression::end_period() {
+    close_period();
+    ++period_index_;
+    start_period();
 }
 
 // Takes the current period's dropped blocks out of a_ and of the noise rows (rare).
@@ -364,6 +369,7 @@ void BlockRegression::downdate_dropped() {
                 if (q != i) a_[q * P + i] -= v;
             }
         }
+        if (!need_noise_) continue;
         const double h = period_window(offset, L, period_length_);
         for (int f = 0; f < 2; ++f) {
             const double hr = h * r[f] * w;
@@ -392,9 +398,12 @@ BlockRegression::PeriodMap BlockRegression::period_map(int64_t start) const {
 // out_i (+)= sum_m T[i][m] in_m, where element i is the row of n values at in + i * stride
 // (n = 1, stride = 1: a vector). T is block diagonal: 2 x 2 rotations, the dither line's
 // [R 0; u_k R R] and the polynomial's shear, so every row operation runs along whole rows.
-template <bool Accumulate>
+// Upper: the rows of each diagonal block of T only from that block's first column on (the
+// block upper triangle of a P x P matrix, all a symmetric product needs).
+template <bool Accumulate, bool Upper>
 void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *out, int n, int stride) const {
     const EstimatorSetup &s = *setup_;
+    auto lo = [](int g0) { return Upper ? g0 : 0; };
     auto row = [&](int i) { return in + static_cast<ptrdiff_t>(i) * stride; };
     auto orow = [&](int i) { return out + static_cast<ptrdiff_t>(i) * stride; };
     auto put = [](double &o, double v) {
@@ -408,7 +417,7 @@ void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *ou
                      *__restrict i3 = row(3);
         double *__restrict o0 = orow(0), *__restrict o1 = orow(1), *__restrict o2 = orow(2),
                *__restrict o3 = orow(3);
-        for (int q = 0; q < n; ++q) {
+        for (int q = 0; q < n; ++q) {  // lo(0) == 0
             const double v0 = c * i0[q] - sn * i1[q], v1 = sn * i0[q] + c * i1[q];
             put(o0[q], v0);
             put(o1[q], v1);
@@ -419,7 +428,7 @@ void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *ou
     auto rot = [&](int i, double c, double sn) {
         const double *__restrict ia = row(i), *__restrict ib = row(i + 1);
         double *__restrict oa = orow(i), *__restrict ob = orow(i + 1);
-        for (int q = 0; q < n; ++q) {
+        for (int q = lo(i); q < n; ++q) {
             const double a = ia[q], b = ib[q];
             put(oa[q], c * a - sn * b);
             put(ob[q], sn * a + c * b);
@@ -431,18 +440,18 @@ void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *ou
         const double *__restrict i0 = row(p0);
         double *__restrict o0 = orow(p0);
         if (s.n_poly == 1) {
-            for (int q = 0; q < n; ++q) put(o0[q], i0[q]);
+            for (int q = lo(p0); q < n; ++q) put(o0[q], i0[q]);
         } else if (s.n_poly == 2) {
             const double *__restrict i1 = row(p0 + 1);
             double *__restrict o1 = orow(p0 + 1);
-            for (int q = 0; q < n; ++q) {
+            for (int q = lo(p0); q < n; ++q) {
                 put(o0[q], i0[q]);
                 put(o1[q], u * i0[q] + i1[q]);
             }
         } else {
             const double *__restrict i1 = row(p0 + 1), *__restrict i2 = row(p0 + 2);
             double *__restrict o1 = orow(p0 + 1), *__restrict o2 = orow(p0 + 2);
-            for (int q = 0; q < n; ++q) {
+            for (int q = lo(p0); q < n; ++q) {
                 put(o0[q], i0[q]);
                 put(o1[q], u * i0[q] + i1[q]);
                 put(o2[q], u * u * i0[q] + 2.0 * u * i1[q] + i2[q]);
@@ -453,20 +462,77 @@ void BlockRegression::apply_map(const PeriodMap &t, const double *in, double *ou
     for (int l = 0; l < s.n_lines; ++l) rot(l0 + 2 * l, t.c[s.cfg.harmonics + l], t.s[s.cfg.harmonics + l]);
 }
 
+// out_i[q] += (in_i T^T)[q] for every row i of the P x P matrix `in`, only for the columns q of
+// the block upper triangle (from the first column of row i's diagonal block of T): the same
+// maps as apply_map as column operations along each row, so all accesses are contiguous.
+void BlockRegression::right_map_upper(const PeriodMap &t, const double *in, double *out) const {
+    const EstimatorSetup &s = *setup_;
+    const int P = P_;
+    const int p0 = s.poly_offset, np = s.n_poly, l0 = p0 + np;
+    const int nh = s.n_harmonic_pairs, nl = s.n_lines;
+    const double u = t.uk;
+    const double c0 = t.c[0], s0 = t.s[0];
+    const double *__restrict hc = t.c + 1, *__restrict hs = t.s + 1;
+    const double *__restrict lc = t.c + s.cfg.harmonics, *__restrict ls = t.s + s.cfg.harmonics;
+    for (int i = 0; i < P; ++i) {
+        const double *__restrict x = in + static_cast<ptrdiff_t>(i) * P;
+        double *__restrict o = out + static_cast<ptrdiff_t>(i) * P;
+        const int g = i < 4 ? 0 : i < p0 ? 4 + ((i - 4) & ~1) : i < l0 ? p0 : l0 + ((i - l0) & ~1);
+        if (g == 0) {
+            const double v0 = c0 * x[0] - s0 * x[1], v1 = s0 * x[0] + c0 * x[1];
+            o[0] += v0;
+            o[1] += v1;
+            o[2] += u * v0 + (c0 * x[2] - s0 * x[3]);
+            o[3] += u * v1 + (s0 * x[2] + c0 * x[3]);
+        }
+        if (g < p0) {
+            for (int h = g <= 4 ? 0 : (g - 4) / 2; h < nh; ++h) {
+                const double a = x[4 + 2 * h], b = x[5 + 2 * h];
+                o[4 + 2 * h] += hc[h] * a - hs[h] * b;
+                o[5 + 2 * h] += hs[h] * a + hc[h] * b;
+            }
+        }
+        if (g <= p0) {
+            o[p0] += x[p0];
+            if (np == 2) {
+                o[p0 + 1] += u * x[p0] + x[p0 + 1];
+            } else if (np == 3) {
+                o[p0 + 1] += u * x[p0] + x[p0 + 1];
+                o[p0 + 2] += u * u * x[p0] + 2.0 * u * x[p0 + 1] + x[p0 + 2];
+            }
+        }
+        const double *__restrict xl = x + l0;
+        double *__restrict ol = o + l0;
+        for (int l = g <= l0 ? 0 : (g - l0) / 2; l < nl; ++l) {
+            const double a = xl[2 * l], b = xl[2 * l + 1];
+            ol[2 * l] += lc[l] * a - ls[l] * b;
+            ol[2 * l + 1] += ls[l] * a + lc[l] * b;
+        }
+    }
+}
+
 void BlockRegression::close_period() {
     const int P = P_;
     const int S = stride_;
     const LocalNormal &loc = *local_cur_;
-    const PeriodMap t = period_map(period_start_);
-    // A_k = T_k A_loc T_k^T = T_k (T_k A_loc)^T (A_loc is symmetric): O(P^2) per period instead
-    // of O(P^2) per block, by row operations on T_k A_loc and on its transpose; then the
-    // dropped blocks come back out.
-    double *m = scratch_[0], *mt = scratch_[1];
-    apply_map<false>(t, loc.a.data(), m, P, P);
-    for (int i = 0; i < P; ++i)
-        for (int q = 0; q < P; ++q) mt[q * P + i] = m[i * P + q];
-    apply_map<true>(t, mt, a_, P, P);
+    const PeriodMap &t = map_cur_;
+    // A_k = T_k A_loc T_k^T: O(P^2) per period instead of O(P^2) per block, by row operations
+    // (T_k A_loc) and then column operations along each row (. T_k^T), both only over the
+    // block upper triangle (A_k is symmetric; solve() mirrors it); then the dropped blocks
+    // come back out.
+    double *m = scratch_;
+    apply_map<false, true>(t, loc.a.data(), m, P, P);
+    right_map_upper(t, m, a_);
     if (period_dropped_ > 0) downdate_dropped();
+    // The data side: b_k = T_k sum_j r_loc_j y_j over the kept blocks (a dropped block's means
+    // are 0), and (with the noise) its Hann-windowed F rows Rot sum_j h_j r_loc_j[F] y_j.
+    alignas(32) double bl[kMaxSeries * (kMaxRegressors + 8)];
+    period_sums(n_series_, loc.c.data(), S, current_.y.data(), current_.n_blocks, bl);
+    if (!need_noise_) {
+        for (int k = 0; k < n_series_; ++k) apply_map<true>(t, bl + k * S, b_[k], 1, 1);
+        commit_period();
+        return;
+    }
     // The noise rows: F rows of T_k AH_loc T_k^T = Rot (AH_loc[F,:] T_k^T), and Rot AH2 Rot^T.
     const double r0[2][2] = {{t.c[0], -t.s[0]}, {t.s[0], t.c[0]}};  // the f0 rotation
     {
@@ -482,10 +548,6 @@ void BlockRegression::close_period() {
                 ah2_period_[f][g] += acc;
             }
     }
-    // The data side: b_k = T_k sum_j r_loc_j y_j over the kept blocks (a dropped block's means
-    // are 0), and its Hann-windowed F rows Rot sum_j h_j r_loc_j[F] y_j.
-    alignas(32) double bl[kMaxSeries * (kMaxRegressors + 8)];
-    period_sums(n_series_, loc.c.data(), S, current_.y.data(), current_.n_blocks, bl);
     double bh[kMaxSeries][2];
     for (int k = 0; k < n_series_; ++k) {
         const double *v = bl + k * S;
@@ -493,18 +555,26 @@ void BlockRegression::close_period() {
         for (int f = 0; f < 2; ++f) bh[k][f] = r0[f][0] * v[P] + r0[f][1] * v[P + 1];
     }
 
-    // Noise batches: each level collects the F rows of A and b over 2^level periods and keeps
-    // the completed batch while the level can still be chosen (fewer than 16 batches).
+    // Noise batches: level 0 takes each period's F rows of A and b; every batch a level
+    // completes (2^level periods) feeds the level above, which completes after two, so a
+    // period touches about two levels. A level keeps its completed batches while it can still
+    // be chosen (fewer than 16).
+    double carry_a[2][kMaxRegressors], carry_a2[2][2], carry_b[kMaxSeries][2];
+    std::memcpy(carry_a, ah_period_, sizeof carry_a);
+    std::memcpy(carry_a2, ah2_period_, sizeof carry_a2);
+    for (int k = 0; k < n_series_; ++k)
+        for (int f = 0; f < 2; ++f) carry_b[k][f] = bh[k][f];
     for (int l = 0; l < kNoiseLevels; ++l) {
         NoiseLevel &level = levels_[l];
         for (int f = 0; f < 2; ++f) {
-            for (int i = 0; i < P; ++i) level.a_part[f][i] += ah_period_[f][i];
-            level.a2_part[f][0] += ah2_period_[f][0];
-            level.a2_part[f][1] += ah2_period_[f][1];
+            for (int i = 0; i < P; ++i) level.a_part[f][i] += carry_a[f][i];
+            level.a2_part[f][0] += carry_a2[f][0];
+            level.a2_part[f][1] += carry_a2[f][1];
         }
         for (int k = 0; k < n_series_; ++k)
-            for (int f = 0; f < 2; ++f) level.b_part[k][f] += bh[k][f];
-        if (++level.periods_in_part < (int64_t{1} << l)) continue;
+            for (int f = 0; f < 2; ++f) level.b_part[k][f] += carry_b[k][f];
+        level.periods_in_part += l == 0 ? 1 : int64_t{1} << (l - 1);
+        if (level.periods_in_part < (int64_t{1} << l)) break;
         if (level.batches < kBatchesKept) {
             const size_t j = static_cast<size_t>(level.batches);
             double *a = level.a_kept.data() + j * static_cast<size_t>(2 * P);
@@ -519,11 +589,18 @@ void BlockRegression::close_period() {
         }
         ++level.batches;
         level.periods_in_part = 0;
+        std::memcpy(carry_a, level.a_part, sizeof carry_a);
+        std::memcpy(carry_a2, level.a2_part, sizeof carry_a2);
+        std::memcpy(carry_b, level.b_part, sizeof carry_b);
         std::memset(level.a_part, 0, sizeof level.a_part);
         std::memset(level.a2_part, 0, sizeof level.a2_part);
         std::memset(level.b_part, 0, sizeof level.b_part);
     }
+    commit_period();
+}
 
+// Keeps the completed period's blocks for the taper and counts it.
+void BlockRegression::commit_period() {
     if (taper_ > 0) {
         // The first R periods are copied once; every period then trades buffers with its ring
         // slot (no copy: the old slot's contents are overwritten by the next period's blocks).
@@ -571,7 +648,7 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
     // and last R periods are corrected by (w - 1) and (w^2 - 1) for the raised-cosine ramps.
     Matrix aw(P, P), aw2(P, P);
     for (int i = 0; i < P; ++i)
-        for (int j = 0; j < P; ++j) aw(i, j) = aw2(i, j) = a_[i * P + j];
+        for (int j = 0; j < P; ++j) aw(i, j) = aw2(i, j) = a_[i <= j ? i * P + j : j * P + i];
     Matrix bw(P, n_series_);
     for (int k = 0; k < n_series_; ++k)
         for (int i = 0; i < P; ++i) bw(i, k) = b_[k][i];
@@ -601,14 +678,19 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
                 double r[kMaxRegressors];
                 stored_regressors(*p, t, j, r);
                 const double c1 = (w - 1.0) / L, c2 = (w * w - 1.0) / L;
-                for (int a = 0; a < P; ++a)
-                    for (int b = 0; b < P; ++b) {
-                        aw(a, b) += c1 * r[a] * r[b];
-                        aw2(a, b) += c2 * r[a] * r[b];
-                    }
-                const double h = period_window(offset, Li, p->length);
-                for (int f = 0; f < 2; ++f)
-                    for (int b = 0; b < P; ++b) rows.w1[slot_index][f][b] += c1 * h * r[f] * r[b];
+                if (need_noise_) {
+                    for (int a = 0; a < P; ++a)
+                        for (int b = 0; b < P; ++b) {
+                            aw(a, b) += c1 * r[a] * r[b];
+                            aw2(a, b) += c2 * r[a] * r[b];
+                        }
+                    const double h = period_window(offset, Li, p->length);
+                    for (int f = 0; f < 2; ++f)
+                        for (int b = 0; b < P; ++b) rows.w1[slot_index][f][b] += c1 * h * r[f] * r[b];
+                } else {
+                    for (int a = 0; a < P; ++a)
+                        for (int b = 0; b < P; ++b) aw(a, b) += c1 * r[a] * r[b];
+                }
                 // The store holds block means: c1 R y_sum = (w - 1) R y_mean.
                 for (int k2 = 0; k2 < n_series_; ++k2) {
                     const double y = p->y[static_cast<size_t>(j) * static_cast<size_t>(n_series_) + static_cast<size_t>(k2)];
@@ -630,12 +712,23 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
                         "the regressors are not separable over %lld periods (a disturbance line too "
                         "close to the dither line for this record length?)",
                         static_cast<long long>(K));
+    const double ubar = 0.5 * static_cast<double>(K);
+    out.ubar = ubar;
+    if (!need_noise_) {
+        // Only the coefficients: no inverse, no covariance, no noise batches.
+        for (int k = 0; k < n_series_; ++k) {
+            const Vector x = scale.asDiagonal() * llt.solve(scale.asDiagonal() * bw.col(k));
+            for (int i = 0; i < P; ++i) out.x[k][i] = x(i);
+        }
+        for (auto &row : out.cov_unit) row[0] = row[1] = NAN;
+        for (int k = 0; k < n_series_; ++k) out.sigma2[k] = NAN;
+        out.batch_periods = 0;
+        return GYROCAL_OK;
+    }
     const Matrix identity = Matrix::Identity(P, P);
     const Matrix ainv = scale.asDiagonal() * llt.solve(identity) * scale.asDiagonal();
     const Matrix cov = ainv * aw2 * ainv;  // covariance of x per unit noise variance
 
-    const double ubar = 0.5 * static_cast<double>(K);
-    out.ubar = ubar;
     const double w[2][4] = {{1.0, 0.0, ubar, 0.0}, {0.0, 1.0, 0.0, ubar}};
     for (int r = 0; r < 2; ++r)
         for (int c = 0; c < 2; ++c) {

@@ -2,6 +2,7 @@
 // the uncertainty needs (docs/estimators.md, "Method ls"). Fixed storage, no allocation.
 #pragma once
 
+#include <algorithm>
 #include <complex>
 #include <cstdint>
 #include <vector>
@@ -31,7 +32,9 @@ public:
     using cplx = std::complex<double>;
 
     // n_series: the dither angle plus the gyro channels that go through the regression.
-    void configure(const EstimatorSetup &setup, int n_series);
+    // need_noise = false (the paper method, which only reads the dither angle's coefficients):
+    // no noise rows or batches are formed, and solve() leaves cov_unit and sigma2 NaN.
+    void configure(const EstimatorSetup &setup, int n_series, bool need_noise = true);
     void reset();
 
     int64_t periods() const { return periods_; }
@@ -54,8 +57,42 @@ public:
     int64_t period_room() const { return period_end_ - m_; }
     // True when the last add_run() filled the current block: the owner then calls close_block().
     bool block_full() const { return m_ == block_end_; }
-    // Closes the block; returns true when that also completed a period.
-    bool close_block();
+    // Closes the block; returns true when that also completed a period. Inline: it runs once
+    // per block (every D samples); only a period's end leaves this function.
+    inline bool close_block() {
+        const int L = block_count_;
+        if (L > 0) {
+            // Only the block's means are kept here; its regressors are fixed by its place in
+            // the period, so b is formed once per period from them (close_period).
+            const int j = block_index_;
+            double *y = current_.y.data() + static_cast<size_t>(j) * static_cast<size_t>(n_series_);
+            if (!block_bad_) {
+                const double w = L == full_block_ ? inv_full_block_ : 1.0 / static_cast<double>(L);
+                for (int k = 0; k < n_series_; ++k) y[k] = block_sum_[k] * w;
+                current_.bad[static_cast<size_t>(j)] = 0;
+                period_samples_ += L;
+            } else {
+                // A dropped block: no data contribution (its means count as 0); its share of
+                // the normal matrix and of the noise rows is taken back out when the period
+                // completes (a_ holds complete periods only).
+                for (int k = 0; k < n_series_; ++k) y[k] = 0.0;
+                current_.bad[static_cast<size_t>(j)] = 1;
+                ++period_dropped_;
+            }
+            current_.n_blocks = j + 1;
+        }
+        ++block_index_;
+        block_start_ = block_end_;
+        for (int s = 0; s < kMaxSeries; ++s) block_sum_[s] = 0.0;
+        block_count_ = 0;
+        block_bad_ = false;
+        if (block_start_ == period_end_) {
+            end_period();
+            return true;
+        }
+        block_end_ = std::min<int64_t>(block_start_ + full_block_, period_end_);
+        return false;
+    }
     int64_t block_end() const { return block_end_; }
     int64_t used_samples() const { return m_; }
 
@@ -102,15 +139,19 @@ private:
     const LocalNormal &local_normal(int64_t length);
     const LocalNormal *find_local(int64_t length) const;
     PeriodMap period_map(int64_t start) const;
-    template <bool Accumulate>
+    template <bool Accumulate, bool Upper = false>
     void apply_map(const PeriodMap &t, const double *in, double *out, int n, int stride) const;
+    void right_map_upper(const PeriodMap &t, const double *in, double *out) const;
     void stored_regressors(const PeriodStore &p, const PeriodMap &t, int j, double *r) const;
     void kernel_sums(int length, Kernel &k) const;
+    void end_period();
     void close_period();
+    void commit_period();
     void downdate_dropped();
 
     const EstimatorSetup *setup_ = nullptr;
     int n_series_ = 0;
+    bool need_noise_ = true;
     int P_ = 0;
     int n_freq_ = 0;                 // f0, 2f0..Hf0, then the lines
     double omega_[1 + kMaxHarmonics + kMaxLines] = {0};
@@ -132,12 +173,20 @@ private:
         std::vector<double> a;   // P x P
         std::vector<double> ah;  // 2 x P: Hann-windowed dither-line rows
         double ah2[4] = {0, 0, 0, 0};  // 2 x 2: h^2-windowed [F,F]
+        // e^{i w L dt} per frequency: advances T_k over a period of this length.
+        double step_c[1 + kMaxHarmonics + kMaxLines], step_s[1 + kMaxHarmonics + kMaxLines];
         // n_blocks x stride: r_loc / L (P values), h r_loc[F] / L (2 values), zero padding.
         std::vector<double> c;
     };
     LocalNormal local_[2];
-    int stride_ = 0;                  // of LocalNormal::c: P + 2 rounded up to 4
+    int stride_ = 0;                  // of LocalNormal::c: P (+ 2 with the noise rows) rounded up to 4
     const LocalNormal *local_cur_ = nullptr;  // the current period's
+    // T_k of the current period: exact (polar) every kMapAnchor periods, in between the
+    // previous period's phasors times the step over its length. It depends only on the period
+    // index, never on the push chunking.
+    static constexpr int kMapAnchor = 16;
+    PeriodMap map_cur_;
+    double step_c_[1 + kMaxHarmonics + kMaxLines], step_s_[1 + kMaxHarmonics + kMaxLines];
     int local_next_ = 0;
     int64_t period_start_ = 0;    // first used-sample index of the current period
     int64_t period_length_ = 0;   // its length in samples
@@ -150,6 +199,9 @@ private:
     int64_t block_end_ = 0;
 
     // Current block.
+    int block_index_ = 0;         // within the period: (block_start_ - period_start_) / D
+    int full_block_ = 1;          // D
+    double inv_full_block_ = 1.0; // 1 / D
     double block_sum_[kMaxSeries] = {0};
     int block_count_ = 0;
     bool block_bad_ = false;
@@ -161,13 +213,13 @@ private:
     double ah2_period_[2][2];
     int64_t period_samples_ = 0;
     int period_dropped_ = 0;      // dropped blocks in the current period
-    // close_period's scratch: T_k A_loc and its transpose.
-    double scratch_[2][kMaxRegressors * kMaxRegressors];
+    // close_period's scratch: T_k A_loc (block upper triangle).
+    double scratch_[kMaxRegressors * kMaxRegressors];
 
     // Complete periods.
     int64_t periods_ = 0;
     int64_t samples_committed_ = 0;
-    double a_[kMaxRegressors * kMaxRegressors];
+    double a_[kMaxRegressors * kMaxRegressors];  // P x P, block upper triangle (the rest unused)
     double b_[kMaxSeries][kMaxRegressors];
     NoiseLevel levels_[kNoiseLevels];
 
