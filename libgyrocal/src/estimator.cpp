@@ -130,12 +130,14 @@ __attribute__((target("avx2"))) GatherResult check_contiguous_avx2(
     const __m256d v_t0 = _mm256_set1_pd(t_first), v_lim = _mm256_set1_pd(limit);
     const __m256d v_inf = _mm256_set1_pd(INFINITY), steps = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
     const double *t = in.t + first, *th = in.dither + first, *g = in.gyro + NCH * first;
+    // Samples ahead to prefetch: the record usually comes from memory, not from cache.
+    constexpr int kAhead = 256;
     int i = 0;
     for (; i + 4 <= run; i += 4) {
-        _mm_prefetch(reinterpret_cast<const char *>(t + i + 64), _MM_HINT_T0);
-        _mm_prefetch(reinterpret_cast<const char *>(th + i + 64), _MM_HINT_T0);
+        _mm_prefetch(reinterpret_cast<const char *>(t + i + kAhead), _MM_HINT_T0);
+        _mm_prefetch(reinterpret_cast<const char *>(th + i + kAhead), _MM_HINT_T0);
         for (int c = 0; c < NCH; ++c)
-            _mm_prefetch(reinterpret_cast<const char *>(g + NCH * (i + 64) + 8 * c), _MM_HINT_T0);
+            _mm_prefetch(reinterpret_cast<const char *>(g + NCH * (i + kAhead) + 8 * c), _MM_HINT_T0);
         const __m256d m = _mm256_add_pd(_mm256_set1_pd(static_cast<double>(n_total + i)), steps);
         const __m256d expected = _mm256_add_pd(v_t0, _mm256_mul_pd(m, v_dt));
         const __m256d dev = _mm256_and_pd(_mm256_sub_pd(_mm256_loadu_pd(t + i), expected), abs_mask);
