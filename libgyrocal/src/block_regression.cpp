@@ -20,6 +20,9 @@ namespace {
 using Matrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor,
                              kMaxRegressors, kMaxRegressors>;
 using Vector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRegressors, 1>;
+// The two dither-line rows (F) of a batch: 2 x P and 2 x n_series, sized to fit.
+using Rows2 = Eigen::Matrix<double, 2, Eigen::Dynamic, Eigen::RowMajor, 2, kMaxRegressors>;
+using Rows2Series = Eigen::Matrix<double, 2, Eigen::Dynamic, Eigen::RowMajor, 2, kMaxSeries>;
 
 // Complex product without std::complex's Inf/NaN recovery branch (C99 Annex G semantics):
 // every operand here is a finite unit phasor or kernel sum, and the branch cost a quarter of
@@ -32,6 +35,23 @@ inline std::complex<double> mul(std::complex<double> a, std::complex<double> b) 
 struct RampRows {
     double w1[2 * 8][2][kMaxRegressors];
 };
+
+}  // namespace
+
+// Everything solve() works in, allocated once by configure(): with P up to 69 these matrices
+// are ~40 KB each, ~0.5 MB in all, which as locals put result() beyond the stacks that
+// real-time threads are given. Eigen's products here are lazy (coefficient-wise, no blocking
+// buffers on the stack either); at P <= 69 and once per result that costs well under 1 ms.
+struct BlockRegression::SolveWorkspace {
+    Matrix aw, aw2, ae, ainv, cov, tmp, bw, xs;
+    Eigen::LLT<Matrix> llt;
+    RampRows rows;
+};
+
+BlockRegression::BlockRegression() = default;
+BlockRegression::~BlockRegression() = default;
+
+namespace {
 
 // Hann weight of a block within its period for the noise batches: sin^2(pi (c + 1/2) / N) at
 // the block's centre c (samples from the period start), N the period's length.
@@ -114,6 +134,7 @@ void BlockRegression::configure(const EstimatorSetup &setup, int n_series, bool 
     setup_ = &setup;
     n_series_ = n_series;
     need_noise_ = need_noise;
+    if (!ws_) ws_.reset(new SolveWorkspace());
     P_ = setup.n_regressors;
     full_block_ = setup.block_length;
     inv_full_block_ = 1.0 / static_cast<double>(full_block_);
@@ -646,17 +667,20 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
                         static_cast<long long>(K));
     // Weighted normal equations: the committed sums are unweighted; the blocks of the first
     // and last R periods are corrected by (w - 1) and (w^2 - 1) for the raised-cosine ramps.
-    Matrix aw(P, P), aw2(P, P);
+    SolveWorkspace &ws = *ws_;
+    Matrix &aw = ws.aw, &aw2 = ws.aw2, &bw = ws.bw;
+    aw.resize(P, P);
+    aw2.resize(P, P);
     for (int i = 0; i < P; ++i)
         for (int j = 0; j < P; ++j) aw(i, j) = aw2(i, j) = a_[i <= j ? i * P + j : j * P + i];
-    Matrix bw(P, n_series_);
+    bw.resize(P, n_series_);
     for (int k = 0; k < n_series_; ++k)
         for (int i = 0; i < P; ++i) bw(i, k) = b_[k][i];
     const int R = static_cast<int>(std::min<int64_t>(taper_, K / 3));
     out.taper_periods = R;
     // (w - 1)- and (w^2 - 1)-weighted dither-line rows of each ramp period, so the noise
     // batches below see the same taper as the estimate.
-    static thread_local RampRows rows;
+    RampRows &rows = ws.rows;
     std::memset(&rows, 0, sizeof rows);
     if (R > 0) {
         const double n0 = setup_->samples_per_period;
@@ -705,8 +729,12 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
             return slot.set(GYROCAL_E_INSUFFICIENT_DATA, "regressor %d has no data (all blocks dropped?)", i);
         scale(i) = 1.0 / std::sqrt(aw(i, i));
     }
-    const Matrix ae = scale.asDiagonal() * aw * scale.asDiagonal();
-    Eigen::LLT<Matrix> llt(ae);
+    Matrix &ae = ws.ae;
+    ae.resize(P, P);
+    for (int i = 0; i < P; ++i)
+        for (int j = 0; j < P; ++j) ae(i, j) = scale(i) * aw(i, j) * scale(j);
+    Eigen::LLT<Matrix> &llt = ws.llt;
+    llt.compute(ae);
     if (llt.info() != Eigen::Success || !(llt.rcond() >= 1e-12))
         return slot.set(GYROCAL_E_INSUFFICIENT_DATA,
                         "the regressors are not separable over %lld periods (a disturbance line too "
@@ -717,17 +745,30 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
     if (!need_noise_) {
         // Only the coefficients: no inverse, no covariance, no noise batches.
         for (int k = 0; k < n_series_; ++k) {
-            const Vector x = scale.asDiagonal() * llt.solve(scale.asDiagonal() * bw.col(k));
-            for (int i = 0; i < P; ++i) out.x[k][i] = x(i);
+            Vector x = scale.cwiseProduct(bw.col(k));
+            llt.solveInPlace(x);
+            for (int i = 0; i < P; ++i) out.x[k][i] = scale(i) * x(i);
         }
         for (auto &row : out.cov_unit) row[0] = row[1] = NAN;
         for (int k = 0; k < n_series_; ++k) out.sigma2[k] = NAN;
         out.batch_periods = 0;
         return GYROCAL_OK;
     }
-    const Matrix identity = Matrix::Identity(P, P);
-    const Matrix ainv = scale.asDiagonal() * llt.solve(identity) * scale.asDiagonal();
-    const Matrix cov = ainv * aw2 * ainv;  // covariance of x per unit noise variance
+    // ainv = S (S A S)^-1 S, cov = ainv A^{w^2} ainv: the covariance of x per unit noise variance.
+    Matrix &ainv = ws.ainv, &cov = ws.cov, &tmp = ws.tmp;
+    // Column by column: Eigen's triangular solve with a matrix right-hand side puts ~75 KB of
+    // blocking buffers on the stack, the vector one none.
+    ainv.resize(P, P);
+    for (int j = 0; j < P; ++j) {
+        Vector e = Vector::Zero(P);
+        e(j) = 1.0;
+        llt.solveInPlace(e);
+        for (int i = 0; i < P; ++i) ainv(i, j) = scale(i) * e(i) * scale(j);
+    }
+    tmp.resize(P, P);
+    tmp.noalias() = ainv.lazyProduct(aw2);
+    cov.resize(P, P);
+    cov.noalias() = tmp.lazyProduct(ainv);
 
     const double w[2][4] = {{1.0, 0.0, ubar, 0.0}, {0.0, 1.0, 0.0, ubar}};
     for (int r = 0; r < 2; ++r)
@@ -753,17 +794,20 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
     //   z_b = bw - aw x,   E |z_b|^2 / sigma^2 = tr aw2[F,F] - 2 tr(aw A_w^-1 aw2^T) + tr(aw cov aw^T).
     double expected_unit = 0.0;
     double z[kMaxSeries] = {0.0, 0.0, 0.0, 0.0};
-    Matrix xs(P, n_series_);
+    Matrix &xs = ws.xs;
+    xs.resize(P, n_series_);
     for (int k = 0; k < n_series_; ++k) {
-        xs.col(k) = scale.asDiagonal() * llt.solve(scale.asDiagonal() * bw.col(k));
-        for (int i = 0; i < P; ++i) out.x[k][i] = xs(i, k);
+        Vector x = scale.cwiseProduct(bw.col(k));
+        llt.solveInPlace(x);
+        for (int i = 0; i < P; ++i) out.x[k][i] = xs(i, k) = scale(i) * x(i);
     }
     for (int j = 0; j < nb; ++j) {
         const double *a = level.a_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * P);
         const double *a2 = level.a2_kept.data() + static_cast<size_t>(j) * 4;
         const double *bk = level.b_kept.data() + static_cast<size_t>(j) * static_cast<size_t>(2 * n_series_);
         // row_h = A_b^h[F,:] (Hann over each period), row_hw the same with the taper as well.
-        Matrix row_h(2, P), row_hw(2, P), bh(2, n_series_);
+        Rows2 row_h(2, P), row_hw(2, P);
+        Rows2Series bh(2, n_series_);
         for (int f = 0; f < 2; ++f) {
             for (int i = 0; i < P; ++i) row_h(f, i) = row_hw(f, i) = a[f * P + i];
             for (int k = 0; k < n_series_; ++k) bh(f, k) = bk[2 * k + f];
@@ -775,9 +819,9 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
                 for (int i = 0; i < P; ++i) row_hw(f, i) += rows.w1[slot_index][f][i];
         }
         // z_b = b_b^h - A_b^h x; E|z_b|^2/sigma^2 = tr A_b^{h^2}[F,F] - 2 tr(A^h A_w^-1 A^{hw}^T) + tr(A^h cov A^h^T)
-        expected_unit += a2[0] + a2[3] - 2.0 * (row_h * ainv * row_hw.transpose()).trace() +
-                         (row_h * cov * row_h.transpose()).trace();
-        const Matrix resid = bh - row_h * xs;
+        expected_unit += a2[0] + a2[3] - 2.0 * (row_h.lazyProduct(ainv).lazyProduct(row_hw.transpose())).trace() +
+                         (row_h.lazyProduct(cov).lazyProduct(row_h.transpose())).trace();
+        const Rows2Series resid = bh - row_h.lazyProduct(xs);
         for (int k = 0; k < n_series_; ++k) z[k] += resid.col(k).squaredNorm();
     }
     for (int k = 0; k < n_series_; ++k) out.sigma2[k] = expected_unit > 0.0 ? z[k] / expected_unit : NAN;

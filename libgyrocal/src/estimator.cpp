@@ -370,7 +370,7 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
         if (r->periods < cfg.min_periods) flags |= GYROCAL_FLAG_FEW_PERIODS;
         r->flags = flags;
 
-        static thread_local gyrocal::RegressionSolution sol;  // large: keep it off the stack
+        gyrocal::RegressionSolution sol;  // ~2.3 KB; the large matrices live in the regression
         const gyrocal_status st = e->regression.solve(sol, e->error);
         if (st != GYROCAL_OK) return st;
 

@@ -212,7 +212,9 @@ GYROCAL_API gyrocal_status gyrocal_estimator_push(gyrocal_estimator *est, size_t
 /**
  * The estimate over the whole periods pushed so far (available at any time). On
  * GYROCAL_E_INSUFFICIENT_DATA or GYROCAL_E_NO_DITHER the result is still filled: counts and
- * flags are valid, the estimates are NaN.
+ * flags are valid, the estimates are NaN. Allocates nothing (its workspace is made by
+ * create) and needs at most ~100 KB of the calling thread's stack (90 KB measured at the
+ * largest regression; push needs ~21 KB), whatever the record length.
  */
 GYROCAL_API gyrocal_status gyrocal_estimator_result(gyrocal_estimator *est,
                                                     gyrocal_dither_result *result);

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <complex>
+#include <memory>
 #include <cstdint>
 #include <vector>
 
@@ -30,6 +31,11 @@ constexpr int kBatchesKept = 16;
 class BlockRegression {
 public:
     using cplx = std::complex<double>;
+
+    BlockRegression();
+    ~BlockRegression();  // out of line: SolveWorkspace is complete only in the .cpp
+    BlockRegression(const BlockRegression &) = delete;
+    BlockRegression &operator=(const BlockRegression &) = delete;
 
     // n_series: the dither angle plus the gyro channels that go through the regression.
     // need_noise = false (the paper method, which only reads the dither angle's coefficients):
@@ -148,6 +154,9 @@ private:
     void close_period();
     void commit_period();
     void downdate_dropped();
+
+    struct SolveWorkspace;
+    std::unique_ptr<SolveWorkspace> ws_;  // solve()'s matrices, allocated by configure()
 
     const EstimatorSetup *setup_ = nullptr;
     int n_series_ = 0;
