@@ -88,12 +88,14 @@ GYROCAL_ALWAYS_INLINE void LockIn::advance_reference(int64_t count, double sc, d
     }
 }
 
-// The filter state, the reference phasor and the window sums live in locals for the whole run
-// so the compiler keeps them in registers; lanes are innermost so it vectorises across them.
+// The portable loop (and the one non-x86 builds run). The filter state, the reference phasor
+// and the window sums live in locals for the whole run so the compiler keeps what it can in
+// registers; lanes are innermost so it vectorises across them.
 template <int Sections>
 GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, int row_stride, int row_values,
                                            const unsigned char *bad) {
-    constexpr int kLanes = kLockInPadded;
+    // The six used lanes only: the pad lanes of the state stay 0 (the SIMD paths keep them so).
+    constexpr int kLanes = kLockInLanes;
     constexpr int kCh = GYROCAL_MAX_CHANNELS;
     double b0[Sections], b1[Sections], b2[Sections], a1[Sections], a2[Sections];
     alignas(32) double y[Sections][kLanes], p[Sections][kLanes], z2[Sections][kLanes];
@@ -131,7 +133,6 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, int row_s
                 x[c] = v * rc;
                 x[kCh + c] = v * rs;
             }
-            x[6] = x[7] = 0.0;
             for (int l = 0; l < kLanes; ++l) held[l] = x[l];
         }
         for (int s = 0; s < Sections; ++s)
