@@ -28,7 +28,8 @@ constexpr std::uintptr_t kPrefetchBytes = 3072;
 // The AVX-512 kernel prefetches 1 KiB ahead on blocks up to 1 MiB (L2-resident), where it is
 // compute-bound and the longer distance only costs (0.56 against 0.59 ns/sample at 1e4).
 constexpr std::uintptr_t kShortPrefetchBytes = 1024;
-// From this size (32 MiB, the streaming threshold) the AVX-512 kernel runs two streams.
+// From this size (32 MiB, the streaming threshold) the AVX2 and AVX-512 kernels run two
+// streams.
 constexpr std::size_t kTwoStreamSamples = (std::size_t{32} << 20) / 24;
 constexpr std::size_t kShortPrefetchSamples = (std::size_t{1} << 20) / 24;
 
@@ -113,6 +114,69 @@ const ContiguousKernels kSse2Kernels = {contiguous_sse2<false>, contiguous_sse2<
 #if GYROCAL_COMP_HAVE_DISPATCH
 // AVX2: four samples (12 doubles) per iteration, the SSE2 pair scheme in each 128-bit half:
 // the halves hold samples (0, 1) and (2, 3), so every shuffle stays within its half.
+struct Avx2Constants {
+    __m256d k00, k01, k02, k10, k11, k12, k20, k21, k22, b0, b1, b2;
+};
+
+__attribute__((target("avx2"))) inline Avx2Constants avx2_constants(const double *K,
+                                                                   const double *beta) noexcept {
+    return Avx2Constants{_mm256_set1_pd(K[0]), _mm256_set1_pd(K[1]), _mm256_set1_pd(K[2]),
+                         _mm256_set1_pd(K[3]), _mm256_set1_pd(K[4]), _mm256_set1_pd(K[5]),
+                         _mm256_set1_pd(K[6]), _mm256_set1_pd(K[7]), _mm256_set1_pd(K[8]),
+                         _mm256_set1_pd(beta[0]), _mm256_set1_pd(beta[1]), _mm256_set1_pd(beta[2])};
+}
+
+// Samples p[0..11] -> q[0..11]; Streaming: q is 32-byte aligned.
+template <bool Streaming>
+__attribute__((target("avx2"), always_inline)) inline void avx2_block(const Avx2Constants &c,
+                                                                       const double *p,
+                                                                       double *q) noexcept {
+    // a = (x0 y0 | x2 y2), b = (z0 x1 | z2 x3), c = (y1 z1 | y3 z3)
+    const __m256d a = _mm256_loadu2_m128d(p + 6, p);
+    const __m256d b = _mm256_loadu2_m128d(p + 8, p + 2);
+    const __m256d d = _mm256_loadu2_m128d(p + 10, p + 4);
+    const __m256d x = _mm256_sub_pd(_mm256_shuffle_pd(a, b, 0xA), c.b0);  // x0 x1 | x2 x3
+    const __m256d y = _mm256_sub_pd(_mm256_shuffle_pd(a, d, 0x5), c.b1);  // y0 y1 | y2 y3
+    const __m256d z = _mm256_sub_pd(_mm256_shuffle_pd(b, d, 0xA), c.b2);  // z0 z1 | z2 z3
+    const __m256d o0 = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(c.k00, x), _mm256_mul_pd(c.k01, y)), _mm256_mul_pd(c.k02, z));
+    const __m256d o1 = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(c.k10, x), _mm256_mul_pd(c.k11, y)), _mm256_mul_pd(c.k12, z));
+    const __m256d o2 = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(c.k20, x), _mm256_mul_pd(c.k21, y)), _mm256_mul_pd(c.k22, z));
+    const __m256d w0 = _mm256_unpacklo_pd(o0, o1);     // ox0 oy0 | ox2 oy2
+    const __m256d w1 = _mm256_shuffle_pd(o2, o0, 0xA); // oz0 ox1 | oz2 ox3
+    const __m256d w2 = _mm256_unpackhi_pd(o1, o2);     // oy1 oz1 | oy3 oz3
+    if (Streaming) {
+        _mm256_stream_pd(q, _mm256_permute2f128_pd(w0, w1, 0x20));
+        _mm256_stream_pd(q + 4, _mm256_permute2f128_pd(w2, w0, 0x30));
+        _mm256_stream_pd(q + 8, _mm256_permute2f128_pd(w1, w2, 0x31));
+    } else {
+        _mm256_storeu2_m128d(q + 6, q, w0);
+        _mm256_storeu2_m128d(q + 8, q + 2, w1);
+        _mm256_storeu2_m128d(q + 10, q + 4, w2);
+    }
+}
+
+// Two streams half the block apart, as in the AVX-512 kernel below (1e7 samples, 4 KiB pages,
+// forced AVX2 kernel: out of place 0.76 -> 0.85 of memcpy, in place 1.00 -> 1.15). h is a
+// multiple of 4 samples, so both outputs keep the alignment of the first. Out of line: inside
+// the kernel it cost the single-stream loop ~5 % at 1e4.
+template <bool Streaming>
+__attribute__((target("avx2"), noinline)) std::size_t two_streams_avx2(
+    std::size_t i, std::size_t n, const double *in, double *out, const Avx2Constants &c) noexcept {
+    const std::size_t h = ((n - i) / 8) * 4;
+    const std::size_t i1 = i + h;
+    for (std::size_t k = 0; k < h; k += 4) {
+        const double *pa = in + 3 * (i + k), *pb = in + 3 * (i1 + k);
+        _mm_prefetch(ahead(pa, kPrefetchBytes), _MM_HINT_T0);
+        _mm_prefetch(ahead(pb, kPrefetchBytes), _MM_HINT_T0);
+        avx2_block<Streaming>(c, pa, out + 3 * (i + k));
+        avx2_block<Streaming>(c, pb, out + 3 * (i1 + k));
+    }
+    return i1 + h;
+}
+
 template <bool Streaming>
 __attribute__((target("avx2"))) void contiguous_avx2(std::size_t n, const double *in,
                                                      double *out, const double *K,
@@ -124,43 +188,12 @@ __attribute__((target("avx2"))) void contiguous_avx2(std::size_t n, const double
         if (i > n) i = n;
         tail(0, i, in, out, K, beta);
     }
-    const __m256d k00 = _mm256_set1_pd(K[0]), k01 = _mm256_set1_pd(K[1]),
-                  k02 = _mm256_set1_pd(K[2]);
-    const __m256d k10 = _mm256_set1_pd(K[3]), k11 = _mm256_set1_pd(K[4]),
-                  k12 = _mm256_set1_pd(K[5]);
-    const __m256d k20 = _mm256_set1_pd(K[6]), k21 = _mm256_set1_pd(K[7]),
-                  k22 = _mm256_set1_pd(K[8]);
-    const __m256d b0 = _mm256_set1_pd(beta[0]), b1 = _mm256_set1_pd(beta[1]),
-                  b2 = _mm256_set1_pd(beta[2]);
+    const Avx2Constants c = avx2_constants(K, beta);
+    if (Streaming || n >= kTwoStreamSamples) i = two_streams_avx2<Streaming>(i, n, in, out, c);
     for (; i + 4 <= n; i += 4) {
         const double *p = in + 3 * i;
-        double *q = out + 3 * i;
         _mm_prefetch(ahead(p, kPrefetchBytes), _MM_HINT_T0);
-        // a = (x0 y0 | x2 y2), b = (z0 x1 | z2 x3), c = (y1 z1 | y3 z3)
-        const __m256d a = _mm256_loadu2_m128d(p + 6, p);
-        const __m256d b = _mm256_loadu2_m128d(p + 8, p + 2);
-        const __m256d c = _mm256_loadu2_m128d(p + 10, p + 4);
-        const __m256d x = _mm256_sub_pd(_mm256_shuffle_pd(a, b, 0xA), b0);  // x0 x1 | x2 x3
-        const __m256d y = _mm256_sub_pd(_mm256_shuffle_pd(a, c, 0x5), b1);  // y0 y1 | y2 y3
-        const __m256d z = _mm256_sub_pd(_mm256_shuffle_pd(b, c, 0xA), b2);  // z0 z1 | z2 z3
-        const __m256d o0 = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(k00, x), _mm256_mul_pd(k01, y)), _mm256_mul_pd(k02, z));
-        const __m256d o1 = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(k10, x), _mm256_mul_pd(k11, y)), _mm256_mul_pd(k12, z));
-        const __m256d o2 = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(k20, x), _mm256_mul_pd(k21, y)), _mm256_mul_pd(k22, z));
-        const __m256d w0 = _mm256_unpacklo_pd(o0, o1);     // ox0 oy0 | ox2 oy2
-        const __m256d w1 = _mm256_shuffle_pd(o2, o0, 0xA); // oz0 ox1 | oz2 ox3
-        const __m256d w2 = _mm256_unpackhi_pd(o1, o2);     // oy1 oz1 | oy3 oz3
-        if (Streaming) {
-            _mm256_stream_pd(q, _mm256_permute2f128_pd(w0, w1, 0x20));
-            _mm256_stream_pd(q + 4, _mm256_permute2f128_pd(w2, w0, 0x30));
-            _mm256_stream_pd(q + 8, _mm256_permute2f128_pd(w1, w2, 0x31));
-        } else {
-            _mm256_storeu2_m128d(q + 6, q, w0);
-            _mm256_storeu2_m128d(q + 8, q + 2, w1);
-            _mm256_storeu2_m128d(q + 10, q + 4, w2);
-        }
+        avx2_block<Streaming>(c, p, out + 3 * i);
     }
     if (Streaming) _mm_sfence();
     tail(i, n, in, out, K, beta);
