@@ -15,7 +15,8 @@
 extern "C" {
 #endif
 
-GYROCAL_API int gyrocal_internal_compensator_kernel(int isa);
+/* Not GYROCAL_API: hidden in the shared library, reachable only by linking the static one. */
+int gyrocal_internal_compensator_kernel(int isa);
 
 #ifdef __cplusplus
 }
