@@ -94,6 +94,52 @@ static void test_chunking_is_invisible(gyrocal_method method) {
     signal_free(&d);
 }
 
+/* One and two channels: rows of exactly `channels` values (read in place by the paper
+ * method) give bitwise what the same values give in padded rows (copied first). */
+static void test_narrow_rows(void) {
+    signal_data d = noisy_signal(20.0 + 200.0);
+    /* Isolated bad values, 101 samples apart (so, whatever the four-sample grouping of the
+     * vectorised checks, they take every position in a group), in channel 0 or 1. */
+    static const int bad_channel[8] = {0, 1, 1, 1, 1, 0, 1, 1};
+    for (int k = 0; k < 8; ++k)
+        d.gyro[3 * (4001 + 101 * (size_t)k) + (size_t)bad_channel[k]] = k % 2 ? INFINITY : NAN;
+    for (int channels = 1; channels <= 2; ++channels)
+        for (int method = 0; method < 2; ++method) {
+            gyrocal_estimator_config cfg = config((gyrocal_method)method);
+            cfg.channels = channels;
+            double *tight = malloc((size_t)channels * d.n * sizeof *tight);
+            double *padded = malloc(4 * d.n * sizeof *padded);
+            for (size_t i = 0; i < d.n; ++i)
+                for (int c = 0; c < 4; ++c) {
+                    if (c < channels) tight[(size_t)channels * i + (size_t)c] = d.gyro[3 * i + (size_t)c];
+                    padded[4 * i + (size_t)c] = c < 3 ? d.gyro[3 * i + (size_t)c] : 0.0;
+                }
+            gyrocal_estimator *a = NULL, *b = NULL;
+            gyrocal_estimator_create(&cfg, &a);
+            gyrocal_estimator_create(&cfg, &b);
+            size_t done = 0, step = 1;
+            while (done < d.n) { /* irregular chunks for one of the two */
+                size_t m = step < d.n - done ? step : d.n - done;
+                gyrocal_estimator_push(a, m, d.t + done, 1, d.dither + done, 1,
+                                       tight + (size_t)channels * done, channels, 1);
+                done += m;
+                step = (step * 5) % 601 + 1;
+            }
+            gyrocal_estimator_push(b, d.n, d.t, 1, d.dither, 1, padded, 4, 1);
+            gyrocal_dither_result ra, rb;
+            CHECK_STATUS(gyrocal_estimator_result(a, &ra), GYROCAL_OK);
+            CHECK_STATUS(gyrocal_estimator_result(b, &rb), GYROCAL_OK);
+            CHECK(same_result(&ra, &rb), channels == 1 ? "1 channel: tight rows == padded rows, bitwise"
+                                                       : "2 channels: tight rows == padded rows, bitwise");
+            CHECK(ra.n_nonfinite == (channels == 1 ? 2 : 8), "bad values of the used channels counted");
+            gyrocal_estimator_destroy(a);
+            gyrocal_estimator_destroy(b);
+            free(tight);
+            free(padded);
+        }
+    signal_free(&d);
+}
+
 static void test_bad_samples_are_skipped_and_flagged(void) {
     signal_data d = noisy_signal(20.0 + 200.0);
     gyrocal_estimator_config cfg = config(GYROCAL_METHOD_LS);
@@ -244,6 +290,7 @@ static void test_version(void) {
 int main(void) {
     test_chunking_is_invisible(GYROCAL_METHOD_LS);
     test_chunking_is_invisible(GYROCAL_METHOD_PAPER);
+    test_narrow_rows();
     test_bad_samples_are_skipped_and_flagged();
     test_time_errors();
     test_insufficient_and_no_dither();
