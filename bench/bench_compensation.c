@@ -46,16 +46,6 @@ typedef struct {
     double ratio_median;   /* median over repetitions of a_r / b_r */
 } pair_stats;
 
-static int cmp_double(const void *x, const void *y) {
-    const double a = *(const double *)x, b = *(const double *)y;
-    return (a > b) - (a < b);
-}
-
-static double median(double *v, int n) {
-    qsort(v, (size_t)n, sizeof *v, cmp_double);
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
 /* Iterations of f that take about target_ns (one untimed warm-up call first). */
 static long calibrate(bench_fn f, void *ctx, double target_ns) {
     f(ctx, 1);

@@ -37,16 +37,6 @@
 /* ---------------------------------------------------------------------------------------- */
 
 
-static int cmp_double(const void *x, const void *y) {
-    const double a = *(const double *)x, b = *(const double *)y;
-    return (a > b) - (a < b);
-}
-
-static double median(double *v, int n) {
-    qsort(v, (size_t)n, sizeof *v, cmp_double);
-    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
 /* ---------------------------------------------------------------------------------------- */
 /* Synthetic record                                                                          */
 /* ---------------------------------------------------------------------------------------- */

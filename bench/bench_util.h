@@ -1,8 +1,9 @@
-/* Timing and CPU pinning shared by the C benchmarks. */
+/* Timing, CPU pinning and the median shared by the C benchmarks. */
 #ifndef GYROCAL_BENCH_UTIL_H
 #define GYROCAL_BENCH_UTIL_H
 
 #include <sched.h>
+#include <stdlib.h>
 #include <time.h>
 
 static inline double now_ns(void) {
@@ -25,6 +26,17 @@ static inline int pin_to_one_cpu(void) {
         }
     }
     return -1;
+}
+
+static inline int cmp_double(const void *x, const void *y) {
+    const double a = *(const double *)x, b = *(const double *)y;
+    return (a > b) - (a < b);
+}
+
+/* Median of v[0..n) (sorts v). */
+static inline double median(double *v, int n) {
+    qsort(v, (size_t)n, sizeof *v, cmp_double);
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
 #endif
