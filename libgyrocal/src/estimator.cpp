@@ -124,7 +124,7 @@ GatherResult gather(const Input &in, size_t first, int run, double t_first, int6
 template <int NCH>
 __attribute__((target("avx2"))) GatherResult check_contiguous_avx2(
     const Input &in, size_t first, int run, double t_first, int64_t n_total, double dt, double tol,
-    double limit, unsigned char *bad) {
+    double limit, unsigned char *bad, double *scratch, double *scratch_theta) {
     const __m256d abs_mask = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffffLL));
     const __m256d v_tol = _mm256_set1_pd(tol), v_dt = _mm256_set1_pd(dt);
     const __m256d v_t0 = _mm256_set1_pd(t_first), v_lim = _mm256_set1_pd(limit);
@@ -154,13 +154,12 @@ __attribute__((target("avx2"))) GatherResult check_contiguous_avx2(
     }
     GatherResult r{i, 0, 0};
     if (i < run) {
-        // The rest (a group with a bad time or value, and the last < 4 samples) sample by sample.
+        // The rest (a group with a bad time or value, and the last < 4 samples) sample by sample;
+        // what gather() stages there is not read (the caller reads its own arrays).
         double sums[kMaxSeries] = {0.0, 0.0, 0.0, 0.0};
-        double staged[3 * 256];
-        double staged_theta[256];
         const GatherResult tail = gather<NCH, true>(in, first + static_cast<size_t>(i), run - i, t_first,
-                                                  n_total + i, dt, tol, limit, sums, staged,
-                                                  staged_theta, bad + i);
+                                                  n_total + i, dt, tol, limit, sums, scratch,
+                                                  scratch_theta, bad + i);
         r.done += tail.done;
         r.nonfinite = tail.nonfinite;
         r.saturated = tail.saturated;
@@ -295,9 +294,9 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
         GatherResult g;
 #if GYROCAL_HAVE_DISPATCH
         if (direct)
-            g = nch == 1   ? check_contiguous_avx2<1>(in, i, run, t_first, n_total, dt, tol, limit, bad)
-                : nch == 2 ? check_contiguous_avx2<2>(in, i, run, t_first, n_total, dt, tol, limit, bad)
-                           : check_contiguous_avx2<3>(in, i, run, t_first, n_total, dt, tol, limit, bad);
+            g = nch == 1   ? check_contiguous_avx2<1>(in, i, run, t_first, n_total, dt, tol, limit, bad, staged, staged_theta)
+                : nch == 2 ? check_contiguous_avx2<2>(in, i, run, t_first, n_total, dt, tol, limit, bad, staged, staged_theta)
+                           : check_contiguous_avx2<3>(in, i, run, t_first, n_total, dt, tol, limit, bad, staged, staged_theta);
         else
 #endif
             g = gather_any(paper, nch, in, i, run, t_first, n_total, dt, tol, limit, sums, staged,
@@ -317,8 +316,8 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
             // Where the lock-in and the sums read: the caller's arrays or the staged copies.
             const double *gyro_rows = direct ? gyro_rad_s + nch * static_cast<ptrdiff_t>(i) : staged;
             const double *theta_run = direct ? dither_rad + i : staged_theta;
-            if (direct) e->lockin.run(done, gyro_rows, nch, nch, bad);
-            else e->lockin.run(done, gyro_rows, GYROCAL_MAX_CHANNELS, GYROCAL_MAX_CHANNELS, bad);
+            const int row = direct ? nch : GYROCAL_MAX_CHANNELS;  // staged rows are 3 wide, 0-padded
+            e->lockin.run(done, gyro_rows, row, row, bad);
             for (int j = 0; j < done;) {
                 const int piece = static_cast<int>(std::min<int64_t>(done - j, reg.block_room()));
                 double theta_sum[kMaxSeries];

@@ -1,6 +1,7 @@
 // A cascade of second-order sections run on several independent signals ("lanes") at once,
 // in scipy's transposed direct form II. Lanes are innermost so the compiler vectorises across
-// them: the estimator's lock-in filters 2 x channels mixed signals through one cascade.
+// them. Used by gyrocal_sosfilt; the lock-in has its own loops (lockin.cpp) with a
+// regrouped recurrence.
 #pragma once
 
 #include <cstddef>
