@@ -59,8 +59,11 @@ def test_lab_ls_recovers_the_true_angles(lab, lab_cal):
 
 
 def test_paper2003_ls_recovers_the_true_angles_under_ship_motion():
-    s = simulate("paper2003", seed=1, duration_s=600)      # SPEC §9's record length
+    # the ship's lines declared: today's ls needs them (issue 10 removes that need)
+    s = simulate("paper2003", seed=1, duration_s=600,      # SPEC §9's record length
+                 overrides={"declare_sea": True})
     cal = calibrate(s, method="ls")
+    assert s.experiments[0].disturbance_hz
     assert_recovers_truth(cal, s.truth)
     assert cal.experiments[0].disturbance_hz == list(s.experiments[0].disturbance_hz)
 

@@ -15,7 +15,8 @@ from gyrocal import reference, sim
 
 @pytest.fixture(scope="module")
 def session() -> sim.SimSession:
-    return sim.simulate("paper2003", seed=3, duration_s=420.0)
+    # lines declared so the C and reference estimators are compared on the declared-lines path
+    return sim.simulate("paper2003", seed=3, duration_s=420.0, overrides={"declare_sea": True})
 
 
 def run_both(exp: sim.SimExperiment, method: str, **options):

@@ -20,7 +20,8 @@ SEEDS = range(5)
 def runs():
     out = []
     for seed in SEEDS:
-        s = sim.simulate("paper2003", seed=seed)
+        # the ship's lines declared, as the accuracy tables in docs/accuracy.md were made
+        s = sim.simulate("paper2003", seed=seed, overrides={"declare_sea": True})
         out.append((s, gyrocal.calibrate(s, method="ls"), gyrocal.calibrate(s, method="paper")))
     return out
 

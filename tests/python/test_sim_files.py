@@ -18,6 +18,10 @@ def session():
 
 
 def test_manifest_has_spec_keys(session, tmp_path):
+    declared = sim.write_session(sim.simulate("paper2003", seed=7, duration_s=20.0,
+                                              overrides={"declare_sea": True}), tmp_path / "decl")
+    for e in json.loads(declared.read_text())["experiments"]:
+        assert e["disturbance_hz"] == [1 / 8, 1 / 7, 1 / 7 - 1 / 8, 1 / 7 + 1 / 8]
     path = sim.write_session(session, tmp_path / "out")
     assert path == tmp_path / "out" / "session.json"
     m = json.loads(path.read_text())
@@ -28,10 +32,9 @@ def test_manifest_has_spec_keys(session, tmp_path):
     want = [("east.csv", "x", 90.0), ("north.csv", "x", 0.0), ("azimuth.csv", "z", 0.0)]
     for e, (f, ax, psi) in zip(m["experiments"], want):
         assert set(e) == {"name", "file", "dither_axis", "psi_deg", "dither_amplitude_deg",
-                          "dither_period_s", "settle_s", "disturbance_hz"}
+                          "dither_period_s", "settle_s"}   # the sea is not declared
         assert (e["file"], e["dither_axis"], e["psi_deg"]) == (f, ax, psi)
         assert (e["dither_amplitude_deg"], e["dither_period_s"], e["settle_s"]) == (5.0, 20.0, 20.0)
-        assert e["disturbance_hz"] == [1 / 8, 1 / 7, 1 / 7 - 1 / 8, 1 / 7 + 1 / 8]
     md = m["metadata"]
     assert md["scenario"] == "paper2003" and md["seed"] == 7
     assert md["simulator_version"] == sim.SIM_VERSION

@@ -306,7 +306,7 @@ def test_paper2003_couplings_recovered_by_regression(seed):
     1 s after the dither start (the loop's start transient times the yaw rate is a pulse that
     is not a line; see docs/simulator.md).  What is left (~0.01") is the 1 ms feedback lag
     turning the 30" earth-rate quadrature term by w0*tau."""
-    S = sim.simulate("paper2003", seed=seed, overrides={"noise": False})
+    S = sim.simulate("paper2003", seed=seed, overrides={"noise": False, "declare_sea": True})
     tr = S.truth.M
     for e, i in zip(S.experiments, (0, 1, 0)):
         m = e.t >= e.settle_s + 1.0
@@ -351,7 +351,7 @@ def test_reproducible_and_seed_dependent():
 
 
 def test_scenarios_and_overrides():
-    assert sim.scenario_names() == ["paper2003", "lab", "moored"]
+    assert sim.scenario_names() == ["paper2003", "lab", "moored", "sea_lines", "swell"]
     with pytest.raises(ValueError, match="no_such_knob"):
         sim.scenario_params("paper2003", {"no_such_knob": 1})
     with pytest.raises(ValueError, match="misalignment_arcsec.qq"):
@@ -369,8 +369,14 @@ def test_scenarios_and_overrides():
     assert S.experiments[0].t.size == 2200 and S.experiments[0].t[-1] == pytest.approx(21.99)
     assert [e.name for e in S.experiments] == ["east", "north", "azimuth"]
     assert [(e.dither_axis, e.psi_deg) for e in S.experiments] == [("x", 90.0), ("x", 0.0), ("z", 0.0)]
-    assert S.experiments[0].disturbance_hz == [1 / 8, 1 / 7, 1 / 7 - 1 / 8, 1 / 7 + 1 / 8]
-    assert sim.simulate("lab", duration_s=1.0).experiments[0].disturbance_hz == []
-    assert sim.simulate("moored", duration_s=1.0).experiments[0].disturbance_hz == [1 / 11, 1 / 9, 1 / 6, 1 / 6 - 1 / 9]
+    # the sea is declared only when asked; its lines are always in the experiment's truth
+    assert S.experiments[0].disturbance_hz == []
+    assert S.experiments[0].sea["lines_hz"] == [1 / 8, 1 / 7, 1 / 7 - 1 / 8, 1 / 7 + 1 / 8]
+    declared = {"declare_sea": True}
+    assert sim.simulate("paper2003", duration_s=1.0, overrides=declared).experiments[0].disturbance_hz \
+        == [1 / 8, 1 / 7, 1 / 7 - 1 / 8, 1 / 7 + 1 / 8]
+    assert sim.simulate("lab", duration_s=1.0, overrides=declared).experiments[0].disturbance_hz == []
+    assert sim.simulate("moored", duration_s=1.0, overrides=declared).experiments[0].disturbance_hz \
+        == [1 / 11, 1 / 9, 1 / 6, 1 / 6 - 1 / 9]
     e = S.experiments[0]
     assert e.gyro.dtype == np.float64 and e.gyro.flags["C_CONTIGUOUS"] and e.gyro.shape == (2200, 3)

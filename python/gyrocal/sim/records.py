@@ -20,7 +20,9 @@ class SimExperiment:
     dither: np.ndarray          # (n,) rad, encoder angle (quantised)
     dither_cmd: np.ndarray      # (n,) rad, dither command
     gyro: np.ndarray            # (n, 3) rad/s, C-contiguous float64
-    disturbance_hz: list = field(default_factory=list)  # ship-motion base frequencies, Hz
+    disturbance_hz: list = field(default_factory=list)  # declared sea lines (declare_sea), Hz
+    sea: dict = field(default_factory=dict)  # truth of the sea: lines_hz (what declare_sea
+    #                                          would declare), drawn lines / autopilot
 
 
 @dataclass

@@ -75,6 +75,34 @@ class SimParams:
     az_lock_error_fmin_hz: float = 0.5  # their frequencies: log-uniform in [fmin, fmax], Hz
     az_lock_error_fmax_hz: float = 5.0
 
+    # --- random seas (scenarios sea_lines and swell; docs/simulator.md "Seas") ----------------
+    sea_model: str = "sinusoid"         # "sinusoid" (the heading/pitch/roll lines above),
+    #                                     "lines" (random multi-tone), "swell" (wave spectrum)
+    declare_sea: bool = False           # write the sea's lines as disturbance_hz in the manifest
+    sea_lines_per_axis: int = 3         # lines per axis (heading, pitch, roll) of "lines"
+    sea_period_min_s: float = 5.0       # their periods: log-uniform in [min, max], s
+    sea_period_max_s: float = 30.0
+    sea_heading_min_deg: float = 3.0    # heading: sum of the line amplitudes, uniform in [min, max], deg
+    sea_heading_max_deg: float = 6.0
+    sea_tilt_min_deg: float = 5.0       # pitch and roll (ship, before isolation): same, deg
+    sea_tilt_max_deg: float = 15.0
+    sea_harmonic_guard: float = 0.02    # no line within this fraction of k f0/2 (relative)
+    sea_line_spacing_hz: float = 0.002  # lines at least this far apart, Hz (> 1/record for >= 500 s)
+    swell_components: int = 300         # sinusoids per axis of "swell"
+    swell_fmin_hz: float = 0.02         # band of the synthesised spectrum, Hz
+    swell_fmax_hz: float = 0.4
+    swell_peak_period_s: float = 10.0   # JONSWAP wind sea: peak period Tp, s
+    swell_gamma: float = 3.3            # its peak enhancement factor (1 = Pierson-Moskowitz)
+    swell_long_period_s: float = 18.0   # Pierson-Moskowitz long swell: peak period, s
+    swell_long_fraction: float = 0.2    # its share of the variance, 0..1
+    swell_heading_rms_deg: float = 1.5  # rms ship angles of the swell, deg (before isolation)
+    swell_pitch_rms_deg: float = 3.0
+    swell_roll_rms_deg: float = 5.0
+    autopilot_period_min_s: float = 120.0  # autopilot heading oscillation: period uniform, s
+    autopilot_period_max_s: float = 400.0
+    autopilot_amp_min_deg: float = 0.5  # and amplitude uniform in [min, max], deg
+    autopilot_amp_max_deg: float = 2.0
+
     # --- gyros ------------------------------------------------------------------------------
     misalignment_arcsec: dict = field(default_factory=_mis_default)  # m_ij = u_i . e_j, arcsec
     scale_factor_ppm: dict = field(default_factory=_sf_default)      # k_i, ppm
@@ -104,7 +132,12 @@ _MOORED = dict(
     # 11 s, not 10 s: a roll at exactly T0/2 would put its dither sideband on the dither line
     roll_amp_deg=2.0, roll_period_s=11.0,
 )
-_SCENARIOS = {"paper2003": {}, "lab": _LAB, "moored": _MOORED}
+# Seas a crew cannot declare (SPEC §9): the manifest carries no disturbance_hz by default.
+_SEA_LINES = dict(sea_model="lines")
+_SWELL = dict(sea_model="swell")
+_SCENARIOS = {"paper2003": {}, "lab": _LAB, "moored": _MOORED, "sea_lines": _SEA_LINES,
+              "swell": _SWELL}
+SEA_MODELS = ("sinusoid", "lines", "swell")
 
 
 def scenario_names() -> list[str]:
@@ -139,6 +172,10 @@ def _coerce(key, template, v):
             if isinstance(v, bool):
                 raise ValueError
             return float(v)
+        if isinstance(template, str):
+            if not isinstance(v, str):
+                raise ValueError
+            return v
     except (TypeError, ValueError):
         raise ValueError(f"parameter {key!r}: expected {type(template).__name__}, got {v!r}") from None
     return v
@@ -184,6 +221,23 @@ def _validate(p: SimParams):
     need(p.ff_lag_s >= 0 and p.gyro_lsb_rad_s >= 0 and p.gyro_max_rate_deg_s >= 0
          and p.encoder_lsb_arcsec >= 0, "lag, LSBs and max rate must be >= 0")
     need(1 <= p.quad_nodes <= 16, "quad_nodes must be in 1..16")
+    need(p.sea_model in SEA_MODELS, f"sea_model must be one of {', '.join(SEA_MODELS)}, got {p.sea_model!r}")
+    need(p.sea_lines_per_axis >= 0, "sea_lines_per_axis must be >= 0")
+    need(0 < p.sea_period_min_s <= p.sea_period_max_s, "need 0 < sea_period_min_s <= sea_period_max_s")
+    need(0 <= p.sea_heading_min_deg <= p.sea_heading_max_deg
+         and 0 <= p.sea_tilt_min_deg <= p.sea_tilt_max_deg, "sea amplitude ranges need 0 <= min <= max")
+    need(0 <= p.sea_harmonic_guard < 0.5, "sea_harmonic_guard must be in [0, 0.5)")
+    need(p.sea_line_spacing_hz >= 0, "sea_line_spacing_hz must be >= 0")
+    need(p.swell_components >= 1, "swell_components must be >= 1")
+    need(0 < p.swell_fmin_hz < p.swell_fmax_hz, "need 0 < swell_fmin_hz < swell_fmax_hz")
+    need(p.swell_peak_period_s > 0 and p.swell_long_period_s > 0, "swell periods must be > 0")
+    need(p.swell_gamma >= 1, "swell_gamma must be >= 1")
+    need(0 <= p.swell_long_fraction <= 1, "swell_long_fraction must be in [0, 1]")
+    need(min(p.swell_heading_rms_deg, p.swell_pitch_rms_deg, p.swell_roll_rms_deg) >= 0,
+         "swell rms angles must be >= 0")
+    need(0 < p.autopilot_period_min_s <= p.autopilot_period_max_s,
+         "need 0 < autopilot_period_min_s <= autopilot_period_max_s")
+    need(0 <= p.autopilot_amp_min_deg <= p.autopilot_amp_max_deg, "need 0 <= autopilot_amp_min_deg <= max")
     mis = p.misalignment_arcsec
     for i in AXIS_KEYS:
         off = [mis[k] for k in MIS_KEYS if k[0] == i]

@@ -69,12 +69,14 @@ def write_session(session: SimSession, directory, truth: bool = False,
     entries = []
     for e, path in zip(session.experiments, files):
         _atomic_write(path, _csv_text(e))
-        entries.append({
+        entry = {
             "name": e.name, "file": path.name, "dither_axis": e.dither_axis,
             "psi_deg": float(e.psi_deg), "dither_amplitude_deg": float(e.dither_amplitude_deg),
             "dither_period_s": float(e.dither_period_s), "settle_s": float(e.settle_s),
-            "disturbance_hz": [float(f) for f in e.disturbance_hz],
-        })
+        }
+        if e.disturbance_hz:    # only a declared sea (declare_sea=true) is written
+            entry["disturbance_hz"] = [float(f) for f in e.disturbance_hz]
+        entries.append(entry)
     if truth:
         tr = session.truth
         _atomic_write(d / "truth.json", _json({
@@ -84,6 +86,8 @@ def write_session(session: SimSession, directory, truth: bool = False,
             "scale_factor_ppm": {k: float(v) for k, v in tr.scale_factor_ppm.items()},
             "bias_rad_s": np.asarray(tr.bias_rad_s, float).tolist(),
             "arw_rad_rts": float(tr.arw_rad_rts),
+            # the sea each experiment had (declared or not): lines, drawn lines, autopilot
+            "sea": {e.name: e.sea for e in session.experiments},
         }))
     _atomic_write(manifest, _json({
         "schema": SESSION_SCHEMA,

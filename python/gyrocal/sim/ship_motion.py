@@ -6,12 +6,19 @@ Ship pitch / roll, seen by the platform through the isolation ratio ``iso``:
     p(t) = iso * P sin(2 pi t / T_p + phi_p),   r(t) = iso * R sin(2 pi t / T_r + phi_r)
 Azimuth lock control error (bounded by ``A`` in absolute value):
     a(t) = (A / J) sum_j sin(2 pi f_j t + phi_j),  f_j log-uniform in [fmin, fmax]
+The ``sea_lines`` and ``swell`` seas (``sea_model``) replace the single heading / pitch / roll
+lines by the sums of :mod:`.sea_models`, drawn from their own generator.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from .sea_models import draw_sea_lines, draw_swell
+
+#: The manifest (and the estimator) take at most this many declared base lines.
+MAX_DECLARED_LINES = 4
 
 ARCSEC = np.pi / 648000.0
 DEG = np.pi / 180.0
@@ -56,12 +63,15 @@ class ShipMotion:
     pitch: Sinusoids     # residual platform pitch iso * p_ship(t), rad
     roll: Sinusoids      # residual platform roll iso * r_ship(t), rad
     az_error: Sinusoids  # azimuth lock error, rad
-    disturbance_hz: tuple
+    disturbance_hz: tuple  # the lines a crew could declare (what declare_sea writes), Hz
+    sea: dict = field(default_factory=dict)  # truth of the random seas (lines, autopilot)
 
     @classmethod
-    def from_params(cls, p, rng: np.random.Generator) -> "ShipMotion":
+    def from_params(cls, p, rng: np.random.Generator,
+                    rng_sea: np.random.Generator | None = None) -> "ShipMotion":
         """Draw the per-experiment phases / lock-error lines from ``rng`` (always the same
-        number of draws, so switching motion off does not shift other random streams)."""
+        number of draws, so switching motion off does not shift other random streams).  The
+        random seas (``sea_model`` ``lines`` or ``swell``) draw from ``rng_sea`` only."""
         ph = rng.uniform(0.0, 2 * np.pi, 3)
         J = int(p.az_lock_error_components)
         f = np.exp(rng.uniform(np.log(p.az_lock_error_fmin_hz), np.log(p.az_lock_error_fmax_hz), J))
@@ -96,7 +106,28 @@ class ShipMotion:
                     if len(dist) < 4 and x > 0 and all(abs(x - d) > 1e-9 for d in dist):
                         dist.append(x)
         dist = tuple(dist)
-        return cls(heading, pitch, roll, az, dist)
+        if p.sea_model == "sinusoid":
+            return cls(heading, pitch, roll, az, dist)
+        if rng_sea is None:
+            raise ValueError(f"sea_model {p.sea_model!r} needs its own generator (rng_sea)")
+        if p.sea_model == "lines":
+            sea = draw_sea_lines(p, rng_sea)
+        else:
+            sea = draw_swell(p, rng_sea)
+        heading = Sinusoids(p.heading_deg * DEG, on * sea.heading[0], 2 * np.pi * sea.heading[1],
+                            sea.heading[2])
+        pitch = Sinusoids(0.0, on * iso * sea.pitch[0], 2 * np.pi * sea.pitch[1], sea.pitch[2])
+        roll = Sinusoids(0.0, on * iso * sea.roll[0], 2 * np.pi * sea.roll[1], sea.roll[2])
+        dist = ()
+        if p.sea_model == "lines" and p.motion:
+            # the gyros see rates: rank the lines by the platform rate amplitude they carry
+            # (heading lines at full size, tilt lines through the isolation ratio) and keep as
+            # many as a manifest can declare
+            rate = [(a * w, w / (2 * np.pi)) for s_ in (heading, pitch, roll)
+                    for a, w in zip(s_.amp, s_.omega)]
+            rate.sort(reverse=True)
+            dist = tuple(sorted(f for _, f in rate[:MAX_DECLARED_LINES]))
+        return cls(heading, pitch, roll, az, dist, sea.info)
 
     def factors(self, t):
         """Rotation factors Rz(K) Rx(p) Ry(r) Rz(a) of R_NG (N -> gimbal, before dither)."""

@@ -24,13 +24,21 @@ DEG_RTH = DEG / 60.0
 #: ((deg/h)/sqrt(h)) -> (rad/s)/sqrt(s)
 DEG_H_RTH = DEG / 3600.0 / 60.0
 
-__all__ = ["simulate", "platform_factors", "platform_body_rate", "experiment_streams"]
+__all__ = ["simulate", "platform_factors", "platform_body_rate", "experiment_streams",
+           "sea_stream"]
 
 
 def experiment_streams(seed: int, index: int):
     """Independent generators (motion, bias drift, white noise) of experiment ``index``."""
     ss = np.random.SeedSequence(int(seed), spawn_key=(int(index),))
     return [np.random.default_rng(s) for s in ss.spawn(3)]
+
+
+def sea_stream(seed: int, index: int) -> np.random.Generator:
+    """The random seas' own generator of experiment ``index``: the fourth child of the
+    experiment's seed sequence (``experiment_streams`` keeps the first three), so adding the
+    seas left every earlier scenario's draws untouched."""
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(index), 3)))
 
 
 def platform_factors(t, motion: ShipMotion, gimbal: GimbalAngle, dither_axis, psi_rad):
@@ -53,7 +61,7 @@ def _experiment(p, index, name, axis, psi_deg, seed, M, bias, arw):
     dt = 1.0 / fs
     n = int(round((p.settle_s + p.dither_s) * fs))
     t = np.arange(n) / fs
-    motion = ShipMotion.from_params(p, rng_motion)
+    motion = ShipMotion.from_params(p, rng_motion, sea_stream(seed, index))
     gimbal = GimbalAngle.from_params(p)
     psi = psi_deg * DEG
     w_ie = earth_rate_enu(p.latitude_deg * DEG) if p.earth_rate else np.zeros(3)
@@ -81,7 +89,8 @@ def _experiment(p, index, name, axis, psi_deg, seed, M, bias, arw):
         dither_amplitude_deg=float(p.dither_amplitude_deg),
         dither_period_s=float(p.dither_period_s),
         t=t, dither=np.ascontiguousarray(enc), dither_cmd=gimbal.command(t), gyro=g,
-        disturbance_hz=list(motion.disturbance_hz),
+        disturbance_hz=list(motion.disturbance_hz) if p.declare_sea else [],
+        sea=dict(motion.sea, lines_hz=list(motion.disturbance_hz)),
     )
 
 
