@@ -112,6 +112,10 @@ public:
             else if (key == "frequency_tol") cfg.frequency_tol = v.cast<double>();
             else if (key == "min_periods") cfg.min_periods = v.cast<int>();
             else if (key == "time_tol") cfg.time_tol = v.cast<double>();
+            else if (key == "kinematic_regressors") cfg.kinematic_regressors = v.cast<bool>() ? 1 : 0;
+            else if (key == "max_lines") cfg.max_lines = v.cast<int>();
+            else if (key == "line_false_alarm") cfg.line_false_alarm = v.cast<double>();
+            else if (key == "max_record_s") cfg.max_record_s = v.cast<double>();
             else raise_status(GYROCAL_E_INVALID_ARG, "unknown estimator option '" + key + "'");
         }
         channels_ = cfg.channels;
@@ -190,6 +194,13 @@ public:
         d["flags"] = r.flags;
         d["n_nonfinite"] = r.n_nonfinite;
         d["n_saturated"] = r.n_saturated;
+        py::list lines;
+        for (int i = 0; i < c; ++i) {
+            py::list one;
+            for (int l = 0; l < r.n_lines[i]; ++l) one.append(r.lines_hz[i][l]);
+            lines.append(one);
+        }
+        d["lines_hz"] = lines;
         const std::string message = st == GYROCAL_OK ? "" : gyrocal_estimator_last_error(handle_);
         return py::make_tuple(static_cast<int>(st), message, d);
     }

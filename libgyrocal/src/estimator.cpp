@@ -11,6 +11,8 @@
 #include "internal/error.hpp"
 #include "internal/estimator_setup.hpp"
 #include "internal/lockin.hpp"
+#include "internal/sea_record.hpp"
+#include "internal/sea_solver.hpp"
 
 #if GYROCAL_HAVE_DISPATCH
 #include <immintrin.h>
@@ -21,6 +23,11 @@ struct gyrocal_estimator {
     gyrocal::EstimatorSetup setup;
     gyrocal::BlockRegression regression;
     gyrocal::LockIn lockin;
+    // ls at sea: the decimated record, its solver and the solution of the last result().
+    gyrocal::SeaRecord sea_record;
+    gyrocal::SeaSolver sea;
+    gyrocal::SeaSolution sea_solution;
+    double tan_sums[GYROCAL_MAX_CHANNELS] = {0.0, 0.0, 0.0};  // the current block's rate * tan(theta)
     bool paper = false;
     int64_t n_total = 0;    // samples accepted since create/reset
     double t_first = 0.0;   // s
@@ -37,6 +44,8 @@ using cplx = std::complex<double>;
 void estimator_reset(gyrocal_estimator &e) {
     e.regression.reset();
     if (e.paper) e.lockin.reset();
+    e.sea_record.reset();
+    for (double &t : e.tan_sums) t = 0.0;
     e.n_total = 0;
     e.t_first = 0.0;
     e.t_start = 0.0;
@@ -68,12 +77,18 @@ struct GatherResult {
 // and either (ls) the block's running sums continued in sample order, or (paper) the values
 // staged for the lock-in and for the dither-angle block sums. NCH = channels, a template
 // parameter so the loop carries no per-sample channel tests.
-template <int NCH, bool Paper>
+template <int NCH, bool Paper, bool Sea = false>
 GatherResult gather(const Input &in, size_t first, int run, double t_first, int64_t n_total,
                     double dt, double tol, double limit, double *sums, double *staged,
-                    double *staged_theta, unsigned char *bad) {
+                    double *staged_theta, unsigned char *bad, double *tsums = nullptr) {
     GatherResult r{0, 0, 0};
     double s0 = sums[0], s1 = sums[1], s2 = sums[2], s3 = sums[3];
+    double t0 = 0.0, t1 = 0.0, t2 = 0.0;
+    if (Sea) {
+        t0 = tsums[0];
+        t1 = tsums[1];
+        t2 = tsums[2];
+    }
     for (; r.done < run; ++r.done) {
         const ptrdiff_t ii = static_cast<ptrdiff_t>(first) + r.done;
         const double t = in.t[ii * in.t_stride];
@@ -105,12 +120,24 @@ GatherResult gather(const Input &in, size_t first, int run, double t_first, int6
             s1 += g0;
             if (NCH > 1) s2 += g1;
             if (NCH > 2) s3 += g2;
+            if (Sea) {
+                // the kinematic products of the ls at sea (docs/estimators.md)
+                const double tt = gyrocal::kinematic_tan(theta);
+                t0 += g0 * tt;
+                if (NCH > 1) t1 += g1 * tt;
+                if (NCH > 2) t2 += g2 * tt;
+            }
         }
     }
     sums[0] = s0;
     sums[1] = s1;
     sums[2] = s2;
     sums[3] = s3;
+    if (Sea) {
+        tsums[0] = t0;
+        tsums[1] = t1;
+        tsums[2] = t2;
+    }
     return r;
 }
 
@@ -169,14 +196,15 @@ __attribute__((target("avx2"))) GatherResult check_contiguous_avx2(
 #endif
 
 // One call site per instantiation, so each is inlined into the push loop.
-inline GatherResult gather_any(bool paper, int nch, const Input &in, size_t first, int run,
+inline GatherResult gather_any(bool paper, bool sea, int nch, const Input &in, size_t first, int run,
                                double t_first, int64_t n_total, double dt, double tol, double limit,
                                double *sums, double *staged, double *staged_theta,
-                               unsigned char *bad) {
-#define GYROCAL_GATHER(NCH, PAPER) \
-    gather<NCH, PAPER>(in, first, run, t_first, n_total, dt, tol, limit, sums, staged, staged_theta, bad)
-    if (paper) return nch == 1 ? GYROCAL_GATHER(1, true) : nch == 2 ? GYROCAL_GATHER(2, true) : GYROCAL_GATHER(3, true);
-    return nch == 1 ? GYROCAL_GATHER(1, false) : nch == 2 ? GYROCAL_GATHER(2, false) : GYROCAL_GATHER(3, false);
+                               unsigned char *bad, double *tsums) {
+#define GYROCAL_GATHER(NCH, PAPER, SEA) \
+    gather<NCH, PAPER, SEA>(in, first, run, t_first, n_total, dt, tol, limit, sums, staged, staged_theta, bad, tsums)
+    if (paper) return nch == 1 ? GYROCAL_GATHER(1, true, false) : nch == 2 ? GYROCAL_GATHER(2, true, false) : GYROCAL_GATHER(3, true, false);
+    if (sea) return nch == 1 ? GYROCAL_GATHER(1, false, true) : nch == 2 ? GYROCAL_GATHER(2, false, true) : GYROCAL_GATHER(3, false, true);
+    return nch == 1 ? GYROCAL_GATHER(1, false, false) : nch == 2 ? GYROCAL_GATHER(2, false, false) : GYROCAL_GATHER(3, false, false);
 #undef GYROCAL_GATHER
 }
 
@@ -209,6 +237,10 @@ gyrocal_status gyrocal_estimator_create(const gyrocal_estimator_config *cfg, gyr
         // The regression always measures the dither angle; ls regresses the gyros too.
         e->regression.configure(e->setup, e->paper ? 1 : 1 + e->setup.cfg.channels, !e->paper);
         if (e->paper) e->lockin.configure(e->setup);
+        if (e->setup.sea) {
+            e->sea_record.configure(e->setup.cfg.channels, gyrocal::SeaSolver::capacity_blocks(e->setup));
+            e->sea.configure(e->setup, e->setup.cfg.channels);
+        }
         estimator_reset(*e);
         *out = e;
         slot.clear();
@@ -299,8 +331,8 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
                            : check_contiguous_avx2<3>(in, i, run, t_first, n_total, dt, tol, limit, bad, staged, staged_theta);
         else
 #endif
-            g = gather_any(paper, nch, in, i, run, t_first, n_total, dt, tol, limit, sums, staged,
-                           staged_theta, bad);
+            g = gather_any(paper, s.sea, nch, in, i, run, t_first, n_total, dt, tol, limit, sums, staged,
+                           staged_theta, bad, e->tan_sums);
         const int done = g.done;
         e->n_nonfinite += g.nonfinite;
         e->n_saturated += g.saturated;
@@ -311,7 +343,14 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
         }
         if (done > 0 && !paper) {
             reg.add_run(sums, done, g.nonfinite + g.saturated > 0);
-            if (reg.block_full()) reg.close_block();
+            if (reg.block_full()) {
+                if (s.sea) {
+                    e->sea_record.append(reg.block_start(), reg.block_count(), reg.block_bad(),
+                                         reg.block_sums(), e->tan_sums);
+                    for (double &t : e->tan_sums) t = 0.0;
+                }
+                reg.close_block();
+            }
         } else if (done > 0) {
             // Where the lock-in and the sums read: the caller's arrays or the staged copies.
             const double *gyro_rows = direct ? gyro_rad_s + nch * static_cast<ptrdiff_t>(i) : staged;
@@ -370,13 +409,24 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
         r->flags = flags;
 
         gyrocal::RegressionSolution sol;  // ~2.3 KB; the large matrices live in the regression
-        const gyrocal_status st = e->regression.solve(sol, e->error);
+        gyrocal_status st = e->regression.solve(sol, e->error);
         if (st != GYROCAL_OK) return st;
+        // ls at sea, while the record of whole periods fits max_record_s.
+        // The sea stage only ever adds to the plain fit: where it cannot run (the record outgrew
+        // max_record_s) or its equations are not separable (too few periods for the lines it
+        // found, degenerate channels), the result is the plain fit, flagged SEA_OFF.
+        bool sea = !e->paper && s.sea && e->sea.fits(r->periods) && !e->sea_record.overflow;
+        gyrocal::SeaSolution &ss = e->sea_solution;
+        if (sea) {
+            gyrocal::ErrorSlot sea_error;
+            sea = e->sea.solve(e->sea_record, r->periods, ss, sea_error) == GYROCAL_OK;
+        }
+        if (!e->paper && s.sea && !sea) r->flags |= GYROCAL_FLAG_SEA_OFF;
 
         // The dither angle's centre phasor and its slope give amplitude, frequency, phase.
         const double *xd = sol.x[0];
-        const cplx theta(xd[0] + xd[2] * sol.ubar, -(xd[1] + xd[3] * sol.ubar));
-        const cplx theta_slope(xd[2], -xd[3]);
+        const cplx theta = sea ? ss.theta : cplx(xd[0] + xd[2] * sol.ubar, -(xd[1] + xd[3] * sol.ubar));
+        const cplx theta_slope = sea ? ss.theta_slope : cplx(xd[2], -xd[3]);
         const double amplitude = std::abs(theta);
         r->dither_amplitude_rad = amplitude;
         const double f0 = 1.0 / cfg.dither_period_s;
@@ -410,6 +460,25 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
                                  j1 * j1 * sol.cov_unit[1][1];
                 return std::sqrt(std::fmax(v, 0.0) * sigma2);
             };
+            if (sea) {
+                for (int c = 0; c < cfg.channels; ++c) {
+                    const gyrocal::SeaChannel &ch = ss.ch[c];
+                    r->coupling[c] = kr * ch.pc + ki * ch.ps;
+                    r->quadrature[c] = -ki * ch.pc + kr * ch.ps;
+                    auto qf = [&](double j0, double j1) {
+                        const double v = j0 * j0 * ch.cov[0][0] + 2.0 * j0 * j1 * ch.cov[0][1] + j1 * j1 * ch.cov[1][1];
+                        return std::sqrt(std::fmax(v, 0.0));
+                    };
+                    r->coupling_std[c] = qf(kr, ki);
+                    r->quadrature_std[c] = qf(-ki, kr);
+                    r->noise_rad_s[c] = std::sqrt(ch.sigma2);
+                    r->bias_rad_s[c] = ch.bias;
+                    r->n_lines[c] = ch.n_lines;
+                    for (int l = 0; l < ch.n_lines; ++l) r->lines_hz[c][l] = ch.lines_hz[l];
+                }
+                r->samples_used = ss.samples_used;
+                return GYROCAL_OK;
+            }
             for (int c = 0; c < cfg.channels; ++c) {
                 const double *x = sol.x[1 + c];
                 const double pc = x[0] + x[2] * sol.ubar, ps = x[1] + x[3] * sol.ubar;

@@ -81,6 +81,19 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
         return slot.set(GYROCAL_E_INVALID_ARG, "config.amplitude_tol / frequency_tol must be > 0");
     if (c.min_periods < 2)
         return slot.set(GYROCAL_E_INVALID_ARG, "config.min_periods %d is below 2", c.min_periods);
+    if (c.kinematic_regressors != 0 && c.kinematic_regressors != 1)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.kinematic_regressors %d is neither 0 nor 1",
+                        c.kinematic_regressors);
+    if (c.max_lines < 0 || c.max_lines > GYROCAL_MAX_FOUND_LINES)
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.max_lines %d is outside 0..%d", c.max_lines,
+                        GYROCAL_MAX_FOUND_LINES);
+    if (!(c.line_false_alarm > 0.0 && c.line_false_alarm < 1.0))
+        return slot.set(GYROCAL_E_INVALID_ARG, "config.line_false_alarm %g is outside (0, 1)",
+                        c.line_false_alarm);
+    if (!(positive(c.max_record_s) && c.max_record_s * c.sample_rate_hz <= 1e9))
+        return slot.set(GYROCAL_E_INVALID_ARG,
+                        "config.max_record_s %g s is not positive or beyond 1e9 samples",
+                        c.max_record_s);
     if (!(positive(c.time_tol) && c.time_tol < 0.5))
         return slot.set(GYROCAL_E_INVALID_ARG, "config.time_tol %g is outside (0, 0.5) samples",
                         c.time_tol);
@@ -103,6 +116,7 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
                         c.dither_start_s);
 
     s.cfg = c;
+    s.sea = c.method == GYROCAL_METHOD_LS && (c.kinematic_regressors != 0 || c.max_lines > 0);
     s.dt = 1.0 / c.sample_rate_hz;
     s.w0 = 2.0 * M_PI * f0;
     s.samples_per_period = c.sample_rate_hz * c.dither_period_s;
@@ -171,4 +185,8 @@ extern "C" void gyrocal_estimator_config_init(gyrocal_estimator_config *cfg) {
     cfg->frequency_tol = 0.01;
     cfg->min_periods = 10;
     cfg->time_tol = 0.25;
+    cfg->kinematic_regressors = 1;
+    cfg->max_lines = 16;
+    cfg->line_false_alarm = 0.01;
+    cfg->max_record_s = 1800.0;
 }

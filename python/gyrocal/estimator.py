@@ -19,7 +19,7 @@ __all__ = ["DitherEstimator", "DitherResult", "butter_sos", "FLAG_NAMES"]
 #: Result flag bits by name, as in docs/estimators.md.
 FLAG_NAMES: dict[int, str] = {
     0x01: "NOT_SETTLED", 0x02: "FEW_PERIODS", 0x04: "AMPLITUDE_OFF", 0x08: "FREQUENCY_OFF",
-    0x10: "NONFINITE", 0x20: "SATURATED", 0x40: "NO_DITHER",
+    0x10: "NONFINITE", 0x20: "SATURATED", 0x40: "NO_DITHER", 0x80: "SEA_OFF",
 }
 
 _STATUS_INSUFFICIENT = 5
@@ -70,6 +70,8 @@ class DitherResult:
         ``GYROCAL_FLAG_*`` bits; ``flag_names`` lists them.
     n_nonfinite, n_saturated : int
         Samples skipped.
+    lines_hz : list of list of float
+        ``ls`` at sea: the narrow lines the search found in each channel (Hz).
     """
 
     coupling: NDArray[np.float64]
@@ -86,6 +88,7 @@ class DitherResult:
     flags: int
     n_nonfinite: int
     n_saturated: int
+    lines_hz: list = field(default_factory=list)
     flag_names: list[str] = field(default_factory=list)
 
     @property
@@ -118,8 +121,15 @@ class DitherEstimator:
         ``paper``: cutoff (Hz); default a decade below the dither frequency.
     dither_start_s, lpf_settle_s, harmonics, drift_order, disturbance_hz, disturbance_sidebands,
     taper_periods, block_s, saturation_rad_s, amplitude_tol, frequency_tol, min_periods, time_tol
-        See docs/estimators.md; ``disturbance_hz`` lists up to four known disturbance lines
-        (Hz), e.g. the ship's yaw and pitch/roll frequencies.
+        See docs/estimators.md; ``disturbance_hz`` optionally lists up to four known
+        disturbance lines (Hz), e.g. the ship's yaw and pitch/roll frequencies (hints: the
+        ``ls`` method finds lines by itself).
+    kinematic_regressors, max_lines, line_false_alarm, max_record_s
+        ``ls`` at sea (docs/estimators.md): the other channels' rates and their products with
+        tan(dither angle) as regressors (default True), at most ``max_lines`` narrow lines found
+        per channel (default 16; 0 = no search), the search's false-alarm probability per step
+        (0.01), and the longest record (s) the sea stage holds (1800; longer records get the
+        plain ``ls`` fit and the ``SEA_OFF`` flag).
 
     Notes
     -----
@@ -133,7 +143,9 @@ class DitherEstimator:
                  lpf_settle_s: float | None = None, harmonics: int = 3, drift_order: int = 1,
                  disturbance_hz: Sequence[float] = (), disturbance_sidebands: int = 3,
                  taper_periods: int = 3, block_s: float = 0.1, saturation_rad_s: float = 0.0, amplitude_tol: float = 0.1,
-                 frequency_tol: float = 0.01, min_periods: int = 10, time_tol: float = 0.25) -> None:
+                 frequency_tol: float = 0.01, min_periods: int = 10, time_tol: float = 0.25,
+                 kinematic_regressors: bool = True, max_lines: int = 16,
+                 line_false_alarm: float = 0.01, max_record_s: float = 1800.0) -> None:
         self.channels = int(channels)
         self.method = str(method)
         self._core = _core.Estimator(dict(
@@ -147,7 +159,9 @@ class DitherEstimator:
             block_s=float(block_s),
             saturation_rad_s=float(saturation_rad_s), amplitude_tol=float(amplitude_tol),
             frequency_tol=float(frequency_tol), min_periods=int(min_periods),
-            time_tol=float(time_tol)))
+            time_tol=float(time_tol), kinematic_regressors=bool(kinematic_regressors),
+            max_lines=int(max_lines), line_false_alarm=float(line_false_alarm),
+            max_record_s=float(max_record_s)))
 
     def push(self, t: ArrayLike, dither: ArrayLike, gyro: ArrayLike) -> None:
         """Add samples: times ``t`` (s, shape (n,)), measured dither angle (rad, (n,)) and gyro

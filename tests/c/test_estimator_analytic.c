@@ -25,7 +25,10 @@ static gyrocal_status run(const gyrocal_estimator_config *cfg, const signal_data
     return st;
 }
 
-static void test_ls_recovers_coupling_quadrature_bias_drift(void) {
+/* The plain ls fit (no kinematic regressors, no line search): exact to rounding on
+ * noise-free data. sea = 1: the default ls at sea, whose block-centre columns for u cos and
+ * u sin (docs/estimators.md) are exact to about 1e-9 of the full-rate signal. */
+static void ls_recovers_coupling_quadrature_bias_drift(int sea) {
     signal_spec s;
     signal_default(&s);
     const double c[3] = {-62 * ARCSEC, -1.0002, 35 * ARCSEC};
@@ -38,16 +41,21 @@ static void test_ls_recovers_coupling_quadrature_bias_drift(void) {
     }
     signal_data d = signal_make(&s);
     gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+    if (!sea) {
+        cfg.kinematic_regressors = 0;
+        cfg.max_lines = 0;
+    }
     gyrocal_dither_result r;
     CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
     for (int k = 0; k < 3; ++k) {
-        CHECK_CLOSE(r.coupling[k], c[k], 1e-9, 0.0, "ls coupling");
-        CHECK_CLOSE(r.quadrature[k], q[k], 0.0, 1e-9 * fabs(c[k]) + 1e-15, "ls quadrature");
+        /* at sea: within 1e-8 of the full-rate signal (|c| ~ 1) */
+        CHECK_CLOSE(r.coupling[k], c[k], sea ? 0.0 : 1e-9, sea ? 1e-8 : 0.0, "ls coupling");
+        CHECK_CLOSE(r.quadrature[k], q[k], 0.0, sea ? 1e-8 : 1e-9 * fabs(c[k]) + 1e-15, "ls quadrature");
         /* the bias at the record centre: bias + drift * (t_start + T/2) */
-        CHECK_CLOSE(r.bias_rad_s[k], s.bias[k] + s.drift[k] * (20.0 + 300.0), 1e-9, 1e-15, "ls bias");
+        CHECK_CLOSE(r.bias_rad_s[k], s.bias[k] + s.drift[k] * (20.0 + 300.0), sea ? 1e-6 : 1e-9, 1e-15, "ls bias");
         /* Noise-free: the std is only the rounding floor of the quadratic form the streaming
          * noise estimate uses (sqrt(eps) relative to the full-rate signal). */
-        CHECK(r.coupling_std[k] < 1e-7 * fabs(c[1]), "noise-free std is at the rounding floor");
+        CHECK(r.coupling_std[k] < (sea ? 1e-6 : 1e-7) * fabs(c[1]), "noise-free std is at the rounding floor");
     }
     CHECK(r.periods == 30, "30 whole periods");
     CHECK(r.samples_used == 60000, "samples used");
@@ -164,7 +172,8 @@ static void test_white_noise_std_is_honest(void) {
 }
 
 int main(void) {
-    test_ls_recovers_coupling_quadrature_bias_drift();
+    ls_recovers_coupling_quadrature_bias_drift(0);
+    ls_recovers_coupling_quadrature_bias_drift(1);
     test_paper_recovers_coupling();
     test_ls_rejects_strong_disturbance();
     test_scale_factor_to_ppm_with_quantised_encoder();

@@ -135,6 +135,12 @@ typedef enum gyrocal_method {
 #define GYROCAL_FLAG_NONFINITE 0x10u     /**< non-finite samples were seen (and skipped) */
 #define GYROCAL_FLAG_SATURATED 0x20u     /**< saturated gyro samples were seen (and skipped) */
 #define GYROCAL_FLAG_NO_DITHER 0x40u     /**< the dither is absent */
+#define GYROCAL_FLAG_SEA_OFF 0x80u       /**< ls: the record outgrew max_record_s, so the result
+                                              is the plain ls fit (no kinematic regressors, no
+                                              line search; declared lines only) */
+
+/** Lines the ls line search finds at most per channel (gyrocal_estimator_config.max_lines). */
+#define GYROCAL_MAX_FOUND_LINES 16
 
 /** Estimator configuration. Always fill with gyrocal_estimator_config_init() first. */
 typedef struct gyrocal_estimator_config {
@@ -162,6 +168,17 @@ typedef struct gyrocal_estimator_config {
     double frequency_tol;        /**< relative, FREQUENCY_OFF threshold (default 0.01) */
     int min_periods;             /**< FEW_PERIODS below this many whole periods (default 10) */
     double time_tol;             /**< allowed timestamp deviation, in samples (default 0.25) */
+    /* ls at sea (docs/estimators.md, "Method ls at sea"): nothing about the ship's motion
+       needs to be declared. On when kinematic_regressors != 0 or max_lines > 0. */
+    int kinematic_regressors;    /**< ls: the other channels' rates and their products with
+                                      tan(dither angle) as nuisance regressors, 0/1 (default 1) */
+    int max_lines;               /**< ls: narrow lines the search may add per channel,
+                                      0..GYROCAL_MAX_FOUND_LINES (default 16; 0 = no search) */
+    double line_false_alarm;     /**< ls: probability that one search step adds a line to
+                                      white noise, (0, 1) (default 0.01) */
+    double max_record_s;         /**< ls: longest record of whole periods the sea stage keeps,
+                                      s, > 0 (default 1800); create allocates about
+                                      1.4 KB per block (10 blocks/s by default) for it */
 } gyrocal_estimator_config;
 
 /** Estimator result. Couplings are dimensionless (gyro rad/s per rad/s of dither rate). */
@@ -184,6 +201,8 @@ typedef struct gyrocal_dither_result {
     uint32_t flags;                           /**< GYROCAL_FLAG_* */
     int64_t n_nonfinite;                      /**< samples skipped as non-finite */
     int64_t n_saturated;                      /**< samples skipped as saturated */
+    int n_lines[GYROCAL_MAX_CHANNELS];        /**< ls at sea: lines found per channel */
+    double lines_hz[GYROCAL_MAX_CHANNELS][GYROCAL_MAX_FOUND_LINES]; /**< their frequencies, Hz */
 } gyrocal_dither_result;
 
 typedef struct gyrocal_estimator gyrocal_estimator;

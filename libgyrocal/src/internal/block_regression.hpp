@@ -100,6 +100,11 @@ public:
         return false;
     }
     int64_t block_end() const { return block_end_; }
+    // The current block, read before close_block(): its first used-sample index, its
+    // samples so far and whether one of them was bad.
+    int64_t block_start() const { return block_start_; }
+    int block_count() const { return block_count_; }
+    bool block_bad() const { return block_bad_; }
     int64_t used_samples() const { return m_; }
 
     // Solves over the complete periods; returns GYROCAL_E_INSUFFICIENT_DATA with a message

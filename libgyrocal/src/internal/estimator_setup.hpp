@@ -31,6 +31,7 @@ struct EstimatorSetup {
     int n_regressors = 0;         // P
     int poly_offset = 0;          // index of the constant regressor
     int block_length = 0;         // D samples
+    bool sea = false;             // ls at sea: kinematic regressors and/or the line search
 };
 
 // Fills setup from cfg or returns an error status with a message naming the bad field.

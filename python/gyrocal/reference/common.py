@@ -16,7 +16,7 @@ __all__ = [
     "EstimatorConfig", "EstimatorResult",
     "ReferenceError", "InsufficientDataError", "TimeError", "NoDitherError",
     "FLAG_NOT_SETTLED", "FLAG_FEW_PERIODS", "FLAG_AMPLITUDE_OFF", "FLAG_FREQUENCY_OFF",
-    "FLAG_NONFINITE", "FLAG_SATURATED", "FLAG_NO_DITHER",
+    "FLAG_NONFINITE", "FLAG_SATURATED", "FLAG_NO_DITHER", "FLAG_SEA_OFF",
     "disturbance_lines", "block_length", "regressor_names",
 ]
 
@@ -27,6 +27,7 @@ FLAG_FREQUENCY_OFF = 8
 FLAG_NONFINITE = 16
 FLAG_SATURATED = 32
 FLAG_NO_DITHER = 64
+FLAG_SEA_OFF = 128
 
 METHODS = ("ls", "paper")
 MAX_DISTURBANCES = 4
@@ -96,6 +97,15 @@ class EstimatorConfig:
     frequency_tol: float = 0.01
     min_periods: int = 10
     time_tol: float = 0.25
+    kinematic_regressors: bool = True
+    max_lines: int = 16
+    line_false_alarm: float = 0.01
+    max_record_s: float = 1800.0
+
+    @property
+    def sea(self) -> bool:
+        """The ls method at sea (kinematic regressors and/or the line search) is on."""
+        return self.method == "ls" and (bool(self.kinematic_regressors) or self.max_lines > 0)
 
     def __post_init__(self):
         # normalise the disturbance list to a tuple of floats (keeps the config hashable)
@@ -129,6 +139,10 @@ class EstimatorConfig:
         int_range("drift_order", 0, 2)
         int_range("disturbance_sidebands", 0, 3)
         int_range("taper_periods", 0, 8)
+        int_range("max_lines", 0, 16)
+        if not (isinstance(self.line_false_alarm, (int, float)) and 0 < self.line_false_alarm < 1):
+            raise ValueError(f"line_false_alarm must be in (0, 1), got {self.line_false_alarm!r}")
+        positive("max_record_s")
         positive("block_s")
         if not _is_int(self.min_periods) or self.min_periods < 0:
             raise ValueError(f"min_periods must be an integer >= 0, got {self.min_periods!r}")

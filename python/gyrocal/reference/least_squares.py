@@ -14,7 +14,7 @@ import numpy as np
 
 from .common import (
     FLAG_AMPLITUDE_OFF, FLAG_FEW_PERIODS, FLAG_FREQUENCY_OFF, FLAG_NO_DITHER, FLAG_NONFINITE,
-    FLAG_SATURATED, EstimatorConfig, EstimatorResult, InsufficientDataError, NoDitherError,
+    FLAG_SATURATED, FLAG_SEA_OFF, EstimatorConfig, EstimatorResult, InsufficientDataError, NoDitherError,
     bad_samples, block_length, check_inputs, check_times, period_bounds, poly_slice,
     regressor_matrix, wrap_pi,
 )
@@ -234,22 +234,41 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
     bounds, K = pre["bounds"], pre["K"]
     n = int(bounds[-1])
     nch = config.channels
-    series = np.column_stack([pre["gyro"][:n], pre["dither"][:n]])
-    fit = fit_series(config, bounds, pre["bad"][:n], series)
+    sea_flags = 0
+    if config.sea and n * config.dt > config.max_record_s:
+        sea_flags = FLAG_SEA_OFF    # the record outgrew the sea stage: plain ls
+    sea = None
+    if config.sea and not sea_flags:
+        from .sea import fit_sea
 
-    Theta, X1 = complex(fit.phasor[nch]), complex(fit.slope[nch])
+        try:
+            sea = fit_sea(config, bounds, pre["bad"], pre["dither"], pre["gyro"])
+        except InsufficientDataError:
+            sea_flags = FLAG_SEA_OFF    # not separable: the plain ls fit, flagged
+    if sea is not None:
+        Theta, X1 = sea.theta_phasor, sea.theta_slope
+        G = np.array([c.phasor for c in sea.channels])
+        sigma2 = np.array([c.sigma2 for c in sea.channels])
+        bias = np.array([c.bias for c in sea.channels])
+        cov_all = np.array([c.cov_pc_ps for c in sea.channels])
+        samples_used = sea.samples_used
+    else:
+        series = np.column_stack([pre["gyro"][:n], pre["dither"][:n]])
+        fit = fit_series(config, bounds, pre["bad"][:n], series)
+        Theta, X1 = complex(fit.phasor[nch]), complex(fit.slope[nch])
+        G = fit.phasor[:nch]
+        sigma2 = fit.sigma2[:nch]
+        bias = fit.x[poly_slice(config), :nch].T @ (fit.ubar ** np.arange(config.drift_order + 1))
+        cov_all = fit.cov_pc_ps[:nch]
+        samples_used = fit.samples_used
     amp, f_m, phase, dflags = dither_readout(config, Theta, X1, pre["t_start"])
-    flags = pre["flags"] | dflags
-
-    G = fit.phasor[:nch]
-    sigma2 = fit.sigma2[:nch]
-    bias = fit.x[poly_slice(config), :nch].T @ (fit.ubar ** np.arange(config.drift_order + 1))
+    flags = pre["flags"] | dflags | sea_flags
     nan = np.full(nch, np.nan)
     if flags & FLAG_NO_DITHER:
         res = EstimatorResult(
             coupling=nan.copy(), quadrature=nan.copy(), coupling_std=nan.copy(),
             quadrature_std=nan.copy(), noise_rad_s=np.sqrt(sigma2), bias_rad_s=bias,
-            periods=K, samples_used=fit.samples_used, dither_amplitude_rad=amp,
+            periods=K, samples_used=samples_used, dither_amplitude_rad=amp,
             dither_frequency_hz=f_m, dither_phase_rad=phase, flags=flags,
             n_nonfinite=pre["n_nonfinite"], n_saturated=pre["n_saturated"])
         raise NoDitherError(
@@ -264,11 +283,11 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
     kr, ki = kappa.real, kappa.imag
     jc = np.array([kr, ki])
     jq = np.array([-ki, kr])
-    cov = fit.cov_pc_ps[:nch]
+    cov = cov_all
     c_std = np.sqrt(np.einsum("i,sij,j->s", jc, cov, jc))
     q_std = np.sqrt(np.einsum("i,sij,j->s", jq, cov, jq))
     return EstimatorResult(
         coupling=coupling, quadrature=quadrature, coupling_std=c_std, quadrature_std=q_std,
-        noise_rad_s=np.sqrt(sigma2), bias_rad_s=bias, periods=K, samples_used=fit.samples_used,
+        noise_rad_s=np.sqrt(sigma2), bias_rad_s=bias, periods=K, samples_used=samples_used,
         dither_amplitude_rad=amp, dither_frequency_hz=f_m, dither_phase_rad=phase, flags=flags,
         n_nonfinite=pre["n_nonfinite"], n_saturated=pre["n_saturated"])

@@ -1,0 +1,88 @@
+// The ls estimator at sea (docs/estimators.md, "Method ls at sea"): over the decimated record
+// of the complete periods, per channel, a weighted least-squares fit with kinematic regressors
+// (the other channels' rates, projected off the dither regressors, and their products with
+// tan(dither angle)), narrow lines found in the residual and added one at a time, and the
+// noise at the dither frequency from batch projections of the residual. Every buffer is
+// allocated by configure(); solve() allocates nothing.
+#pragma once
+
+#include <complex>
+#include <cstdint>
+#include <vector>
+
+#include "internal/error.hpp"
+#include "internal/estimator_setup.hpp"
+#include "internal/fft.hpp"
+#include "internal/sea_record.hpp"
+
+namespace gyrocal {
+
+constexpr int kMaxSeaRegressors = 160;  // per channel: common + kinematic + 8 per line
+constexpr int kLineColumns = 8;         // c, s, c tan.., see sea_solver.cpp
+constexpr int kRefinePasses = 3;
+constexpr int kGoldenSteps = 20;
+constexpr int kZeroPad = 4;
+
+struct SeaChannel {
+    double pc = 0.0, ps = 0.0;  // centre phasor of the dither line, X = pc - i ps
+    double cov[2][2] = {{0, 0}, {0, 0}};  // covariance of (pc, ps)
+    double sigma2 = 0.0;        // white-equivalent per-sample noise variance at f0, (rad/s)^2
+    double bias = 0.0;          // polynomial part at the centre, rad/s
+    int n_lines = 0;            // lines found (declared ones not counted)
+    double lines_hz[GYROCAL_MAX_FOUND_LINES] = {0};
+    int n_regressors = 0;
+};
+
+struct SeaSolution {
+    int64_t periods = 0;
+    int64_t samples_used = 0;
+    double ubar = 0.0;
+    std::complex<double> theta, theta_slope;  // dither angle's centre and slope phasors
+    SeaChannel ch[GYROCAL_MAX_CHANNELS];
+};
+
+class SeaSolver {
+public:
+    // Blocks the record can hold for records of whole periods up to max_record_s.
+    static int64_t capacity_blocks(const EstimatorSetup &setup);
+    void configure(const EstimatorSetup &setup, int channels);
+    // True when K complete periods fit the sea stage (round(K N0) <= max_record_s fs).
+    bool fits(int64_t periods) const;
+    gyrocal_status solve(const SeaRecord &rec, int64_t periods, SeaSolution &out, ErrorSlot &slot);
+
+private:
+    struct Fit;  // defined in the .cpp
+    gyrocal_status wls(int P, const double *y, double *beta, bool inverse, ErrorSlot &slot);
+    void set_column_products(int first, int count, int P);
+    void line_columns(int col, double f);
+    void common_columns();
+    double golden_max(const double *s, double lo, double hi) const;
+    bool kept(double f, const double *lines, int n_lines) const;
+    double noise_floor(const double *x);
+
+    const EstimatorSetup *setup_ = nullptr;
+    int nch_ = 0;
+    int64_t cap_ = 0;     // blocks
+    int64_t n_ = 0;       // blocks of the current solve
+    int pc_ = 0;          // common columns
+    double f_top_ = 0.0, T_rec_ = 0.0, df_fine_ = 0.0, guard_ = 0.0, excl_ = 0.0, ubar_ = 0.0;
+
+    // Per block of the current solve.
+    std::vector<double> tau_, u_, L_, v_, Lg_, h_, theta_, e_, s_, y_, vx_;
+    std::vector<int64_t> period_, grid_;
+    // Design matrix (column-major, cap_ rows, kMaxSeaRegressors columns) and common columns.
+    std::vector<double> X_, Xc_, kin_;
+    bool usable_[2 * GYROCAL_MAX_CHANNELS] = {false, false, false, false, false, false};
+    double floor_[2 * GYROCAL_MAX_CHANNELS] = {0};  // white-noise floor of each kinematic column  // kin_: (projected rate, rate tan theta) per channel
+    // Normal matrix of the current design and the Cholesky / inverse workspaces (P x P).
+    std::vector<double> A_, Ae_, chol_, inv_, d_, rhs_, tmp_, beta_, tmp2_;
+    // Periodogram.
+    Fft fft_;
+    std::vector<std::complex<double>> spec_;
+    std::vector<double> power_, freqs_, scratch_;
+    std::vector<unsigned char> base_mask_, mask_;
+    std::vector<int64_t> idx_;
+    size_t nfft_ = 0;
+};
+
+}  // namespace gyrocal

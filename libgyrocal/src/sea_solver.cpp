@@ -1,0 +1,624 @@
+// The ls estimator at sea, transcribed from docs/estimators.md ("Method ls at sea"); the
+// reference python/gyrocal/reference/sea.py is written from the same page.
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "internal/sea_solver.hpp"
+
+namespace gyrocal {
+
+namespace {
+
+constexpr double kGold = 0.6180339887498949;  // (sqrt(5) - 1) / 2
+constexpr double kRcondMin = 1e-12;
+
+// Mean of e^{i w k dt}, k = 0..L-1, relative to the block centre.
+inline double dirichlet(double omega, double L, double dt) {
+    if (omega == 0.0) return 1.0;
+    return std::sin(0.5 * omega * L * dt) / (L * std::sin(0.5 * omega * dt));
+}
+
+// numpy's median: the middle value, or the mean of the two middle values (reorders x).
+double median_of(double *x, size_t m) {
+    if (m == 0) return NAN;
+    std::nth_element(x, x + m / 2, x + m);
+    const double hi = x[m / 2];
+    if (m % 2) return hi;
+    const double lo = *std::max_element(x, x + m / 2);
+    return (lo + hi) / 2.0;
+}
+
+
+}  // namespace
+
+int64_t SeaSolver::capacity_blocks(const EstimatorSetup &s) {
+    const double n0 = s.samples_per_period;
+    const int64_t periods =
+        static_cast<int64_t>(std::floor(s.cfg.max_record_s * s.cfg.sample_rate_hz / n0)) + 2;
+    const int64_t per_period = (static_cast<int64_t>(std::ceil(n0)) + 1) / s.block_length + 2;
+    return periods * per_period;
+}
+
+void SeaSolver::configure(const EstimatorSetup &setup, int channels) {
+    setup_ = &setup;
+    nch_ = channels;
+    cap_ = capacity_blocks(setup);
+    const size_t cap = static_cast<size_t>(cap_);
+    for (auto *vec : {&tau_, &u_, &L_, &v_, &Lg_, &h_, &theta_, &e_, &s_, &y_, &vx_}) vec->assign(cap, 0.0);
+    period_.assign(cap, 0);
+    grid_.assign(cap, 0);
+    X_.assign(cap * kMaxSeaRegressors, 0.0);
+    kin_.assign(cap * 2 * static_cast<size_t>(channels), 0.0);
+    pc_ = 4 + 2 * (setup.cfg.harmonics - 1) + setup.cfg.drift_order + 1;
+    Xc_.assign(cap * static_cast<size_t>(pc_), 0.0);
+    const size_t PP = static_cast<size_t>(kMaxSeaRegressors) * kMaxSeaRegressors;
+    for (auto *vec : {&A_, &Ae_, &chol_, &inv_}) vec->assign(PP, 0.0);
+    for (auto *vec : {&d_, &rhs_, &tmp_, &beta_}) vec->assign(kMaxSeaRegressors, 0.0);
+    tmp2_.assign(4 * cap, 0.0);
+    // The periodogram grid: one slot per block rate sample of the longest record, zero padded.
+    const double max_used = setup.cfg.max_record_s * setup.cfg.sample_rate_hz + setup.samples_per_period;
+    const size_t n_grid = static_cast<size_t>(max_used / setup.block_length) + 4;
+    const size_t nfft = next_pow2(kZeroPad * n_grid);
+    fft_.configure(nfft);
+    spec_.assign(nfft, std::complex<double>(0.0, 0.0));
+    power_.assign(nfft / 2 + 1, 0.0);
+    freqs_.assign(nfft / 2 + 1, 0.0);
+    scratch_.assign(nfft / 2 + 1, 0.0);
+    base_mask_.assign(nfft / 2 + 1, 0);
+    mask_.assign(nfft / 2 + 1, 0);
+    idx_.assign(nfft / 2 + 1, 0);
+}
+
+bool SeaSolver::fits(int64_t periods) const {
+    const int64_t n = round_half_away(static_cast<double>(periods) * setup_->samples_per_period);
+    return !(static_cast<double>(n) * setup_->dt > setup_->cfg.max_record_s);
+}
+
+// A[p][q] for q in [first, first + count) and every p < P, both halves.
+void SeaSolver::set_column_products(int first, int count, int P) {
+    const size_t ld = static_cast<size_t>(kMaxSeaRegressors);
+    double *vx = vx_.data();  // v x_q, once per column
+    for (int q = first; q < first + count; ++q) {
+        const double *xq = X_.data() + static_cast<size_t>(q) * cap_;
+        for (int64_t b = 0; b < n_; ++b) vx[b] = v_[b] * xq[b];
+        for (int p = 0; p < P; ++p) {
+            const double *xp = X_.data() + static_cast<size_t>(p) * cap_;
+            double a = 0.0;
+            for (int64_t b = 0; b < n_; ++b) a += xp[b] * vx[b];
+            A_[static_cast<size_t>(p) * ld + q] = a;
+            A_[static_cast<size_t>(q) * ld + p] = a;
+        }
+    }
+}
+
+// Weighted least squares over the first P columns with the normal matrix A_ (equilibrated,
+// Cholesky, condition from the factor's diagonal). inverse: leaves (X'VX)^-1 in inv_.
+gyrocal_status SeaSolver::wls(int P, const double *y, double *beta, bool inverse, ErrorSlot &slot) {
+    const size_t ld = static_cast<size_t>(kMaxSeaRegressors);
+    for (int p = 0; p < P; ++p) {
+        const double a = A_[static_cast<size_t>(p) * ld + p];
+        d_[p] = std::sqrt(a);
+        if (!(std::isfinite(d_[p]) && d_[p] > 0.0))
+            return slot.set(GYROCAL_E_INSUFFICIENT_DATA,
+                            "ls at sea: a regressor has no data (all its blocks were dropped)");
+    }
+    for (int p = 0; p < P; ++p)
+        for (int q = 0; q < P; ++q)
+            Ae_[p * ld + q] = A_[p * ld + q] / (d_[p] * d_[q]);
+    // Cholesky Ae = C C^T (lower).
+    for (int j = 0; j < P; ++j) {
+        double s = Ae_[j * ld + j];
+        for (int k = 0; k < j; ++k) s -= chol_[j * ld + k] * chol_[j * ld + k];
+        if (!(s > 0.0)) return slot.set(GYROCAL_E_INSUFFICIENT_DATA, "ls at sea: singular normal equations");
+        const double cjj = std::sqrt(s);
+        chol_[j * ld + j] = cjj;
+        for (int i = j + 1; i < P; ++i) {
+            double t = Ae_[i * ld + j];
+            for (int k = 0; k < j; ++k) t -= chol_[i * ld + k] * chol_[j * ld + k];
+            chol_[i * ld + j] = t / cjj;
+        }
+    }
+    // Condition: (min/max of the Cholesky diagonal)^2 of the equilibrated matrix (docs).
+    double dmin = chol_[0], dmax = chol_[0];
+    for (int j = 1; j < P; ++j) {
+        dmin = std::fmin(dmin, chol_[j * ld + j]);
+        dmax = std::fmax(dmax, chol_[j * ld + j]);
+    }
+    const double rcond = (dmin / dmax) * (dmin / dmax);
+    if (!(rcond >= kRcondMin))
+        return slot.set(GYROCAL_E_INSUFFICIENT_DATA,
+                        "ls at sea: normal equations ill-conditioned (rcond %.3g < %g)", rcond, kRcondMin);
+    if (inverse) {
+        // (X'VX)^-1 column by column through the factor, then un-equilibrated.
+        for (int q = 0; q < P; ++q) {
+            for (int i = 0; i < P; ++i) {
+                double t = i == q ? 1.0 : 0.0;
+                for (int k = 0; k < i; ++k) t -= chol_[i * ld + k] * tmp_[k];
+                tmp_[i] = t / chol_[i * ld + i];
+            }
+            for (int i = P - 1; i >= 0; --i) {
+                double t = tmp_[i];
+                for (int k = i + 1; k < P; ++k) t -= chol_[k * ld + i] * inv_[k * ld + q];
+                inv_[i * ld + q] = t / chol_[i * ld + i];
+            }
+        }
+        for (int p = 0; p < P; ++p)
+            for (int q = 0; q < P; ++q) inv_[p * ld + q] /= d_[p] * d_[q];
+    }
+    for (int p = 0; p < P; ++p) {
+        const double *xp = X_.data() + static_cast<size_t>(p) * cap_;
+        double r = 0.0;
+        for (int64_t b = 0; b < n_; ++b) r += xp[b] * (v_[b] * y[b]);
+        rhs_[p] = r / d_[p];
+    }
+    for (int i = 0; i < P; ++i) {
+        double t = rhs_[i];
+        for (int k = 0; k < i; ++k) t -= chol_[i * ld + k] * tmp_[k];
+        tmp_[i] = t / chol_[i * ld + i];
+    }
+    for (int i = P - 1; i >= 0; --i) {
+        double t = tmp_[i];
+        for (int k = i + 1; k < P; ++k) t -= chol_[k * ld + i] * beta[k];
+        beta[i] = t / chol_[i * ld + i];
+    }
+    for (int p = 0; p < P; ++p) beta[p] /= d_[p];
+    return GYROCAL_OK;
+}
+
+// The 8 columns of a line at f from column col: c, s, c th, s th, c th^2, s th^2, u c, u s.
+void SeaSolver::line_columns(int col, double f) {
+    const double w = 2.0 * M_PI * f;
+    const double dt = setup_->dt;
+    double *x = X_.data() + static_cast<size_t>(col) * cap_;
+    const size_t n = static_cast<size_t>(cap_);
+    for (int64_t b = 0; b < n_; ++b) {
+        const double d = dirichlet(w, L_[b], dt);
+        const double c = d * std::cos(w * tau_[b]), s = d * std::sin(w * tau_[b]);
+        const double th = theta_[b], th2 = th * th;
+        x[b] = c;
+        x[n + b] = s;
+        x[2 * n + b] = c * th;
+        x[3 * n + b] = s * th;
+        x[4 * n + b] = c * th2;
+        x[5 * n + b] = s * th2;
+        x[6 * n + b] = u_[b] * c;
+        x[7 * n + b] = u_[b] * s;
+    }
+}
+
+void SeaSolver::common_columns() {
+    const auto &c = setup_->cfg;
+    const double f0 = 1.0 / c.dither_period_s, dt = setup_->dt;
+    const size_t n = static_cast<size_t>(cap_);
+    double *x = Xc_.data();
+    auto put = [&](int col, double freq, bool slope) {
+        const double w = 2.0 * M_PI * freq;
+        for (int64_t b = 0; b < n_; ++b) {
+            const double d = dirichlet(w, L_[b], dt);
+            const double cc = d * std::cos(w * tau_[b]), ss = d * std::sin(w * tau_[b]);
+            x[col * n + b] = cc;
+            x[(col + 1) * n + b] = ss;
+            if (slope) {
+                x[(col + 2) * n + b] = u_[b] * cc;
+                x[(col + 3) * n + b] = u_[b] * ss;
+            }
+        }
+    };
+    put(0, f0, true);
+    int col = 4;
+    for (int h = 2; h <= c.harmonics; ++h, col += 2) put(col, h * f0, false);
+    for (int p = 0; p <= c.drift_order; ++p, ++col)
+        for (int64_t b = 0; b < n_; ++b)
+            x[col * n + b] = p == 0 ? 1.0 : p == 1 ? u_[b] : u_[b] * u_[b];
+}
+
+double SeaSolver::golden_max(const double *s, double lo, double hi) const {
+    auto J = [&](double f) {
+        const double w = 2.0 * M_PI * f;
+        double re = 0.0, im = 0.0;
+        for (int64_t b = 0; b < n_; ++b) {
+            const double ph = w * tau_[b];
+            re += s[b] * std::cos(ph);
+            im += s[b] * std::sin(ph);
+        }
+        return re * re + im * im;
+    };
+    double a = lo, b = hi;
+    double c = b - kGold * (b - a), d = a + kGold * (b - a);
+    double fc = J(c), fd = J(d);
+    for (int i = 0; i < kGoldenSteps; ++i) {
+        if (fc >= fd) {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - kGold * (b - a);
+            fc = J(c);
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + kGold * (b - a);
+            fd = J(d);
+        }
+    }
+    return 0.5 * (a + b);
+}
+
+double SeaSolver::noise_floor(const double *x) {
+    for (size_t q = 0; q < nfft_; ++q) spec_[q] = 0.0;
+    for (int64_t b = 0; b < n_; ++b) spec_[static_cast<size_t>(grid_[b])] += v_[b] * x[b];
+    fft_.forward(spec_.data(), nfft_);
+    size_t m = 0;
+    for (size_t q = 0; q < nfft_ / 2 + 1; ++q)
+        if (freqs_[q] >= 0.5 * f_top_ && freqs_[q] < f_top_) scratch_[m++] = std::norm(spec_[q]);
+    return median_of(scratch_.data(), m);
+}
+
+bool SeaSolver::kept(double f, const double *lines, int n_lines) const {
+    const double f0 = 1.0 / setup_->cfg.dither_period_s;
+    if (!(f > 0.0 && f < f_top_)) return false;
+    for (int h = 0; h <= setup_->cfg.harmonics; ++h)
+        if (std::fabs(f - h * f0) < 0.05 * f0) return false;
+    for (int l = 0; l < n_lines; ++l)
+        if (std::fabs(f - lines[l]) < excl_) return false;
+    return true;
+}
+
+gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &out, ErrorSlot &slot) {
+    const auto &cfg = setup_->cfg;
+    const double n0 = setup_->samples_per_period, dt = setup_->dt, T0 = cfg.dither_period_s;
+    const double f0 = 1.0 / T0;
+    const int D = setup_->block_length, H = cfg.harmonics;
+    const int64_t end = round_half_away(static_cast<double>(K) * n0);
+    n_ = 0;
+    while (n_ < rec.n && rec.m[static_cast<size_t>(n_)] < end) ++n_;
+    f_top_ = 0.5 / (D * dt);
+    T_rec_ = static_cast<double>(end) * dt;
+    ubar_ = static_cast<double>(K) / 2.0;
+    const int R_eff = static_cast<int>(std::min<int64_t>(cfg.taper_periods, K / 3));
+    const double u_end = static_cast<double>(end) / n0;
+    auto ramp = [&](double x) { return x < R_eff ? 0.5 * (1.0 - std::cos(M_PI * x / R_eff)) : 1.0; };
+    int64_t k = 0, p_start = 0, p_end = round_half_away(n0);
+    int64_t used = 0;
+    for (int64_t b = 0; b < n_; ++b) {
+        const size_t i = static_cast<size_t>(b);
+        const int64_t m = rec.m[i];
+        while (m >= p_end) {
+            ++k;
+            p_start = p_end;
+            p_end = round_half_away(static_cast<double>(k + 1) * n0);
+        }
+        const double L = static_cast<double>(rec.length[i]);
+        L_[i] = L;
+        tau_[i] = (static_cast<double>(m) + 0.5 * (L - 1.0)) * dt;
+        u_[i] = tau_[i] / T0;
+        period_[i] = k;
+        double w = 1.0;
+        if (R_eff > 0) {
+            const double centre = (static_cast<double>(m) + 0.5 * (L - 1.0)) / n0;
+            w = ramp(centre) * ramp(u_end - centre);
+        }
+        const bool good = rec.good[i] != 0;
+        v_[i] = good ? w * L : 0.0;
+        Lg_[i] = good ? L : 0.0;
+        if (good) used += rec.length[i];
+        const double sh = std::sin(M_PI * (static_cast<double>(m - p_start) + 0.5 * (L - 1.0) + 0.5) /
+                                   static_cast<double>(p_end - p_start));
+        h_[i] = sh * sh;
+        theta_[i] = rec.theta[i];
+        grid_[i] = static_cast<int64_t>(
+            std::nearbyint((static_cast<double>(m) + 0.5 * (L - 1.0)) / D - 0.5 * (D - 1.0) / D));
+    }
+    out.periods = K;
+    out.samples_used = used;
+    out.ubar = ubar_;
+
+    // Common columns and the dither angle's fit.
+    common_columns();
+    const size_t n = static_cast<size_t>(cap_);
+    std::memcpy(X_.data(), Xc_.data(), sizeof(double) * n * static_cast<size_t>(pc_));
+    set_column_products(0, pc_, pc_);
+    double *beta = beta_.data();
+    gyrocal_status st = wls(pc_, theta_.data(), beta, false, slot);
+    if (st != GYROCAL_OK) return st;
+    out.theta = std::complex<double>(beta[0] + beta[2] * ubar_, -(beta[1] + beta[3] * ubar_));
+    out.theta_slope = std::complex<double>(beta[2], -beta[3]);
+
+    // Kinematic columns (docs/estimators.md): every channel's rate projected off the common
+    // columns, so that it carries no dither response into the coupling whatever the geometry,
+    // and its rate * tan(dither angle) as it is (the product of a dither response with
+    // tan(theta) lies at 0 and 2 f0, never at f0).
+    const bool kin = cfg.kinematic_regressors != 0;
+    if (kin) {
+        for (int j = 0; j < nch_; ++j) {
+            const double *g = rec.g[j].data();
+            st = wls(pc_, g, beta, false, slot);
+            if (st != GYROCAL_OK) return st;
+            double *r = kin_.data() + static_cast<size_t>(2 * j) * n;
+            double *t = kin_.data() + static_cast<size_t>(2 * j + 1) * n;
+            double rr = 0.0, gg = 0.0;
+            for (int64_t b = 0; b < n_; ++b) {
+                double fit = 0.0;
+                for (int p = 0; p < pc_; ++p) fit += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
+                r[b] = g[b] - fit;
+                t[b] = rec.gt[j][static_cast<size_t>(b)];
+                rr += v_[b] * r[b] * r[b];
+                gg += v_[b] * g[b] * g[b];
+            }
+            // A channel with nothing beyond the common columns (a dead or noise-free one) has no
+            // rate to offer (docs: below 1e-20 of its own power).
+            usable_[2 * j] = rr > 1e-20 * gg;
+            usable_[2 * j + 1] = true;
+        }
+    }
+
+    // The periodogram's grid and its searchable bins.
+    const int64_t n_grid = n_ > 0 ? grid_[static_cast<size_t>(n_ - 1)] + 1 : 1;
+    nfft_ = next_pow2(static_cast<size_t>(kZeroPad * n_grid));
+    if (nfft_ > fft_.max_size())
+        return slot.set(GYROCAL_E_INTERNAL, "ls at sea: periodogram of %zu points exceeds its %zu", nfft_,
+                        fft_.max_size());
+    const size_t nbins = nfft_ / 2 + 1;
+    df_fine_ = 1.0 / (static_cast<double>(nfft_ * static_cast<size_t>(D)) * dt);
+    guard_ = std::fmax(0.05 * f0, 2.0 / T_rec_);
+    excl_ = std::fmax(0.01 * f0, 1.0 / T_rec_);
+    for (size_t q = 0; q < nbins; ++q) {
+        const double f = static_cast<double>(q) / (static_cast<double>(nfft_ * static_cast<size_t>(D)) * dt);
+        freqs_[q] = f;
+        bool ok = f > 0.0 && f < f_top_;
+        for (int h = 0; h <= H && ok; ++h)
+            if (!(std::fabs(f - h * f0) >= guard_)) ok = false;
+        base_mask_[q] = ok ? 1 : 0;
+    }
+    const double ln2 = std::log(2.0);
+    const double near_w = std::fmax(0.25 * f0, 16.0 / T_rec_), near_min = 2.0 / T_rec_;
+
+    // White-noise floor of every kinematic column (the projected rates are the channels'
+    // residuals off the common columns): the median periodogram over the upper half of the
+    // block-rate band, where ship motion has no energy.
+    if (kin)
+        for (int q = 0; q < 2 * nch_; ++q) floor_[q] = noise_floor(kin_.data() + static_cast<size_t>(q) * n);
+
+    // Batches for the noise (as the plain ls): B = 2^l periods, >= 8 complete batches.
+    int level = 0;
+    for (int l = 0; l < 24; ++l)
+        if (K / (int64_t(1) << l) >= 8) level = l;
+    const int64_t B = int64_t(1) << level, nb = K / B;
+
+    for (int i = 0; i < nch_; ++i) {
+        SeaChannel &ch = out.ch[i];
+        const double *y = rec.g[i].data();
+        // Base design: common columns, then the kinematic columns of the other channels, less
+        // any that would add more white noise to this channel than half its own (a noisy,
+        // scaled copy of a disturbance is no regressor: errors in variables, docs).
+        int Pb = pc_;
+        if (kin) {
+            int cand[2 * GYROCAL_MAX_CHANNELS], n_cand = 0;
+            for (int j = 0; j < nch_; ++j) {
+                if (j == i) continue;
+                for (int q = 2 * j; q < 2 * j + 2; ++q)
+                    if (usable_[q]) cand[n_cand++] = q;
+            }
+            for (;;) {
+                Pb = pc_;
+                for (int c2 = 0; c2 < n_cand; ++c2, ++Pb)
+                    std::memcpy(X_.data() + static_cast<size_t>(Pb) * n,
+                                kin_.data() + static_cast<size_t>(cand[c2]) * n,
+                                sizeof(double) * static_cast<size_t>(n_));
+                set_column_products(pc_, Pb - pc_, Pb);
+                // (noise-free channel: nothing to amplify, every column stays)
+                if (n_cand == 0 || !(floor_[2 * i] > 0.0)) break;
+                st = wls(Pb, y, beta, false, slot);
+                if (st != GYROCAL_OK) return st;
+                int worst = -1;
+                double worst_gain = 0.5;
+                for (int c2 = 0; c2 < n_cand; ++c2) {
+                    const double b2 = beta[pc_ + c2];
+                    const double gain = b2 * b2 * floor_[cand[c2]] / floor_[2 * i];
+                    if (gain > worst_gain) worst_gain = gain, worst = c2;
+                }
+                if (worst < 0) break;
+                for (int c2 = worst; c2 + 1 < n_cand; ++c2) cand[c2] = cand[c2 + 1];
+                --n_cand;
+            }
+        }
+        double lines[GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES];
+        int n_lines = 0;
+        for (int j = 0; j < cfg.n_disturbances; ++j)
+            if (kept(cfg.disturbance_hz[j], lines, n_lines)) lines[n_lines++] = cfg.disturbance_hz[j];
+        const int n_declared = n_lines;
+        int P = Pb + kLineColumns * n_lines;
+        // A line's columns and their products with every column of the design (both halves
+        // of A_: a later line's update overwrites what an earlier one saw of it).
+        auto add_line = [&](int l) {
+            line_columns(Pb + kLineColumns * l, lines[l]);
+            set_column_products(Pb + kLineColumns * l, kLineColumns, P);
+        };
+        for (int l = 0; l < n_lines; ++l) add_line(l);
+        // Lines from `first` on take their frequency from their own slope phasor.
+        auto refine = [&](int first, ErrorSlot &where) -> gyrocal_status {
+            for (int pass = 0; pass < kRefinePasses; ++pass) {
+                const gyrocal_status s2 = wls(P, y, beta, false, where);
+                if (s2 != GYROCAL_OK) return s2;
+                for (int l = first; l < n_lines; ++l) {
+                    const int o = Pb + kLineColumns * l;
+                    const std::complex<double> xl(beta[o] + beta[o + 6] * ubar_, -(beta[o + 1] + beta[o + 7] * ubar_));
+                    const std::complex<double> x1(beta[o + 6], -beta[o + 7]);
+                    if (std::abs(xl) > 0.0) {
+                        const double step = (x1 / xl).imag() / (2.0 * M_PI * T0);
+                        lines[l] += std::max(-df_fine_, std::min(df_fine_, step));
+                    }
+                }
+                for (int l = first; l < n_lines; ++l) add_line(l);
+            }
+            return GYROCAL_OK;
+        };
+        if (n_lines > 0) {
+            st = refine(0, slot);
+            if (st != GYROCAL_OK) return st;
+        }
+        double *e = e_.data();
+        double *s = s_.data();
+        bool just_added = false;
+        for (;;) {
+            st = wls(P, y, beta, false, slot);
+            if (st != GYROCAL_OK && just_added) {
+                // The refined line is not separable after all: drop it and stop.
+                --n_lines;
+                P -= kLineColumns;
+                st = wls(P, y, beta, false, slot);
+                if (st != GYROCAL_OK) return st;
+                break;
+            }
+            if (st != GYROCAL_OK) return st;
+            just_added = false;
+            for (int64_t b = 0; b < n_; ++b) {
+                if (!rec.good[static_cast<size_t>(b)]) {
+                    e[b] = 0.0;
+                    continue;
+                }
+                double fit = 0.0;
+                for (int p = 0; p < P; ++p) fit += X_[static_cast<size_t>(p) * n + b] * beta[p];
+                e[b] = y[b] - fit;
+            }
+            if (n_lines - n_declared >= cfg.max_lines || P + kLineColumns > kMaxSeaRegressors) break;
+            for (size_t q = 0; q < nfft_; ++q) spec_[q] = 0.0;
+            for (int64_t b = 0; b < n_; ++b) {
+                s[b] = v_[b] * e[b];
+                spec_[static_cast<size_t>(grid_[b])] += s[b];
+            }
+            fft_.forward(spec_.data(), nfft_);
+            size_t count = 0;
+            for (size_t q = 0; q < nbins; ++q) {
+                power_[q] = std::norm(spec_[q]);
+                bool ok = base_mask_[q] != 0;
+                for (int l = 0; l < n_lines && ok; ++l)
+                    if (std::fabs(freqs_[q] - lines[l]) < excl_) ok = false;
+                if (ok) idx_[count++] = static_cast<int64_t>(q);
+            }
+            if (count < 8) break;
+            size_t best = static_cast<size_t>(idx_[0]);
+            for (size_t r = 1; r < count; ++r)
+                if (power_[static_cast<size_t>(idx_[r])] > power_[best]) best = static_cast<size_t>(idx_[r]);
+            const double fk = freqs_[best];
+            size_t m = 0;
+            for (size_t r = 0; r < count; ++r) {
+                const double dist = std::fabs(freqs_[static_cast<size_t>(idx_[r])] - fk);
+                if (dist <= near_w && dist >= near_min) scratch_[m++] = power_[static_cast<size_t>(idx_[r])];
+            }
+            if (m < 8) {
+                m = count;
+                for (size_t r = 0; r < count; ++r) scratch_[r] = power_[static_cast<size_t>(idx_[r])];
+            }
+            const double mu = median_of(scratch_.data(), m) / ln2;
+            const double eta = std::log((static_cast<double>(count) / kZeroPad) / cfg.line_false_alarm);
+            if (!(power_[best] > eta * mu)) break;
+            const double f_hat = golden_max(s, fk - df_fine_, fk + df_fine_);
+            if (!kept(f_hat, lines, n_lines)) break;
+            lines[n_lines++] = f_hat;
+            P += kLineColumns;
+            add_line(n_lines - 1);
+            ErrorSlot quiet;  // a line that does not fit is not an error of the result
+            if (refine(n_lines - 1, quiet) != GYROCAL_OK) {
+                // Not separable from the columns already there: drop the line and stop.
+                --n_lines;
+                P -= kLineColumns;
+                break;
+            }
+            just_added = true;
+        }
+        // Final fit with the inverse, its residual, and the noise from batch projections.
+        st = wls(P, y, beta, true, slot);
+        if (st != GYROCAL_OK) return st;
+        for (int64_t b = 0; b < n_; ++b) {
+            if (!rec.good[static_cast<size_t>(b)]) {
+                e[b] = 0.0;
+                continue;
+            }
+            double fit = 0.0;
+            for (int p = 0; p < P; ++p) fit += X_[static_cast<size_t>(p) * n + b] * beta[p];
+            e[b] = y[b] - fit;
+        }
+        const size_t ld = static_cast<size_t>(kMaxSeaRegressors);
+        // cov_unit[0..3][0..3] = (G X' diag(v^2/L) X G) via r_j = X G[:, j].
+        double *r4 = tmp2_.data();
+        for (int j = 0; j < 4; ++j)
+            for (int64_t b = 0; b < n_; ++b) {
+                double t = 0.0;
+                for (int p = 0; p < P; ++p) t += X_[static_cast<size_t>(p) * n + b] * inv_[p * ld + j];
+                r4[static_cast<size_t>(j) * n + b] = t;
+            }
+        double cu[4][4];
+        for (int a = 0; a < 4; ++a)
+            for (int c = 0; c < 4; ++c) {
+                double t = 0.0;
+                for (int64_t b = 0; b < n_; ++b) {
+                    const double lg = Lg_[b] > 0.0 ? Lg_[b] : 1.0;
+                    t += r4[static_cast<size_t>(a) * n + b] * (v_[b] * v_[b] / lg) * r4[static_cast<size_t>(c) * n + b];
+                }
+                cu[a][c] = t;
+            }
+        double Z = 0.0, E = 0.0;
+        const double *q0 = Xc_.data(), *q1 = Xc_.data() + n;
+        for (int64_t kb = 0; kb < nb; ++kb) {
+            double z0 = 0.0, z1 = 0.0;
+            // t = X' Q_k (P x 2), then u = G t.
+            for (int p = 0; p < P; ++p) tmp_[p] = 0.0, rhs_[p] = 0.0;
+            for (int64_t b = 0; b < n_; ++b) {
+                if (period_[b] / B != kb) continue;
+                const double w = Lg_[b] * h_[b];
+                const double qa = w * q0[b], qb = w * q1[b];
+                z0 += qa * e[b];
+                z1 += qb * e[b];
+                for (int p = 0; p < P; ++p) {
+                    const double x = X_[static_cast<size_t>(p) * n + b];
+                    tmp_[p] += x * qa;
+                    rhs_[p] += x * qb;
+                }
+            }
+            Z += z0 * z0 + z1 * z1;
+            double ua[kMaxSeaRegressors], ub[kMaxSeaRegressors];
+            for (int p = 0; p < P; ++p) {
+                double ta = 0.0, tb = 0.0;
+                for (int q = 0; q < P; ++q) {
+                    ta += inv_[p * ld + q] * tmp_[q];
+                    tb += inv_[p * ld + q] * rhs_[q];
+                }
+                ua[p] = ta;
+                ub[p] = tb;
+            }
+            for (int64_t b = 0; b < n_; ++b) {
+                if (!rec.good[static_cast<size_t>(b)]) continue;
+                double xa = 0.0, xb = 0.0;
+                for (int p = 0; p < P; ++p) {
+                    const double x = X_[static_cast<size_t>(p) * n + b];
+                    xa += x * ua[p];
+                    xb += x * ub[p];
+                }
+                const bool in = period_[b] / B == kb;
+                const double w = in ? Lg_[b] * h_[b] : 0.0;
+                const double ma = w * q0[b] - v_[b] * xa, mb = w * q1[b] - v_[b] * xb;
+                E += (ma * ma + mb * mb) / Lg_[b];
+            }
+        }
+        ch.sigma2 = E > 0.0 ? Z / E : NAN;
+        const double ub2 = ubar_ * ubar_;
+        ch.cov[0][0] = ch.sigma2 * (cu[0][0] + 2.0 * ubar_ * cu[0][2] + ub2 * cu[2][2]);
+        ch.cov[0][1] = ch.cov[1][0] =
+            ch.sigma2 * (cu[0][1] + ubar_ * cu[0][3] + ubar_ * cu[2][1] + ub2 * cu[2][3]);
+        ch.cov[1][1] = ch.sigma2 * (cu[1][1] + 2.0 * ubar_ * cu[1][3] + ub2 * cu[3][3]);
+        ch.pc = beta[0] + beta[2] * ubar_;
+        ch.ps = beta[1] + beta[3] * ubar_;
+        const int po = 4 + 2 * (H - 1);
+        double bias = 0.0, upow = 1.0;
+        for (int p = 0; p <= cfg.drift_order; ++p, upow *= ubar_) bias += beta[po + p] * upow;
+        ch.bias = bias;
+        ch.n_lines = n_lines - n_declared;
+        for (int l = 0; l < ch.n_lines; ++l) ch.lines_hz[l] = lines[n_declared + l];
+        ch.n_regressors = P;
+    }
+    return GYROCAL_OK;
+}
+
+}  // namespace gyrocal

@@ -1,0 +1,422 @@
+"""Method ``ls`` at sea: kinematic regressors, automatic line search, sigma near f0.
+
+Whole-array transcription of docs/estimators.md ("Method ls at sea"). The data are the block
+means of the complete periods (the same blocks as the plain ``ls`` regression); the regressors
+are evaluated per block in closed form; everything else is dense linear algebra on the
+(blocks x regressors) design matrix.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .common import EstimatorConfig, InsufficientDataError, block_length, disturbance_lines
+
+__all__ = ["SeaFit", "fit_sea", "block_table", "MAX_SEA_REGRESSORS",
+           "GOLDEN_STEPS", "ZERO_PAD"]
+
+#: Regressors at most per channel (common + kinematic + lines).
+MAX_SEA_REGRESSORS = 160
+#: Golden-section steps of the line-frequency refinement.
+GOLDEN_STEPS = 20
+#: Zero-padding factor of the line-search periodogram.
+ZERO_PAD = 4
+#: Passes of the joint line-frequency refinement after each new line.
+REFINE_PASSES = 3
+RCOND_MIN = 1e-12
+_LN2 = math.log(2.0)
+_DEBUG: dict = {}
+_GOLD = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+@dataclass(frozen=True)
+class BlockTable:
+    """Block means of the complete periods."""
+    m: np.ndarray        # (B,) first used-sample index of each block
+    L: np.ndarray        # (B,) samples in the block (nominal length)
+    good: np.ndarray     # (B,) bool: no bad sample
+    theta: np.ndarray    # (B,) mean dither angle, rad
+    g: np.ndarray        # (B, nch) mean gyro rates, rad/s
+    gt: np.ndarray       # (B, nch) mean of gyro * tan(dither angle), rad/s
+    period: np.ndarray   # (B,) period index of each block
+    K: int
+
+
+def block_table(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither: np.ndarray,
+                gyro: np.ndarray) -> BlockTable:
+    """Block sums (in sample order) over the complete periods, as means."""
+    from .least_squares import _block_layout
+
+    K = len(bounds) - 1
+    n = int(bounds[-1])
+    D = block_length(config)
+    starts, L, first = _block_layout(bounds, D)
+    th = dither[:n]
+    g = gyro[:n]
+    with np.errstate(invalid="ignore", over="ignore"):
+        s_th = np.add.reduceat(th, starts)
+        s_g = np.add.reduceat(g, starts, axis=0)
+        s_gt = np.add.reduceat(g * np.tan(th)[:, None], starts, axis=0)
+    good = np.add.reduceat(bad[:n].astype(np.int64), starts) == 0
+    Lf = L.astype(float)
+    period = np.repeat(np.arange(K), np.diff(np.append(first, len(L))))
+    return BlockTable(m=starts, L=L, good=good, theta=np.where(good, s_th / Lf, 0.0),
+                      g=np.where(good[:, None], s_g / Lf[:, None], 0.0),
+                      gt=np.where(good[:, None], s_gt / Lf[:, None], 0.0), period=period, K=K)
+
+
+def _dirichlet(omega: float, L: np.ndarray, dt: float) -> np.ndarray:
+    """Mean of e^{i omega k dt} over k = 0..L-1 relative to its centre: sin(w L dt/2)/(L sin(w dt/2))."""
+    if omega == 0.0:
+        return np.ones(L.shape)
+    return np.sin(0.5 * omega * L * dt) / (L * np.sin(0.5 * omega * dt))
+
+
+def _line_columns(f: float, tau: np.ndarray, L: np.ndarray, dt: float, u: np.ndarray | None):
+    w = 2.0 * math.pi * f
+    d = _dirichlet(w, L, dt)
+    c, s = d * np.cos(w * tau), d * np.sin(w * tau)
+    cols = [c, s]
+    if u is not None:
+        cols += [u * c, u * s]
+    return cols
+
+
+def _tau_u(config: EstimatorConfig, bt: BlockTable):
+    tau = (bt.m + 0.5 * (bt.L.astype(float) - 1.0)) * config.dt
+    return tau, tau / config.dither_period_s
+
+
+def common_columns(config: EstimatorConfig, bt: BlockTable) -> np.ndarray:
+    """Dither line and its drift, harmonics 2..H, polynomial (docs order)."""
+    dt = config.dt
+    Lf = bt.L.astype(float)
+    tau, u = _tau_u(config, bt)
+    cols = _line_columns(config.f0, tau, Lf, dt, u)
+    for h in range(2, config.harmonics + 1):
+        cols += _line_columns(h * config.f0, tau, Lf, dt, None)
+    cols += [np.ones_like(u), u, u * u][: config.drift_order + 1]
+    return np.column_stack(cols)
+
+
+def line_columns(config: EstimatorConfig, bt: BlockTable, f: float) -> np.ndarray:
+    """The 8 columns of a line at f: cos, sin, their products with the measured dither angle
+    and its square (the dither's kinematic sidebands f +- f0, f +- 2 f0), u cos, u sin."""
+    tau, u = _tau_u(config, bt)
+    c, s = _line_columns(f, tau, bt.L.astype(float), config.dt, None)
+    th = bt.theta
+    th2 = th * th
+    return np.column_stack([c, s, c * th, s * th, c * th2, s * th2, u * c, u * s])
+
+
+LINE_COLUMNS = 8
+
+
+def _taper(config: EstimatorConfig, bt: BlockTable, bounds: np.ndarray) -> np.ndarray:
+    N0 = config.samples_per_period
+    R_eff = min(int(config.taper_periods), bt.K // 3)
+    if R_eff == 0:
+        return np.ones(len(bt.L))
+    centre = (bt.m + 0.5 * (bt.L - 1)) / N0
+    u_end = bounds[-1] / N0
+
+    def ramp(xv):
+        return np.where(xv < R_eff, 0.5 * (1.0 - np.cos(np.pi * xv / R_eff)), 1.0)
+
+    return ramp(centre) * ramp(u_end - centre)
+
+
+class _Wls:
+    """Weighted least squares with weights v (equilibrated Cholesky; docs)."""
+
+    def __init__(self, X: np.ndarray, v: np.ndarray):
+        A = X.T @ (X * v[:, None])
+        d = np.sqrt(np.diag(A))
+        if not np.all(np.isfinite(d)) or np.any(d <= 0):
+            raise InsufficientDataError("a regressor has no data (all its blocks were dropped)")
+        Ae = A / np.outer(d, d)
+        try:
+            Lc = np.linalg.cholesky(Ae)
+        except np.linalg.LinAlgError:
+            raise InsufficientDataError("singular normal equations") from None
+        diag = np.diag(Lc)
+        rcond = (diag.min() / diag.max()) ** 2
+        if not rcond >= RCOND_MIN:
+            raise InsufficientDataError(f"normal equations ill-conditioned (rcond {rcond:.3g} < {RCOND_MIN})")
+        self.X, self.v, self.d, self.Lc = X, v, d, Lc
+
+    @property
+    def G(self) -> np.ndarray:
+        """(X' V X)^-1."""
+        Li = np.linalg.inv(self.Lc)
+        return (Li.T @ Li) / np.outer(self.d, self.d)
+
+    def solve(self, y: np.ndarray) -> np.ndarray:
+        rhs = (self.X.T @ (self.v * y)) / self.d
+        z = np.linalg.solve(self.Lc, rhs)
+        return np.linalg.solve(self.Lc.T, z) / self.d
+
+
+def _golden_max(J, lo: float, hi: float) -> float:
+    a, b = lo, hi
+    c = b - _GOLD * (b - a)
+    d = a + _GOLD * (b - a)
+    fc, fd = J(c), J(d)
+    for _ in range(GOLDEN_STEPS):
+        if fc >= fd:
+            b, d, fd = d, c, fc
+            c = b - _GOLD * (b - a)
+            fc = J(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + _GOLD * (b - a)
+            fd = J(d)
+    return 0.5 * (a + b)
+
+
+def _collides(f, g: float, excl: float):
+    """True where a line at f would repeat the line at g (within excl)."""
+    return np.abs(np.asarray(f, dtype=float) - g) < excl
+
+
+def _kept(f: float, config: EstimatorConfig, f_top: float, lines: list[float], excl: float) -> bool:
+    f0 = config.f0
+    if not (0.0 < f < f_top):
+        return False
+    if any(abs(f - h * f0) < 0.05 * f0 for h in range(config.harmonics + 1)):
+        return False
+    return not any(bool(_collides(f, g, excl)) for g in lines)
+
+
+@dataclass
+class ChannelFit:
+    beta: np.ndarray          # coefficients
+    phasor: complex           # p_c - i p_s
+    cov_pc_ps: np.ndarray     # (2, 2) covariance of (p_c, p_s)
+    sigma2: float
+    bias: float
+    lines_hz: list            # found base lines, Hz
+    n_regressors: int
+
+
+@dataclass
+class SeaFit:
+    K: int
+    ubar: float
+    theta_phasor: complex
+    theta_slope: complex
+    channels: list
+    samples_used: int
+
+
+def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither: np.ndarray,
+            gyro: np.ndarray) -> SeaFit:
+    """The sea-aware ls fit of every channel (docs/estimators.md, "Method ls at sea")."""
+    bt = block_table(config, bounds, bad, dither, gyro)
+    K = bt.K
+    nch = bt.g.shape[1]
+    dt = config.dt
+    f0 = config.f0
+    D = block_length(config)
+    f_top = 0.5 / (D * dt)                 # Nyquist of the block rate
+    T_rec = bounds[-1] * dt
+    Lf = bt.L.astype(float)
+    tau, u = _tau_u(config, bt)
+    taper = _taper(config, bt, bounds)
+    v = np.where(bt.good, taper * Lf, 0.0)
+    Lg = np.where(bt.good, Lf, 0.0)
+    Xc = common_columns(config, bt)
+    Pc = Xc.shape[1]
+    declared = [float(f) for f in config.disturbance_hz]
+    ubar = K / 2.0
+
+    common = _Wls(Xc, v)
+    beta_th = common.solve(bt.theta)
+    Theta = (beta_th[0] + beta_th[2] * ubar) - 1j * (beta_th[1] + beta_th[3] * ubar)
+    X1 = beta_th[2] - 1j * beta_th[3]
+
+    # kinematic regressors: each channel's rate, projected off the common regressors (so the
+    # regressor carries nothing that the dither line could explain: no coupling bias whatever
+    # the geometry), and its product with the dither angle, raw (the product of the rate's
+    # dither response with the dither angle lies at 0 and 2 f0, never at f0)
+    kin = []
+    usable = []
+    if config.kinematic_regressors:
+        for j in range(nch):
+            rate = bt.g[:, j] - Xc @ common.solve(bt.g[:, j])
+            kin.append(np.column_stack([rate, bt.gt[:, j]]))
+            # a channel with nothing beyond the common columns has no rate to offer
+            usable.append((float(np.sum(v * rate * rate)) > 1e-20 * float(np.sum(v * bt.g[:, j] ** 2)), True))
+
+    # noise batches (as plain ls): B = 2^l periods, the largest l leaving >= 8 batches
+    level = max([l for l in range(24) if K // 2 ** l >= 8] or [0])
+    B = 2 ** level
+    nb = K // B
+    p_start = bounds[:-1][bt.period]
+    p_len = np.diff(bounds)[bt.period]
+    h = np.sin(np.pi * ((bt.m - p_start) + 0.5 * (Lf - 1.0) + 0.5) / p_len) ** 2
+    batch = bt.period // B
+    in_batch = batch < nb
+    q = (Lg * h)[:, None] * Xc[:, 0:2]
+    q[~in_batch] = 0.0
+
+    # the line search's grid: blocks at their index on a uniform grid of D samples
+    grid = np.rint((bt.m + 0.5 * (Lf - 1.0)) / D - 0.5 * (D - 1) / D).astype(np.int64)
+    n_grid = int(grid[-1]) + 1
+    nfft = 1 << int(math.ceil(math.log2(ZERO_PAD * n_grid)))
+    freqs = np.arange(nfft // 2 + 1) / (nfft * D * dt)
+    df_fine = 1.0 / (nfft * D * dt)
+    guard = max(0.05 * f0, 2.0 / T_rec)
+    excl = max(0.01 * f0, 1.0 / T_rec)
+    base_mask = (freqs > 0) & (freqs < f_top)
+    for hh in range(config.harmonics + 1):
+        base_mask &= np.abs(freqs - hh * f0) >= guard
+
+    def periodogram(x):
+        spec = np.zeros(nfft)
+        np.add.at(spec, grid, v * x)
+        return np.abs(np.fft.rfft(spec)) ** 2
+
+    # white-noise floor of each kinematic column: the median periodogram over the upper half
+    # of the block-rate band
+    upper = (freqs >= 0.5 * f_top) & (freqs < f_top)
+    floor = [[float(np.median(periodogram(col[:, q])[upper])) for q in range(2)] for col in kin]
+
+    channels = []
+    for i in range(nch):
+        y = bt.g[:, i]
+        # kinematic columns of the other channels, less any that would add more white noise
+        # to this channel than half its own (errors in variables, docs)
+        cand = [(j, q) for j in range(nch) if j != i for q in range(2) if usable[j][q]] if config.kinematic_regressors else []
+        while True:
+            Xb = np.column_stack([Xc] + [kin[j][:, q] for j, q in cand])
+            if not cand or not floor[i][0] > 0:   # noise-free channel: nothing to amplify
+                break
+            beta = _Wls(Xb, v).solve(y)
+            gains = [beta[Pc + c] ** 2 * floor[j][q] / floor[i][0] for c, (j, q) in enumerate(cand)]
+            worst = int(np.argmax(gains))
+            if not gains[worst] > 0.5:
+                break
+            del cand[worst]
+        Pb = Xb.shape[1]
+        lines = []
+        for f in declared:
+            if _kept(f, config, f_top, lines, excl):
+                lines.append(f)
+        n_declared = len(lines)
+
+        def design():
+            return np.column_stack([Xb] + [line_columns(config, bt, f) for f in lines])
+
+        def refine(X, first):
+            # lines[first:] take their frequency from their own slope phasor, as the dither
+            # line does (docs): f += Im(X1 / X) / (2 pi T0), at most one fine bin a pass
+            for _ in range(REFINE_PASSES):
+                beta = _Wls(X, v).solve(y)
+                for l in range(first, len(lines)):
+                    o = Pb + LINE_COLUMNS * l
+                    Xl = complex(beta[o] + beta[o + 6] * ubar, -(beta[o + 1] + beta[o + 7] * ubar))
+                    X1 = complex(beta[o + 6], -beta[o + 7])
+                    if abs(Xl) > 0:
+                        step = (X1 / Xl).imag / (2.0 * math.pi * config.dither_period_s)
+                        lines[l] += max(-df_fine, min(df_fine, step))
+                X = design()
+            return X
+
+        X = design()
+        if lines:
+            X = refine(X, 0)
+        just_added = False
+        while True:
+            try:
+                fit = _Wls(X, v)
+            except InsufficientDataError:
+                if not just_added:
+                    raise
+                # the refined line is not separable after all: drop it and stop
+                lines.pop()
+                X = design()
+                fit = _Wls(X, v)
+                beta = fit.solve(y)
+                e = np.where(bt.good, y - X @ beta, 0.0)
+                break
+            just_added = False
+            beta = fit.solve(y)
+            e = np.where(bt.good, y - X @ beta, 0.0)
+            if len(lines) - n_declared >= config.max_lines or X.shape[1] + LINE_COLUMNS > MAX_SEA_REGRESSORS:
+                break
+            sres = v * e
+            spec = np.zeros(nfft)
+            np.add.at(spec, grid, sres)
+            P = np.abs(np.fft.rfft(spec)) ** 2
+            mask = base_mask.copy()
+            for g in lines:
+                mask &= ~_collides(freqs, g, excl)
+            idx = np.flatnonzero(mask)
+            if idx.size < 8:
+                break
+            k = int(idx[np.argmax(P[idx])])
+            fk = freqs[k]
+            dist = np.abs(freqs[idx] - fk)
+            near = idx[(dist <= max(0.25 * f0, 16.0 / T_rec)) & (dist >= 2.0 / T_rec)]
+            if near.size < 8:
+                near = idx
+            mu = float(np.median(P[near])) / _LN2
+            eta = math.log((idx.size / ZERO_PAD) / config.line_false_alarm)
+            if not P[k] > eta * mu:
+                break
+
+            def J(f):
+                ph = 2.0 * math.pi * f * tau
+                return float(np.sum(sres * np.cos(ph)) ** 2 + np.sum(sres * np.sin(ph)) ** 2)
+
+            f_hat = _golden_max(J, fk - df_fine, fk + df_fine)
+            if not _kept(f_hat, config, f_top, lines, excl):
+                break
+            lines.append(f_hat)
+            try:
+                X = refine(design(), len(lines) - 1)
+            except InsufficientDataError:
+                # the new line's columns are not separable from the others: drop it, stop
+                lines.pop()
+                X = design()
+                break
+            just_added = True
+        found = lines[n_declared:]
+        _DEBUG[i] = (tau, e, v)
+
+        # sigma: batch projections of the residual on the Hann-windowed dither line, against
+        # their exact expectation for white noise (docs)
+        G = fit.G
+        Vx = X * v[:, None]
+        cov_unit = G @ (X.T @ (X * (v * v / np.where(Lg > 0, Lg, 1.0))[:, None])) @ G
+        Z = 0.0
+        E = 0.0
+        XtQ_all = X.T @ q                                     # not per batch: columns split below
+        for kb in range(nb):
+            sel = batch == kb
+            Qk = np.zeros((len(v), 2))
+            Qk[sel] = q[sel]
+            z = Qk.T @ e
+            Z += float(z @ z)
+            MQ = Qk - Vx @ (G @ (X.T @ Qk))
+            E += float(np.sum(MQ[bt.good] ** 2 / Lg[bt.good, None]))
+        del XtQ_all
+        sigma2 = Z / E if E > 0 else float("nan")
+        W = np.zeros((2, X.shape[1]))
+        W[0, 0], W[0, 2], W[1, 1], W[1, 3] = 1.0, ubar, 1.0, ubar
+        cov = sigma2 * (W @ cov_unit @ W.T)
+        pc = beta[0] + beta[2] * ubar
+        ps = beta[1] + beta[3] * ubar
+        poly = slice(4 + 2 * (config.harmonics - 1), 4 + 2 * (config.harmonics - 1) + config.drift_order + 1)
+        bias = float(beta[poly] @ (ubar ** np.arange(config.drift_order + 1)))
+        channels.append(ChannelFit(beta=beta, phasor=complex(pc - 1j * ps), cov_pc_ps=cov,
+                                   sigma2=sigma2, bias=bias, lines_hz=found, n_regressors=X.shape[1]))
+    used = int(bt.L[bt.good].sum())
+    global LAST
+    LAST = SeaFit(K=K, ubar=ubar, theta_phasor=complex(Theta), theta_slope=complex(X1),
+                  channels=channels, samples_used=used)
+    return LAST
