@@ -31,7 +31,7 @@ set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 
-find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+include(cmake/find_eigen.cmake)
 find_package(Threads REQUIRED)
 include(GNUInstallDirs)
 

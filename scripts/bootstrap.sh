@@ -1,19 +1,35 @@
 #!/usr/bin/env bash
-# Installs what building libgyrocal needs on a fresh Debian/Ubuntu machine, then the Python
-# package (which builds the C library and the extension). Usage: bash scripts/bootstrap.sh [extras]
+# Installs the Python package gyrocal from this checkout (`pip install .`, which builds the C
+# library and the extension). pip fetches the build's tools itself: Eigen (cmeel-eigen, used
+# only where there is no system Eigen), and CMake and Ninja where the machine has none. So the
+# only system package this path may need is a C++17 compiler, installed with apt (sudo unless
+# root) only when there is none.
+#
+# --c-tools adds what the C-only path needs (scripts/test.sh builds with plain cmake and checks
+# the installed package with pkg-config): cmake, Eigen 3.4 and pkg-config, from apt where missing.
+#
+# Usage: bash scripts/bootstrap.sh [--c-tools] [extras]
 #   extras: pip extras to add, e.g. "test" or "plot,hdf5" (default "plot").
 set -euo pipefail
 cd "$(dirname "$0")/.."
+c_tools=0
+if [ "${1:-}" = "--c-tools" ]; then
+    c_tools=1
+    shift
+fi
 extras="${1:-plot}"
 
 need_apt=()
-[ -f /usr/include/eigen3/Eigen/Core ] || need_apt+=(libeigen3-dev)
-command -v cmake >/dev/null || need_apt+=(cmake)
 command -v c++ >/dev/null || need_apt+=(g++)
-command -v pkg-config >/dev/null || need_apt+=(pkg-config)
+if [ "$c_tools" -eq 1 ]; then
+    [ -f /usr/include/eigen3/Eigen/Core ] || need_apt+=(libeigen3-dev)
+    command -v cmake >/dev/null || need_apt+=(cmake)
+    command -v pkg-config >/dev/null || need_apt+=(pkg-config)
+fi
 if [ ${#need_apt[@]} -gt 0 ]; then
     sudo=""
     [ "$(id -u)" -eq 0 ] || sudo="sudo"
+    echo "bootstrap: installing ${need_apt[*]} with apt-get"
     $sudo apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${need_apt[@]}"
 fi

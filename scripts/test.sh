@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 root=$(pwd)
 build="${GYROCAL_BUILD_DIR:-$root/build/ctest}"
 
-bash scripts/bootstrap.sh test
+bash scripts/bootstrap.sh --c-tools test
 
 echo "== C library and ctest ($build)"
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release -DCMAKE_COMPILE_WARNING_AS_ERROR=ON >/dev/null
