@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Packaging test: `python -m build` makes the sdist and, from the sdist, the wheel (so a file
+# missing from the sdist fails here), with Eigen taken from the cmeel-eigen build requirement
+# as on a machine without a system Eigen; the wheel is then installed into a clean venv and
+# the pytest suite runs against it, from outside the source tree.
+# Usage: bash scripts/test_wheel.sh [DIST_DIR]   (DIST_DIR keeps the sdist and wheel)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$(pwd)
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+dist="${1:-$work/dist}"
+
+python3 -m pip install --quiet build
+echo "== python -m build (sdist, then the wheel from it; Eigen from cmeel-eigen)"
+python3 -m build --outdir "$dist" -Ccmake.define.GYROCAL_EIGEN_FROM=cmeel "$root" >"$work/build.log" 2>&1 \
+    || { tail -40 "$work/build.log"; exit 1; }
+sdist=$(ls "$dist"/gyrocal-*.tar.gz)
+wheel=$(ls "$dist"/gyrocal-*.whl)
+grep -q "Eigen .* from cmeel-eigen" "$work/build.log" \
+    || { echo "test_wheel: the build did not take Eigen from cmeel-eigen" >&2; exit 1; }
+# (listed to a file first: grep -q closing the pipe early would fail tar under pipefail)
+tar -tzf "$sdist" >"$work/sdist.txt"
+grep -q '^gyrocal-[^/]*/LICENSE$' "$work/sdist.txt" || { echo "test_wheel: LICENSE missing from $sdist" >&2; exit 1; }
+echo "built $(basename "$sdist") $(basename "$wheel")"
+
+echo "== clean venv: install the wheel, run pytest against it"
+python3 -m venv "$work/venv"
+"$work/venv/bin/python" -m pip install --quiet "${wheel}[test]"
+cd "$work"
+set +e
+"$work/venv/bin/python" -m pytest -q -p no:cacheprovider "$root/tests/python"
+status=$?
+set -e
+[ "$status" -ne 5 ] || { echo "pytest collected no tests: that is a failure here" >&2; exit 1; }
+exit "$status"
