@@ -369,3 +369,27 @@ def test_no_dither_exits_3_naming_the_file_and_writes_nothing(session, capsys, t
     assert code == 3, err
     assert "north.csv" in err and "no dither" in err, err
     assert names(tmp_path) == before
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["apply", "--help"], ["calibrate", "--help"],
+                                  ["simulate", "--help"]])
+def test_help_does_not_import_scipy(argv):
+    # Start-up: the parser lists the simulator's scenarios by name (gyrocal._names) instead of
+    # importing the simulator, which loads scipy (issue 11). Checked in a fresh interpreter.
+    code = ("import sys\nfrom gyrocal.cli import main\ntry:\n    main(%r)\nfinally:\n"
+            "    print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('scipy', 'matplotlib', 'pandas', 'h5py')))" % (argv,))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "[]"
+    assert "usage: gyrocal" in r.stdout
+
+
+def test_scenario_choices_are_the_simulators_scenarios():
+    from gyrocal import _names, sim
+    assert tuple(sim.scenario_names()) == _names.SCENARIO_NAMES
+    for name in _names.SCENARIO_NAMES:
+        sim.scenario_params(name)  # every listed name is a real scenario
+    r = subprocess.run([sys.executable, "-m", "gyrocal.cli", "simulate", "--help"],
+                       capture_output=True, text=True)
+    assert "{" + ",".join(_names.SCENARIO_NAMES) + "}" in r.stdout

@@ -15,6 +15,8 @@ import argparse
 import os
 import sys
 
+from .._names import METHODS, SCENARIO_NAMES
+
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_OTHER", "EXIT_USAGE",
            "EXIT_BAD_INPUT"]
 
@@ -93,9 +95,8 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from ..sim import scenario_names
-
-    scenarios = scenario_names()
+    # Names only: importing the simulator here would load scipy for every command, --help too.
+    scenarios = SCENARIO_NAMES
     p = _Parser(prog="gyrocal", description="Gyro installation-error calibration by the "
                 "gyro-axis dither technique (Yang et al. 2003), with an efficient least-squares "
                 "estimator.  See docs/cli.md.")
@@ -123,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "misalignment angles and write the calibration file.")
     c.add_argument("manifest", metavar="MANIFEST", help="session manifest (.json or .toml)")
     c.add_argument("-o", "--output", required=True, metavar="CAL.json", help="calibration file")
-    c.add_argument("--method", choices=("ls", "paper"), default="ls",
+    c.add_argument("--method", choices=METHODS, default=METHODS[0],
                    help="coupling estimator (default ls)")
     c.add_argument("--require-all", action="store_true",
                    help="fail (exit 3) unless every angle and scale factor is observable")
@@ -162,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds of dither per experiment (default: scenario's)")
     m.add_argument("--set", dest="overrides", action="append", type=_key_value, default=[],
                    metavar="KEY=VALUE")
-    m.add_argument("--method", choices=("ls", "paper", "both"), default="both")
+    m.add_argument("--method", choices=(*METHODS, "both"), default="both")
     m.add_argument("-o", "--output", metavar="TABLE", help="write the table (.json or .csv)")
     m.add_argument("--force", action="store_true", help="overwrite an existing output")
     m.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

@@ -14,6 +14,8 @@ import json
 import math
 from dataclasses import dataclass, field
 
+from .._names import SCENARIO_NAMES
+
 __all__ = ["SimParams", "scenario_names", "scenario_params", "PAPER_PLAN"]
 
 MIS_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
@@ -105,11 +107,16 @@ _MOORED = dict(
     roll_amp_deg=2.0, roll_period_s=11.0,
 )
 _SCENARIOS = {"paper2003": {}, "lab": _LAB, "moored": _MOORED}
+# The command line lists gyrocal._names.SCENARIO_NAMES without importing the simulator; a
+# scenario added here must be added there too (and the reverse).
+if tuple(_SCENARIOS) != SCENARIO_NAMES:
+    raise ImportError(f"gyrocal._names.SCENARIO_NAMES {SCENARIO_NAMES} differs from the "
+                      f"simulator's scenarios {tuple(_SCENARIOS)}")
 
 
 def scenario_names() -> list[str]:
     """Names accepted by :func:`scenario_params` and ``simulate``."""
-    return list(_SCENARIOS)
+    return list(SCENARIO_NAMES)
 
 
 def _parse_bool(key, v):
