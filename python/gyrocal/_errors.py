@@ -23,8 +23,11 @@ class TimeError(InvalidInputError):
     """Timestamps off the nominal sample grid: gap, duplicate, backwards, or wrong rate."""
 
 
-class InsufficientDataError(GyrocalError):
+class InsufficientDataError(GyrocalError, ValueError):
     """Not enough data for an estimate (fewer than two whole dither periods, ...).
+
+    A ValueError like every other error about the caller's data, so ``except ValueError``
+    catches all of them.
 
     ``result`` holds the partial result (counts and flags valid, estimates NaN) when one exists.
     """
@@ -42,8 +45,9 @@ class SingularMatrixError(InvalidInputError):
     """A matrix that must be inverted is singular or too ill-conditioned."""
 
 
-class UnobservableError(GyrocalError):
-    """The experiment plan cannot observe the parameters that were asked for."""
+class UnobservableError(GyrocalError, ValueError):
+    """The experiment plan cannot observe the parameters that were asked for (a ValueError:
+    the plan is the caller's input)."""
 
 
 class CapacityError(InvalidInputError):

@@ -160,6 +160,77 @@ class Calibration:
         return Compensator(np.asarray(self.C, dtype=float),
                            None if self.bias_rad_s is None else np.asarray(self.bias_rad_s, float))
 
+    @classmethod
+    def from_solution(cls, solution: Any, *, method: str = "ls", experiments: list | None = None,
+                      bias_rad_s: Any = None, provenance: dict | None = None) -> "Calibration":
+        """A calibration from a :class:`gyrocal.Solution` (``Solver.solve()``), e.g. one
+        solved in a script, so that it can be saved and used by ``gyrocal apply``.
+
+        Parameters
+        ----------
+        solution : gyrocal.Solution
+            The solved model; unobservable angles get a NaN sigma and unobservable scale
+            factors ``None``, as in :func:`calibrate`.
+        method : {"ls", "paper"}
+            Estimator that measured the couplings (recorded in the file).
+        experiments : list of ExperimentResult, optional
+            Per-experiment diagnostics (none by default).
+        bias_rad_s : array_like (3,), optional
+            Gyro bias (rad/s) the compensation removes; ``None`` (default) for none.
+        provenance : dict, optional
+            Merged over the default provenance (library version, method, creation time).
+
+        Raises
+        ------
+        InvalidInputError
+            ``method`` is unknown or ``bias_rad_s`` does not have shape (3,).
+        """
+        from . import __version__
+
+        if method not in METHODS:
+            raise InvalidInputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+        bias = None
+        if bias_rad_s is not None:
+            bias = np.array(bias_rad_s, dtype=float)
+            if bias.shape != (3,):
+                raise InvalidInputError(f"bias_rad_s must have shape (3,), got {bias.shape}")
+        obs = {k: bool(v) for k, v in solution.observable.items()}
+        prov = {"library": "gyrocal", "library_version": __version__, "method": method,
+                "created_utc": _utc_now(), "source": {"kind": "solution"},
+                "python": platform.python_version(), "numpy": np.__version__}
+        prov.update(provenance or {})
+        return cls(
+            M=np.array(solution.M, float), C=np.array(solution.C, float),
+            misalignment_arcsec={k: float(solution.misalignment_rad[k]) * ARCSEC_PER_RAD
+                                 for k in ANGLES},
+            misalignment_sigma_arcsec={k: float(solution.misalignment_std_rad[k]) * ARCSEC_PER_RAD
+                                       if obs[k] else math.nan for k in ANGLES},
+            scale_factor_ppm={a: float(solution.scale_factor[a]) * 1e6 if obs[f"scale_{a}"]
+                              else None for a in AXES},
+            scale_factor_sigma_ppm={a: float(solution.scale_factor_std[a]) * 1e6
+                                    if obs[f"scale_{a}"] else None for a in AXES},
+            observable=obs, bias_rad_s=bias, method=method, experiments=list(experiments or []),
+            provenance=prov,
+            solver={
+                "chi2": float(solution.chi2), "dof": int(solution.dof),
+                "residuals": np.array(solution.residuals, float),
+                "row_covariance": np.array(solution.row_covariance, float),
+                "misalignment_rad": {k: float(v) for k, v in solution.misalignment_rad.items()},
+                "misalignment_std_rad": {k: float(v)
+                                         for k, v in solution.misalignment_std_rad.items()},
+                "scale_factor": {k: float(v) for k, v in solution.scale_factor.items()},
+                "scale_factor_std": {k: float(v) for k, v in solution.scale_factor_std.items()},
+            },
+        )
+
+    def __repr__(self) -> str:
+        # The dataclass repr would print every experiment's arrays; this is the summary.
+        angles = ", ".join(f"{k}={v:+.3f}" for k, v in self.misalignment_arcsec.items())
+        scale = ", ".join(f"{a}={'None' if v is None else f'{v:+.2f}'}"
+                          for a, v in self.scale_factor_ppm.items())
+        return (f"Calibration(method={self.method!r}, misalignment_arcsec={{{angles}}}, "
+                f"scale_factor_ppm={{{scale}}}, experiments={len(self.experiments)})")
+
     # -- serialisation ------------------------------------------------------------------
     def to_dict(self) -> dict:
         """The JSON document (SPEC §6 minimum keys first), values not yet JSON-encoded."""
@@ -401,7 +472,7 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
     UnobservableError
         The plan observes none of the angles, or (``require_all``) not all parameters.
     """
-    from . import DitherEstimator, Solver, __version__
+    from . import DitherEstimator, Solver
 
     if method not in METHODS:
         raise InvalidInputError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -480,32 +551,10 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
             disturbance_hz=list(spec.disturbance_hz), file=spec.file,
             sha256=spec.sha256() if spec.sha256 else None))
 
-    obs = dict(sol.observable)
-    cal = Calibration(
-        M=np.array(sol.M, float), C=np.array(sol.C, float),
-        misalignment_arcsec={k: float(sol.misalignment_rad[k]) * ARCSEC_PER_RAD for k in ANGLES},
-        misalignment_sigma_arcsec={k: float(sol.misalignment_std_rad[k]) * ARCSEC_PER_RAD
-                                   if obs[k] else math.nan for k in ANGLES},
-        scale_factor_ppm={a: float(sol.scale_factor[a]) * 1e6 if obs[f"scale_{a}"] else None
-                          for a in AXES},
-        scale_factor_sigma_ppm={a: float(sol.scale_factor_std[a]) * 1e6 if obs[f"scale_{a}"] else None
-                                for a in AXES},
-        observable=obs, bias_rad_s=None, method=method, experiments=exps,
+    return Calibration.from_solution(
+        sol, method=method, experiments=exps,
         provenance={
-            "library": "gyrocal", "library_version": __version__, "method": method,
-            "created_utc": _utc_now(), "source": src_info,
+            "source": src_info,
             "inputs": [{"experiment": e.name, "file": e.file, "sha256": e.sha256} for e in exps],
             "estimator_options": {k: _cf.to_json_value(v) for k, v in options.items()},
-            "python": platform.python_version(), "numpy": np.__version__,
-        },
-        solver={
-            "chi2": float(sol.chi2), "dof": int(sol.dof),
-            "residuals": np.array(sol.residuals, float),
-            "row_covariance": np.array(sol.row_covariance, float),
-            "misalignment_rad": {k: float(v) for k, v in sol.misalignment_rad.items()},
-            "misalignment_std_rad": {k: float(v) for k, v in sol.misalignment_std_rad.items()},
-            "scale_factor": {k: float(v) for k, v in sol.scale_factor.items()},
-            "scale_factor_std": {k: float(v) for k, v in sol.scale_factor_std.items()},
-        },
-    )
-    return cal
+        })

@@ -2,6 +2,9 @@
 computer's hot path. See docs/compensation.md."""
 from __future__ import annotations
 
+import sys
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -10,6 +13,29 @@ from . import _core
 __all__ = ["Compensator"]
 
 _RATE, _INCREMENT, _DRIFT = 0, 1, 2
+
+
+def _split_frame(x: Any) -> tuple[Any, Any]:
+    """(the DataFrame or None, the array to correct). pandas is optional and never imported
+    here: an object can only be a DataFrame if pandas is already loaded."""
+    pd = sys.modules.get("pandas")
+    if pd is not None and isinstance(x, pd.DataFrame):
+        return x, x.to_numpy(dtype=np.float64)
+    return None, x
+
+
+def _join_frame(frame: Any, y: NDArray[np.float64]) -> Any:
+    """``y`` as a DataFrame with ``frame``'s index and columns, or ``y`` when no frame."""
+    if frame is None:
+        return y
+    return sys.modules["pandas"].DataFrame(y, index=frame.index, columns=frame.columns,
+                                           copy=False)
+
+
+def _array_text(a: NDArray[np.float64]) -> str:
+    """One line; every float printed so that it reads back to the same double."""
+    return np.array2string(np.asarray(a), separator=", ", floatmode="unique",
+                           max_line_width=1 << 20)
 
 
 class Compensator:
@@ -25,6 +51,8 @@ class Compensator:
 
     Notes
     -----
+    A pandas DataFrame with three columns may be given wherever an ``(n, 3)`` array is; the
+    result is then a DataFrame with the same index and columns.
     ``apply`` works on float64 ``(n, 3)`` arrays without copying when each row is contiguous,
     releases the GIL, and may run in one thread while another calls ``update``: every call
     uses one whole calibration, never a mix.
@@ -48,18 +76,29 @@ class Compensator:
         return self
 
     def apply(self, x: ArrayLike, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """Correct rates (rad/s, shape (n, 3)); ``out`` may be ``x`` itself."""
-        return self._core.apply(x, out, _RATE, 0.0)
+        """Correct rates (rad/s, shape (n, 3)); ``out`` may be ``x`` itself. A DataFrame in
+        gives a DataFrame out (same index and columns)."""
+        frame, x = _split_frame(x)
+        return _join_frame(frame, self._core.apply(x, out, _RATE, 0.0))
 
     def apply_increment(self, x: ArrayLike, dt_s: float,
                         out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """Correct angle increments (rad per sample of ``dt_s`` seconds): ``C (x - b dt_s)``."""
-        return self._core.apply(x, out, _INCREMENT, float(dt_s))
+        """Correct angle increments (rad per sample of ``dt_s`` seconds): ``C (x - b dt_s)``.
+        A DataFrame in gives a DataFrame out."""
+        frame, x = _split_frame(x)
+        return _join_frame(frame, self._core.apply(x, out, _INCREMENT, float(dt_s)))
 
     def drift_equivalent(self, cmd: ArrayLike,
                          out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-        """Platform-INS form: ``(M - I) cmd`` for torquing-rate commands (rad/s, (n, 3))."""
-        return self._core.apply(cmd, out, _DRIFT, 0.0)
+        """Platform-INS form: ``(M - I) cmd`` for torquing-rate commands (rad/s, (n, 3)).
+        A DataFrame in gives a DataFrame out."""
+        frame, cmd = _split_frame(cmd)
+        return _join_frame(frame, self._core.apply(cmd, out, _DRIFT, 0.0))
+
+    def __repr__(self) -> str:
+        # Evaluates back to an equal Compensator (tests/python/test_api.py).
+        c, _, b = self._core.get()
+        return f"Compensator(correction={_array_text(c)}, bias={_array_text(b)})"
 
     def update(self, correction: ArrayLike, bias: ArrayLike | None = None) -> None:
         """Replace the calibration (safe while another thread applies)."""

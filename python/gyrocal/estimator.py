@@ -136,6 +136,9 @@ class DitherEstimator:
                  frequency_tol: float = 0.01, min_periods: int = 10, time_tol: float = 0.25) -> None:
         self.channels = int(channels)
         self.method = str(method)
+        self.sample_rate_hz = float(sample_rate_hz)
+        self.dither_period_s = float(dither_period_s)
+        self.dither_amplitude_rad = float(dither_amplitude_rad)
         self._core = _core.Estimator(dict(
             sample_rate_hz=float(sample_rate_hz), dither_period_s=float(dither_period_s),
             dither_amplitude_rad=float(dither_amplitude_rad), method=self.method,
@@ -189,3 +192,9 @@ class DitherEstimator:
     def samples(self) -> int:
         """Samples accepted since creation or the last reset."""
         return int(self._core.samples)
+
+    def __repr__(self) -> str:
+        return (f"DitherEstimator(sample_rate_hz={self.sample_rate_hz!r}, "
+                f"dither_period_s={self.dither_period_s!r}, "
+                f"dither_amplitude_rad={self.dither_amplitude_rad!r}, method={self.method!r}, "
+                f"channels={self.channels}, samples={self.samples})")

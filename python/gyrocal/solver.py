@@ -103,6 +103,9 @@ class Solver:
         """Remove every experiment."""
         self._core.reset()
 
+    def __repr__(self) -> str:
+        return f"Solver(experiments={self.experiments})"
+
     @property
     def experiments(self) -> int:
         """Number of experiments added."""
