@@ -29,6 +29,46 @@ namespace {
     throw py::error_already_set();
 }
 
+// Raises gyrocal._errors.TimeError carrying the offending sample's index: since create/reset
+// (the estimator keeps the samples before it, so that is gyrocal_estimator_samples() after the
+// failed push) and within the chunk just pushed.
+[[noreturn]] void raise_time_error(const std::string &message, int64_t sample_index, int64_t chunk_index) {
+    py::object cls = py::module_::import("gyrocal._errors").attr("TimeError");
+    py::object exc = cls(message, sample_index, chunk_index);
+    PyErr_SetObject(cls.ptr(), exc.ptr());
+    throw py::error_already_set();
+}
+
+// The defaults of gyrocal_estimator_config_init() under the option names Estimator accepts
+// (NaN or 0 "use the derived default" values as None), so Python never restates them.
+py::dict estimator_defaults() {
+    gyrocal_estimator_config cfg;
+    gyrocal_estimator_config_init(&cfg);
+    auto nan_none = [](double v) -> py::object { return std::isnan(v) ? py::object(py::none()) : py::float_(v); };
+    py::dict d;
+    d["channels"] = cfg.channels;
+    d["method"] = cfg.method == GYROCAL_METHOD_PAPER ? "paper" : "ls";
+    d["settle_s"] = cfg.settle_s;
+    d["dither_start_s"] = nan_none(cfg.dither_start_s);
+    d["lpf_order"] = cfg.lpf_order;
+    d["lpf_cutoff_hz"] = cfg.lpf_cutoff_hz == 0.0 ? py::object(py::none()) : py::float_(cfg.lpf_cutoff_hz);
+    d["lpf_settle_s"] = nan_none(cfg.lpf_settle_s);
+    d["harmonics"] = cfg.harmonics;
+    d["drift_order"] = cfg.drift_order;
+    py::list lines;
+    for (int i = 0; i < cfg.n_disturbances; ++i) lines.append(cfg.disturbance_hz[i]);
+    d["disturbance_hz"] = py::tuple(lines);
+    d["disturbance_sidebands"] = cfg.disturbance_sidebands;
+    d["taper_periods"] = cfg.taper_periods;
+    d["block_s"] = cfg.block_s;
+    d["saturation_rad_s"] = cfg.saturation_rad_s;
+    d["amplitude_tol"] = cfg.amplitude_tol;
+    d["frequency_tol"] = cfg.frequency_tol;
+    d["min_periods"] = cfg.min_periods;
+    d["time_tol"] = cfg.time_tol;
+    return d;
+}
+
 void check_create(gyrocal_status status) {
     if (status != GYROCAL_OK) raise_status(status, gyrocal_create_error());
 }
@@ -155,11 +195,16 @@ public:
             channel_stride = 1;
         }
         if (n == 0) return;
+        const int64_t before = gyrocal_estimator_samples(handle_);
         gyrocal_status st;
         {
             py::gil_scoped_release release;
             st = gyrocal_estimator_push(handle_, static_cast<size_t>(n), t.data(), ts, dither.data(), ds,
                                         gyro.data(), row_stride, channel_stride);
+        }
+        if (st == GYROCAL_E_TIME) {
+            const int64_t bad = gyrocal_estimator_samples(handle_);
+            raise_time_error(gyrocal_estimator_last_error(handle_), bad, bad - before);
         }
         if (st != GYROCAL_OK) raise_status(st, gyrocal_estimator_last_error(handle_));
     }
@@ -355,6 +400,37 @@ PYBIND11_MODULE(_core, m) {
     m.doc() = "Low-level bindings of libgyrocal; use the gyrocal package instead.";
     m.attr("VERSION_NUMBER") = gyrocal_version_number();
     m.def("version", &gyrocal_version_string);
+
+    // The header's constants, exported so that Python copies none of them.
+    py::dict status;
+    for (int code = GYROCAL_OK; code <= GYROCAL_E_INTERNAL; ++code) {
+        static const char *names[] = {"OK", "E_NULL", "E_INVALID_ARG", "E_NO_MEMORY", "E_TIME",
+                                      "E_INSUFFICIENT_DATA", "E_NO_DITHER", "E_SINGULAR",
+                                      "E_UNOBSERVABLE", "E_CAPACITY", "E_INTERNAL"};
+        static_assert(sizeof names / sizeof names[0] == GYROCAL_E_INTERNAL + 1, "one name per status");
+        status[names[code]] = code;
+        m.attr(names[code]) = code;
+    }
+    m.attr("STATUS") = status;
+    m.def("strerror", [](int code) { return std::string(gyrocal_strerror(static_cast<gyrocal_status>(code))); });
+    py::dict flags;  // in bit order
+    flags["NOT_SETTLED"] = GYROCAL_FLAG_NOT_SETTLED;
+    flags["FEW_PERIODS"] = GYROCAL_FLAG_FEW_PERIODS;
+    flags["AMPLITUDE_OFF"] = GYROCAL_FLAG_AMPLITUDE_OFF;
+    flags["FREQUENCY_OFF"] = GYROCAL_FLAG_FREQUENCY_OFF;
+    flags["NONFINITE"] = GYROCAL_FLAG_NONFINITE;
+    flags["SATURATED"] = GYROCAL_FLAG_SATURATED;
+    flags["NO_DITHER"] = GYROCAL_FLAG_NO_DITHER;
+    m.attr("FLAGS") = flags;
+    py::dict methods;
+    methods["ls"] = static_cast<int>(GYROCAL_METHOD_LS);
+    methods["paper"] = static_cast<int>(GYROCAL_METHOD_PAPER);
+    m.attr("METHODS") = methods;
+    m.attr("MAX_CHANNELS") = GYROCAL_MAX_CHANNELS;
+    m.attr("MAX_DISTURBANCES") = GYROCAL_MAX_DISTURBANCES;
+    m.attr("BUTTER_MAX_ORDER") = GYROCAL_BUTTER_MAX_ORDER;
+    m.def("estimator_defaults", &estimator_defaults,
+          "gyrocal_estimator_config_init()'s defaults under Estimator's option names.");
     m.def(
         "butter_sos",
         [](int order, double cutoff_hz, double sample_rate_hz) {

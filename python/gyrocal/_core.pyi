@@ -9,7 +9,28 @@ from numpy.typing import ArrayLike, NDArray
 
 VERSION_NUMBER: int
 
+# The header's constants (gyrocal.h), exported by the module so that Python copies none.
+OK: int
+E_NULL: int
+E_INVALID_ARG: int
+E_NO_MEMORY: int
+E_TIME: int
+E_INSUFFICIENT_DATA: int
+E_NO_DITHER: int
+E_SINGULAR: int
+E_UNOBSERVABLE: int
+E_CAPACITY: int
+E_INTERNAL: int
+STATUS: dict[str, int]          # "OK", "E_NULL", ... -> code
+FLAGS: dict[str, int]           # "NOT_SETTLED", ... -> GYROCAL_FLAG_* bit, in bit order
+METHODS: dict[str, int]         # "ls", "paper" -> GYROCAL_METHOD_*
+MAX_CHANNELS: int
+MAX_DISTURBANCES: int
+BUTTER_MAX_ORDER: int
+
 def version() -> str: ...
+def strerror(code: int) -> str: ...
+def estimator_defaults() -> dict[str, Any]: ...
 def butter_sos(order: int, cutoff_hz: float, sample_rate_hz: float) -> NDArray[np.float64]: ...
 def plan_paper() -> list[tuple[str, NDArray[np.float64], float]]: ...
 

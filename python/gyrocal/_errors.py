@@ -20,7 +20,25 @@ class InvalidInputError(GyrocalError, ValueError):
 
 
 class TimeError(InvalidInputError):
-    """Timestamps off the nominal sample grid: gap, duplicate, backwards, or wrong rate."""
+    """Timestamps off the nominal sample grid: gap, duplicate, backwards, or wrong rate.
+
+    Attributes
+    ----------
+    sample_index : int or None
+        0-based index of the offending sample counted from the estimator's creation (or
+        reset): the samples before it were accepted, so it is also ``estimator.samples``.
+    chunk_index : int or None
+        Its index within the arrays of the ``push`` call that raised.
+    """
+
+    def __init__(self, message: str, sample_index: int | None = None,
+                 chunk_index: int | None = None) -> None:
+        super().__init__(message)
+        self.sample_index = sample_index
+        self.chunk_index = chunk_index
+
+    def __reduce__(self):  # keep the fields through pickling (multiprocessing, Dask)
+        return (type(self), (str(self), self.sample_index, self.chunk_index))
 
 
 class InsufficientDataError(GyrocalError, ValueError):
@@ -35,6 +53,9 @@ class InsufficientDataError(GyrocalError, ValueError):
     def __init__(self, message: str, result: object | None = None) -> None:
         super().__init__(message)
         self.result = result
+
+    def __reduce__(self):
+        return (type(self), (str(self), self.result))
 
 
 class NoDitherError(InsufficientDataError):

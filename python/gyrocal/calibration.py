@@ -17,13 +17,13 @@ import math
 import os
 import pathlib
 import platform
-import re
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
 from ._errors import InsufficientDataError, InvalidInputError, TimeError, UnobservableError
+from ._names import ANGLE_NAMES, ARCSEC_PER_RAD, AXES, GIMBAL_AXES, METHODS
 from .files import calibration_file as _cf
 from .files.errors import FileFormatError
 from .files.logs import DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, data_line, iter_log_chunks
@@ -32,13 +32,9 @@ from .files.manifest import Manifest, ManifestExperiment, load_manifest
 __all__ = ["Calibration", "ExperimentResult", "calibrate", "compensator", "ARCSEC_PER_RAD",
            "PARAMETER_NAMES", "METHODS"]
 
-ARCSEC_PER_RAD = 648000.0 / math.pi
-METHODS = ("ls", "paper")
-ANGLES = _cf.MISALIGNMENT_KEYS
-AXES = _cf.AXIS_KEYS
+ANGLES = ANGLE_NAMES
 #: Solver observability keys -> the parameter names used in messages and reports.
 PARAMETER_NAMES = {**{k: f"m_{k}" for k in ANGLES}, **{f"scale_{a}": f"k_{a}" for a in AXES}}
-_GAXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 
 # ------------------------------------------------------------------------------ data types
@@ -375,22 +371,17 @@ def _is_session(obj) -> bool:
             and hasattr(exps[0], "gyro"))
 
 
-_SAMPLE_RE = re.compile(r"sample (\d+)")
-
-
 def _feed_file(e: ManifestExperiment, chunk_rows: int):
     def feed(est):
         for ch in iter_log_chunks(e.file, e.units, chunk_rows, REQUIRED_COLUMNS, e.format):
             try:
                 est.push(ch.t, ch.dither, ch.gyro)
             except TimeError as err:
-                m = _SAMPLE_RE.search(str(err))
-                msg = str(err)
-                if msg.startswith("gyrocal_estimator_push: "):
-                    msg = msg[len("gyrocal_estimator_push: "):]
-                line = data_line(int(m.group(1))) if (m and ch.first_line is not None) else None
+                # sample_index counts from the estimator's creation, i.e. data rows of the log
+                line = (data_line(err.sample_index)
+                        if err.sample_index is not None and ch.first_line is not None else None)
                 raise FileFormatError(e.file, line, f"timestamp off the {e.sample_rate_hz:g} Hz "
-                                                    f"grid: {msg}") from err
+                                                    f"grid: {err}") from err
     return feed
 
 
@@ -424,7 +415,7 @@ def _specs_from_session(session, chunk_rows: int) -> list:
             for s in range(0, n, chunk_rows):
                 est.push(e.t[s:s + chunk_rows], e.dither[s:s + chunk_rows], e.gyro[s:s + chunk_rows])
         axis = e.dither_axis
-        vec = _GAXES[axis] if isinstance(axis, str) else tuple(float(c) for c in axis)
+        vec = GIMBAL_AXES[axis] if isinstance(axis, str) else tuple(float(c) for c in axis)
         psi_meas = getattr(e, "psi_measured_deg", None)
         out.append(_Spec(
             name=e.name, dither_axis=axis if isinstance(axis, str) else list(vec), axis_vector=vec,

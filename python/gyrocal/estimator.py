@@ -16,14 +16,11 @@ from ._errors import InsufficientDataError, NoDitherError
 
 __all__ = ["DitherEstimator", "DitherResult", "butter_sos", "FLAG_NAMES"]
 
-#: Result flag bits by name, as in docs/estimators.md.
-FLAG_NAMES: dict[int, str] = {
-    0x01: "NOT_SETTLED", 0x02: "FEW_PERIODS", 0x04: "AMPLITUDE_OFF", 0x08: "FREQUENCY_OFF",
-    0x10: "NONFINITE", 0x20: "SATURATED", 0x40: "NO_DITHER",
-}
+#: Result flag bits by name, as in docs/estimators.md (the header's GYROCAL_FLAG_* values).
+FLAG_NAMES: dict[int, str] = {bit: name for name, bit in _core.FLAGS.items()}
 
-_STATUS_INSUFFICIENT = 5
-_STATUS_NO_DITHER = 6
+#: gyrocal_estimator_config_init()'s defaults: the keyword defaults below are these values.
+_DEFAULTS: dict = _core.estimator_defaults()
 
 
 def butter_sos(order: int, cutoff_hz: float, sample_rate_hz: float) -> NDArray[np.float64]:
@@ -128,12 +125,20 @@ class DitherEstimator:
     """
 
     def __init__(self, sample_rate_hz: float, dither_period_s: float, dither_amplitude_rad: float,
-                 method: str = "ls", channels: int = 3, settle_s: float = 20.0, lpf_order: int = 3,
-                 lpf_cutoff_hz: float | None = None, *, dither_start_s: float | None = None,
-                 lpf_settle_s: float | None = None, harmonics: int = 3, drift_order: int = 1,
-                 disturbance_hz: Sequence[float] = (), disturbance_sidebands: int = 3,
-                 taper_periods: int = 3, block_s: float = 0.1, saturation_rad_s: float = 0.0, amplitude_tol: float = 0.1,
-                 frequency_tol: float = 0.01, min_periods: int = 10, time_tol: float = 0.25) -> None:
+                 method: str = _DEFAULTS["method"], channels: int = _DEFAULTS["channels"],
+                 settle_s: float = _DEFAULTS["settle_s"], lpf_order: int = _DEFAULTS["lpf_order"],
+                 lpf_cutoff_hz: float | None = _DEFAULTS["lpf_cutoff_hz"], *,
+                 dither_start_s: float | None = _DEFAULTS["dither_start_s"],
+                 lpf_settle_s: float | None = _DEFAULTS["lpf_settle_s"],
+                 harmonics: int = _DEFAULTS["harmonics"], drift_order: int = _DEFAULTS["drift_order"],
+                 disturbance_hz: Sequence[float] = _DEFAULTS["disturbance_hz"],
+                 disturbance_sidebands: int = _DEFAULTS["disturbance_sidebands"],
+                 taper_periods: int = _DEFAULTS["taper_periods"], block_s: float = _DEFAULTS["block_s"],
+                 saturation_rad_s: float = _DEFAULTS["saturation_rad_s"],
+                 amplitude_tol: float = _DEFAULTS["amplitude_tol"],
+                 frequency_tol: float = _DEFAULTS["frequency_tol"],
+                 min_periods: int = _DEFAULTS["min_periods"],
+                 time_tol: float = _DEFAULTS["time_tol"]) -> None:
         self.channels = int(channels)
         self.method = str(method)
         self.sample_rate_hz = float(sample_rate_hz)
@@ -160,6 +165,8 @@ class DitherEstimator:
         ------
         TimeError
             A timestamp is off the sample grid; the samples before it are kept.
+            ``err.sample_index`` / ``err.chunk_index`` locate it (since creation / in this
+            call).
         InvalidInputError
             Shapes do not match.
         """
@@ -178,9 +185,9 @@ class DitherEstimator:
         status, message, fields = self._core.result()
         flags = int(fields["flags"])
         res = DitherResult(**fields, flag_names=[n for bit, n in FLAG_NAMES.items() if flags & bit])
-        if status == _STATUS_NO_DITHER:
+        if status == _core.E_NO_DITHER:
             raise NoDitherError(message, res)
-        if status == _STATUS_INSUFFICIENT:
+        if status == _core.E_INSUFFICIENT_DATA:
             raise InsufficientDataError(message, res)
         return res
 

@@ -9,20 +9,18 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._errors import InvalidInputError
+from ._names import ANGLE_NAMES, AXES, GIMBAL_AXES
 
 __all__ = ["Solver", "Solution", "plan_paper", "ANGLE_NAMES", "gimbal_axis"]
 
-#: Order of the misalignment angles m_ij = u_i . e_j.
-ANGLE_NAMES: tuple[str, ...] = ("xy", "xz", "yx", "yz", "zx", "zy")
-_SCALE_NAMES = ("x", "y", "z")
-_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+_SCALE_NAMES = AXES
 
 
 def gimbal_axis(axis: str | ArrayLike) -> NDArray[np.float64]:
     """A dither axis in the gimbal frame G from ``"x"``, ``"y"``, ``"z"`` or a 3-vector."""
     if isinstance(axis, str):
         try:
-            return np.array(_AXES[axis.lower()])
+            return np.array(GIMBAL_AXES[axis.lower()])
         except KeyError:
             raise InvalidInputError(f"dither axis '{axis}' is not x, y, z or a 3-vector") from None
     a = np.asarray(axis, dtype=float)

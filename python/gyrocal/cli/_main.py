@@ -16,19 +16,10 @@ import os
 import sys
 
 from .._names import METHODS, SCENARIO_NAMES
+from ._usage import EXIT_BAD_INPUT, EXIT_OK, EXIT_OTHER, EXIT_USAGE, UsageError
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_OTHER", "EXIT_USAGE",
            "EXIT_BAD_INPUT"]
-
-EXIT_OK = 0
-EXIT_OTHER = 1
-EXIT_USAGE = 2
-EXIT_BAD_INPUT = 3
-
-
-class UsageError(Exception):
-    """A command-line value that argparse could not check itself (exit code 2)."""
-
 
 class _Parser(argparse.ArgumentParser):
     """argparse that raises instead of exiting, so ``main`` can return the code."""

@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 
-from ._main import UsageError
+from ._usage import UsageError
 
 __all__ = ["run"]
 

@@ -15,11 +15,13 @@ import sys
 
 import numpy as np
 
+from .._names import ANGLE_NAMES, ARCSEC_PER_RAD
+
 __all__ = ["run", "PAPER_TRUE_ARCSEC", "PAPER_MEASURED_ARCSEC"]
 
 PAPER_TRUE_ARCSEC = 62.0
 PAPER_MEASURED_ARCSEC = 63.0
-ANGLES = ("xy", "xz", "yx", "yz", "zx", "zy")
+ANGLES = ANGLE_NAMES
 
 
 def _calibrate(session, method):
@@ -61,7 +63,6 @@ def _lockin_curve(e, fs):
     from scipy.signal import sosfilt
 
     from .. import butter_sos
-    from ..calibration import ARCSEC_PER_RAD
 
     theta0 = math.radians(e.dither_amplitude_deg)
     w0 = 2.0 * math.pi / e.dither_period_s
@@ -76,7 +77,6 @@ def _lockin_curve(e, fs):
 def _ls_curve(e, fs):
     """The ls estimate of m_xy (east experiment alone) after each whole dither period."""
     from .. import DitherEstimator, InsufficientDataError
-    from ..calibration import ARCSEC_PER_RAD
 
     est = DitherEstimator(fs, e.dither_period_s, math.radians(e.dither_amplitude_deg),
                           settle_s=e.settle_s, disturbance_hz=e.disturbance_hz)

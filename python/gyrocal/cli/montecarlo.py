@@ -18,11 +18,12 @@ import sys
 
 import numpy as np
 
+from .._names import ANGLE_NAMES
 from .progress import ProgressBar
 
 __all__ = ["run", "coupling_crb", "angle_crb", "summarise", "format_table", "ANGLES"]
 
-ANGLES = ("xy", "xz", "yx", "yz", "zx", "zy")
+ANGLES = ANGLE_NAMES
 Z95 = 1.959963984540054
 
 
@@ -141,7 +142,7 @@ def run(args) -> int:
     from ..calibration import calibrate
     from ..files import check_writable
     from .simulate import overrides_from_args, simulate_session
-    from ._main import UsageError
+    from ._usage import UsageError
 
     if args.output:
         if not str(args.output).lower().endswith((".json", ".csv")):

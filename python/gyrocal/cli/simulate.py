@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from ._main import UsageError
+from ._usage import UsageError
 
 __all__ = ["run", "overrides_from_args"]
 

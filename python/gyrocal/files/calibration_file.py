@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from .._names import ANGLE_NAMES, AXES
 from ._jsonlines import DuplicateKeyError, loads_with_lines
 from .atomic import atomic_write_text
 from .errors import FileFormatError
@@ -25,8 +26,8 @@ __all__ = ["CALIBRATION_SCHEMA", "read_calibration_file", "write_calibration_fil
 
 CALIBRATION_SCHEMA = "gyrocal.calibration/1"
 _SCHEMA_FAMILY = "gyrocal.calibration/"
-MISALIGNMENT_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
-AXIS_KEYS = ("x", "y", "z")
+MISALIGNMENT_KEYS = ANGLE_NAMES
+AXIS_KEYS = AXES
 
 
 def to_json_value(obj: Any) -> Any:

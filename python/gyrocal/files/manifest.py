@@ -20,6 +20,7 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
+from .._names import GIMBAL_AXES
 from ._jsonlines import DuplicateKeyError, loads_with_lines
 from ._tomllines import toml_key_lines
 from .errors import FileFormatError
@@ -48,7 +49,7 @@ _EXP_KEYS = {"name", "file", "dither_axis", "psi_deg", "psi_measured_deg", "dith
 _UNIT_TABLES = {"time": TIME_UNITS, "angle": ANGLE_UNITS, "rate": RATE_UNITS}
 _LOG_FORMATS = {".csv": "csv", ".txt": "csv", ".npz": "npz", ".h5": "hdf5", ".hdf5": "hdf5",
                 ".hdf": "hdf5"}
-_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+_AXES = GIMBAL_AXES
 
 
 def log_format(path: str | os.PathLike) -> str:

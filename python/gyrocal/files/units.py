@@ -8,9 +8,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .._names import ARCSEC  # re-exported here; defined once in gyrocal._names
+
 __all__ = ["Units", "TIME_UNITS", "ANGLE_UNITS", "RATE_UNITS", "SI_UNITS", "ARCSEC"]
 
-ARCSEC = math.pi / 648000.0
 _DEG = math.pi / 180.0
 
 #: unit name -> factor to SI (value_SI = value * factor)

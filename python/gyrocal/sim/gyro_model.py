@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-ARCSEC = np.pi / 648000.0
+from .._names import ARCSEC  # defined once for the whole package
 DEG_H = np.pi / 180.0 / 3600.0        # 1 deg/h in rad/s
 
 __all__ = ["misalignment_matrix", "interval_mean", "ff_lag", "bias_drift", "output_stage",

@@ -14,12 +14,12 @@ import json
 import math
 from dataclasses import dataclass, field
 
-from .._names import SCENARIO_NAMES
+from .._names import ANGLE_NAMES, ARCSEC, AXES, SCENARIO_NAMES
 
 __all__ = ["SimParams", "scenario_names", "scenario_params", "PAPER_PLAN"]
 
-MIS_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
-AXIS_KEYS = ("x", "y", "z")
+MIS_KEYS = ANGLE_NAMES
+AXIS_KEYS = AXES
 
 #: The paper's experiment plan (SPEC §4): (name, dither axis in G, azimuth lock angle psi, deg).
 PAPER_PLAN = (("east", "x", 90.0), ("north", "x", 0.0), ("azimuth", "z", 0.0))
@@ -194,7 +194,7 @@ def _validate(p: SimParams):
     mis = p.misalignment_arcsec
     for i in AXIS_KEYS:
         off = [mis[k] for k in MIS_KEYS if k[0] == i]
-        s = sum((a * math.pi / 648000.0) ** 2 for a in off)
+        s = sum((a * ARCSEC) ** 2 for a in off)
         need(s < 1.0, f"misalignments of gyro {i} leave no unit input axis")
     for k in AXIS_KEYS:
         need(p.scale_factor_ppm[k] > -1e6, "scale factor error must be > -1e6 ppm")

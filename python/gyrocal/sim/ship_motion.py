@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-ARCSEC = np.pi / 648000.0
+from .._names import ARCSEC  # defined once for the whole package
 DEG = np.pi / 180.0
 
 __all__ = ["ShipMotion", "Sinusoids"]

@@ -17,7 +17,7 @@ from .records import SimExperiment, SimSession, SimTruth
 from .scenarios import scenario_params
 from .ship_motion import ShipMotion
 
-ARCSEC = np.pi / 648000.0
+from .._names import ARCSEC  # defined once for the whole package
 DEG = np.pi / 180.0
 #: (deg/sqrt(h)) -> rad/sqrt(s)
 DEG_RTH = DEG / 60.0
