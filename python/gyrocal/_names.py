@@ -30,4 +30,4 @@ METHODS: tuple[str, ...] = ("ls", "paper")
 #: Scenarios of the reference simulator. gyrocal.sim.scenarios checks at import that it
 #: defines exactly these, so the command line can list them without importing the simulator
 #: (and scipy).
-SCENARIO_NAMES: tuple[str, ...] = ("paper2003", "lab", "moored")
+SCENARIO_NAMES: tuple[str, ...] = ("paper2003", "lab", "moored", "sea_lines", "swell")
