@@ -50,6 +50,9 @@ if(NOT Eigen3_FOUND)
       "cmeel-eigen (pip install cmeel-eigen) for the Python interpreter "
       "'${_gyrocal_python}'; `pip install .` does the latter by itself.")
   endif()
+  # A cached Eigen3_DIR (say the system's, from an earlier configure of this build tree in
+  # auto mode) would win over PATHS; forget it so the cmeel copy is the one found.
+  unset(Eigen3_DIR CACHE)
   find_package(Eigen3 3.4 REQUIRED NO_MODULE PATHS "${_gyrocal_cmeel_prefix}" NO_DEFAULT_PATH)
   message(STATUS "Eigen ${Eigen3_VERSION} from cmeel-eigen: ${_gyrocal_cmeel_prefix}")
 else()
