@@ -9,7 +9,8 @@
 # the installed package with pkg-config): cmake, Eigen 3.4 and pkg-config, from apt where missing.
 #
 # Usage: bash scripts/bootstrap.sh [--c-tools] [extras]
-#   extras: pip extras to add, e.g. "test" or "plot,hdf5" (default "plot").
+#   extras: pip extras to add, e.g. "test" or "sim,plot,hdf5" (default "sim,plot": the
+#   simulator and the demo's plot).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 c_tools=0
@@ -17,7 +18,7 @@ if [ "${1:-}" = "--c-tools" ]; then
     c_tools=1
     shift
 fi
-extras="${1:-plot}"
+extras="${1:-sim,plot}"
 
 need_apt=()
 command -v c++ >/dev/null || need_apt+=(g++)

@@ -17,6 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
+try:
+    import scipy  # noqa: F401 - optional dependency of the package, needed here
+except ImportError:
+    raise ImportError("the reference estimators need scipy: pip install 'gyrocal[sim]'") from None
+
 from .common import (
     FLAG_AMPLITUDE_OFF, FLAG_FEW_PERIODS, FLAG_FREQUENCY_OFF, FLAG_NO_DITHER, FLAG_NONFINITE,
     FLAG_NOT_SETTLED, FLAG_SATURATED, EstimatorConfig, EstimatorResult, InsufficientDataError,
