@@ -25,7 +25,12 @@ grep -q '^gyrocal-[^/]*/LICENSE$' "$work/sdist.txt" || { echo "test_wheel: LICEN
 echo "built $(basename "$sdist") $(basename "$wheel")"
 
 echo "== clean venv: install the wheel, run pytest against it"
-python3 -m venv "$work/venv"
+# Debian's system python3 has no ensurepip without python3-venv: fall back to virtualenv.
+if ! python3 -m venv "$work/venv" >/dev/null 2>&1; then
+    rm -rf "$work/venv"
+    python3 -m pip install --quiet virtualenv
+    python3 -m virtualenv --quiet "$work/venv"
+fi
 "$work/venv/bin/python" -m pip install --quiet "${wheel}[test]"
 cd "$work"
 set +e
