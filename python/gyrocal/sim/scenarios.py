@@ -14,10 +14,12 @@ import json
 import math
 from dataclasses import dataclass, field
 
+from .._names import ANGLE_NAMES, ARCSEC, AXES, SCENARIO_NAMES
+
 __all__ = ["SimParams", "scenario_names", "scenario_params", "PAPER_PLAN"]
 
-MIS_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
-AXIS_KEYS = ("x", "y", "z")
+MIS_KEYS = ANGLE_NAMES
+AXIS_KEYS = AXES
 
 #: The paper's experiment plan (SPEC §4): (name, dither axis in G, azimuth lock angle psi, deg).
 PAPER_PLAN = (("east", "x", 90.0), ("north", "x", 0.0), ("azimuth", "z", 0.0))
@@ -138,11 +140,16 @@ _SWELL = dict(sea_model="swell")
 _SCENARIOS = {"paper2003": {}, "lab": _LAB, "moored": _MOORED, "sea_lines": _SEA_LINES,
               "swell": _SWELL}
 SEA_MODELS = ("sinusoid", "lines", "swell")
+# The command line lists gyrocal._names.SCENARIO_NAMES without importing the simulator; a
+# scenario added here must be added there too (and the reverse).
+if tuple(_SCENARIOS) != SCENARIO_NAMES:
+    raise ImportError(f"gyrocal._names.SCENARIO_NAMES {SCENARIO_NAMES} differs from the "
+                      f"simulator's scenarios {tuple(_SCENARIOS)}")
 
 
 def scenario_names() -> list[str]:
     """Names accepted by :func:`scenario_params` and ``simulate``."""
-    return list(_SCENARIOS)
+    return list(SCENARIO_NAMES)
 
 
 def _parse_bool(key, v):
@@ -241,7 +248,7 @@ def _validate(p: SimParams):
     mis = p.misalignment_arcsec
     for i in AXIS_KEYS:
         off = [mis[k] for k in MIS_KEYS if k[0] == i]
-        s = sum((a * math.pi / 648000.0) ** 2 for a in off)
+        s = sum((a * ARCSEC) ** 2 for a in off)
         need(s < 1.0, f"misalignments of gyro {i} leave no unit input axis")
     for k in AXIS_KEYS:
         need(p.scale_factor_ppm[k] > -1e6, "scale factor error must be > -1e6 ppm")
