@@ -49,7 +49,7 @@ void SeaSolver::configure(const EstimatorSetup &setup, int channels) {
     period_.assign(cap, 0);
     grid_.assign(cap, 0);
     X_.assign(cap * kMaxSeaRegressors, 0.0);
-    kin_.assign(cap * 2 * static_cast<size_t>(channels), 0.0);
+    kin_.assign(cap * static_cast<size_t>(channels), 0.0);
     pc_ = 4 + 2 * (setup.cfg.harmonics - 1) + setup.cfg.drift_order + 1;
     Xc_.assign(cap * static_cast<size_t>(pc_), 0.0);
     const size_t PP = static_cast<size_t>(kMaxSeaRegressors) * kMaxSeaRegressors;
@@ -325,33 +325,21 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     out.theta = std::complex<double>(beta[0] + beta[2] * ubar_, -(beta[1] + beta[3] * ubar_));
     out.theta_slope = std::complex<double>(beta[2], -beta[3]);
 
-    // Kinematic columns (docs/estimators.md): every channel's rate projected off the common
-    // columns, so that it carries no dither response into the coupling whatever the geometry,
-    // and its rate * tan(dither angle) as it is (the product of a dither response with
-    // tan(theta) lies at 0 and 2 f0, never at f0).
+    // Kinematic columns (docs/estimators.md): every channel's rate * tan(dither angle). The
+    // gyro that is horizontal and perpendicular to the dither axis senses the vertical rate
+    // through the dither tilt, omega_v sin(theta), while the vertical gyro reads
+    // omega_v cos(theta): their ratio is tan(theta). A dither response times tan(theta) lies
+    // at 0 and 2 f0, never at f0, so these columns cannot take the coupling along. The rates
+    // themselves are no columns: as they are, each carries its own channel's dither response
+    // into the coupling (all of it where the sea turns the platform about the dither axis);
+    // projected off the dither columns, they could not change the coupling at all
+    // (Frisch-Waugh) and would only hide from the residual, and so from sigma, the motion
+    // they leave in it.
     const bool kin = cfg.kinematic_regressors != 0;
-    if (kin) {
-        for (int j = 0; j < nch_; ++j) {
-            const double *g = rec.g[j].data();
-            st = wls(pc_, g, beta, false, slot);
-            if (st != GYROCAL_OK) return st;
-            double *r = kin_.data() + static_cast<size_t>(2 * j) * n;
-            double *t = kin_.data() + static_cast<size_t>(2 * j + 1) * n;
-            double rr = 0.0, gg = 0.0;
-            for (int64_t b = 0; b < n_; ++b) {
-                double fit = 0.0;
-                for (int p = 0; p < pc_; ++p) fit += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
-                r[b] = g[b] - fit;
-                t[b] = rec.gt[j][static_cast<size_t>(b)];
-                rr += v_[b] * r[b] * r[b];
-                gg += v_[b] * g[b] * g[b];
-            }
-            // A channel with nothing beyond the common columns (a dead or noise-free one) has no
-            // rate to offer (docs: below 1e-20 of its own power).
-            usable_[2 * j] = rr > 1e-20 * gg;
-            usable_[2 * j + 1] = true;
-        }
-    }
+    if (kin)
+        for (int j = 0; j < nch_; ++j)
+            std::memcpy(kin_.data() + static_cast<size_t>(j) * n, rec.gt[j].data(),
+                        sizeof(double) * static_cast<size_t>(n_));
 
     // The periodogram's grid and its searchable bins.
     const int64_t n_grid = n_ > 0 ? grid_[static_cast<size_t>(n_ - 1)] + 1 : 1;
@@ -374,11 +362,13 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     const double ln2 = std::log(2.0);
     const double near_w = std::fmax(0.25 * f0, 16.0 / T_rec_), near_min = 2.0 / T_rec_;
 
-    // White-noise floor of every kinematic column (the projected rates are the channels'
-    // residuals off the common columns): the median periodogram over the upper half of the
-    // block-rate band, where ship motion has no energy.
+    // White-noise floors (the median periodogram over the upper half of the block-rate band,
+    // where ship motion has no energy) of every kinematic column, then of every channel.
     if (kin)
-        for (int q = 0; q < 2 * nch_; ++q) floor_[q] = noise_floor(kin_.data() + static_cast<size_t>(q) * n);
+        for (int j = 0; j < nch_; ++j) {
+            floor_[j] = noise_floor(kin_.data() + static_cast<size_t>(j) * n);
+            floor_[nch_ + j] = noise_floor(rec.g[j].data());
+        }
 
     // Batches for the noise (as the plain ls): B = 2^l periods, >= 8 complete batches.
     int level = 0;
@@ -394,12 +384,9 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         // scaled copy of a disturbance is no regressor: errors in variables, docs).
         int Pb = pc_;
         if (kin) {
-            int cand[2 * GYROCAL_MAX_CHANNELS], n_cand = 0;
-            for (int j = 0; j < nch_; ++j) {
-                if (j == i) continue;
-                for (int q = 2 * j; q < 2 * j + 2; ++q)
-                    if (usable_[q]) cand[n_cand++] = q;
-            }
+            int cand[GYROCAL_MAX_CHANNELS], n_cand = 0;
+            for (int j = 0; j < nch_; ++j)
+                if (j != i && floor_[j] > 0.0) cand[n_cand++] = j;  // (a dead channel offers nothing)
             for (;;) {
                 Pb = pc_;
                 for (int c2 = 0; c2 < n_cand; ++c2, ++Pb)
@@ -408,14 +395,14 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
                                 sizeof(double) * static_cast<size_t>(n_));
                 set_column_products(pc_, Pb - pc_, Pb);
                 // (noise-free channel: nothing to amplify, every column stays)
-                if (n_cand == 0 || !(floor_[2 * i] > 0.0)) break;
+                if (n_cand == 0 || !(floor_[nch_ + i] > 0.0)) break;
                 st = wls(Pb, y, beta, false, slot);
                 if (st != GYROCAL_OK) return st;
                 int worst = -1;
                 double worst_gain = 0.5;
                 for (int c2 = 0; c2 < n_cand; ++c2) {
                     const double b2 = beta[pc_ + c2];
-                    const double gain = b2 * b2 * floor_[cand[c2]] / floor_[2 * i];
+                    const double gain = b2 * b2 * floor_[cand[c2]] / floor_[nch_ + i];
                     if (gain > worst_gain) worst_gain = gain, worst = c2;
                 }
                 if (worst < 0) break;

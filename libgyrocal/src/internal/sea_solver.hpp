@@ -71,9 +71,8 @@ private:
     std::vector<double> tau_, u_, L_, v_, Lg_, h_, theta_, e_, s_, y_, vx_;
     std::vector<int64_t> period_, grid_;
     // Design matrix (column-major, cap_ rows, kMaxSeaRegressors columns) and common columns.
-    std::vector<double> X_, Xc_, kin_;
-    bool usable_[2 * GYROCAL_MAX_CHANNELS] = {false, false, false, false, false, false};
-    double floor_[2 * GYROCAL_MAX_CHANNELS] = {0};  // white-noise floor of each kinematic column  // kin_: (projected rate, rate tan theta) per channel
+    std::vector<double> X_, Xc_, kin_;  // kin_: each channel's rate * tan(theta)
+    double floor_[2 * GYROCAL_MAX_CHANNELS] = {0};  // white-noise floors: the columns, then the channels  // kin_: (projected rate, rate tan theta) per channel
     // Normal matrix of the current design and the Cholesky / inverse workspaces (P x P).
     std::vector<double> A_, Ae_, chol_, inv_, d_, rhs_, tmp_, beta_, tmp2_;
     // Periodogram.

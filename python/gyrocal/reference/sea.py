@@ -238,18 +238,9 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     Theta = (beta_th[0] + beta_th[2] * ubar) - 1j * (beta_th[1] + beta_th[3] * ubar)
     X1 = beta_th[2] - 1j * beta_th[3]
 
-    # kinematic regressors: each channel's rate, projected off the common regressors (so the
-    # regressor carries nothing that the dither line could explain: no coupling bias whatever
-    # the geometry), and its product with the dither angle, raw (the product of the rate's
-    # dither response with the dither angle lies at 0 and 2 f0, never at f0)
-    kin = []
-    usable = []
-    if config.kinematic_regressors:
-        for j in range(nch):
-            rate = bt.g[:, j] - Xc @ common.solve(bt.g[:, j])
-            kin.append(np.column_stack([rate, bt.gt[:, j]]))
-            # a channel with nothing beyond the common columns has no rate to offer
-            usable.append((float(np.sum(v * rate * rate)) > 1e-20 * float(np.sum(v * bt.g[:, j] ** 2)), True))
+    # kinematic columns: every channel's rate * tan(dither angle), as it is (docs: why the
+    # rates themselves are no columns)
+    kin = [bt.gt[:, j] for j in range(nch)] if config.kinematic_regressors else []
 
     # noise batches (as plain ls): B = 2^l periods, the largest l leaving >= 8 batches
     level = max([l for l in range(24) if K // 2 ** l >= 8] or [0])
@@ -280,23 +271,23 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         np.add.at(spec, grid, v * x)
         return np.abs(np.fft.rfft(spec)) ** 2
 
-    # white-noise floor of each kinematic column: the median periodogram over the upper half
-    # of the block-rate band
+    # white-noise floors: the median periodogram over the upper half of the block-rate band
     upper = (freqs >= 0.5 * f_top) & (freqs < f_top)
-    floor = [[float(np.median(periodogram(col[:, q])[upper])) for q in range(2)] for col in kin]
+    floor_kin = [float(np.median(periodogram(col)[upper])) for col in kin]
+    floor_ch = [float(np.median(periodogram(bt.g[:, j])[upper])) for j in range(nch)]
 
     channels = []
     for i in range(nch):
         y = bt.g[:, i]
         # kinematic columns of the other channels, less any that would add more white noise
         # to this channel than half its own (errors in variables, docs)
-        cand = [(j, q) for j in range(nch) if j != i for q in range(2) if usable[j][q]] if config.kinematic_regressors else []
+        cand = [j for j in range(nch) if j != i and floor_kin[j] > 0] if config.kinematic_regressors else []
         while True:
-            Xb = np.column_stack([Xc] + [kin[j][:, q] for j, q in cand])
-            if not cand or not floor[i][0] > 0:   # noise-free channel: nothing to amplify
+            Xb = np.column_stack([Xc] + [kin[j] for j in cand])
+            if not cand or not floor_ch[i] > 0:   # noise-free channel: nothing to amplify
                 break
             beta = _Wls(Xb, v).solve(y)
-            gains = [beta[Pc + c] ** 2 * floor[j][q] / floor[i][0] for c, (j, q) in enumerate(cand)]
+            gains = [beta[Pc + c] ** 2 * floor_kin[j] / floor_ch[i] for c, j in enumerate(cand)]
             worst = int(np.argmax(gains))
             if not gains[worst] > 0.5:
                 break

@@ -1,0 +1,158 @@
+/* The ls estimator at sea (docs/estimators.md, "Method ls at sea") against known couplings:
+ * a strong line nobody declared, a broadband vertical rate seen through the dither tilt, the
+ * white-noise bound of the coupling's sigma, and the fallback past max_record_s. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "signals.h"
+#include "testing.h"
+
+#define ARCSEC (M_PI / 648000.0)
+
+static gyrocal_status run(const gyrocal_estimator_config *cfg, const signal_data *d,
+                          gyrocal_dither_result *r) {
+    gyrocal_estimator *e = NULL;
+    gyrocal_status st = gyrocal_estimator_create(cfg, &e);
+    if (st != GYROCAL_OK) {
+        fprintf(stderr, "create: %s\n", gyrocal_create_error());
+        return st;
+    }
+    st = gyrocal_estimator_push(e, d->n, d->t, 1, d->dither, 1, d->gyro, 3, 1);
+    if (st == GYROCAL_OK) st = gyrocal_estimator_result(e, r);
+    if (st != GYROCAL_OK) fprintf(stderr, "estimator: %s\n", gyrocal_estimator_last_error(e));
+    gyrocal_estimator_destroy(e);
+    return st;
+}
+
+static gyrocal_estimator_config plain_ls(void) {
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+    cfg.kinematic_regressors = 0;
+    cfg.max_lines = 0;
+    return cfg;
+}
+
+/* White-noise bound of the in-phase coupling over T seconds at fs: sqrt(2 / (fs T)) sigma /
+ * (theta0 w0), the variance of a least-squares cosine amplitude. */
+static double coupling_bound(double sigma, double fs, double T, double theta0, double w0) {
+    return sqrt(2.0 / (fs * T)) * sigma / (theta0 * w0);
+}
+
+static void test_undeclared_line_is_found_and_removed(void) {
+    signal_spec s;
+    signal_default(&s);
+    const double w0 = 2.0 * M_PI / 20.0;
+    const double c[3] = {62 * ARCSEC, -1.0002, 35 * ARCSEC};
+    for (int k = 0; k < 3; ++k) {
+        s.coupling[k] = c[k];
+        s.noise[k] = 1.45e-6;  /* the paper2003 gyros' ARW at 100 Hz */
+        s.dist_amp[k] = 3.0 * s.theta0 * w0;  /* three times the full dither rate */
+    }
+    s.dist_hz = 0.0731;  /* 13.7 s: not a dither harmonic, nobody declares it */
+    s.seed = 7;
+    signal_data d = signal_make(&s);
+    gyrocal_dither_result plain, sea;
+    gyrocal_estimator_config cfg = plain_ls();
+    CHECK_STATUS(run(&cfg, &d, &plain), GYROCAL_OK);
+    cfg = signal_config(GYROCAL_METHOD_LS);
+    CHECK_STATUS(run(&cfg, &d, &sea), GYROCAL_OK);
+    const double bound = coupling_bound(1.45e-6, 100.0, 600.0, s.theta0, w0);
+    for (int k = 0; k < 3; ++k) {
+        /* the plain fit leaks the line: 3 full dither rates at 0.023 Hz from f0, through the
+         * taper's sidelobes */
+        CHECK(fabs(plain.coupling[k] - c[k]) > 10.0 * bound, "the plain ls is hurt by the undeclared line");
+        CHECK_CLOSE(sea.coupling[k], c[k], 0.0, 4.0 * sea.coupling_std[k], "ls at sea within 4 sigma");
+        CHECK(sea.coupling_std[k] > 0.8 * bound && sea.coupling_std[k] < 2.0 * bound,
+              "ls at sea sigma near the white-noise bound");
+        int found = 0;
+        for (int l = 0; l < sea.n_lines[k]; ++l)
+            if (fabs(sea.lines_hz[k][l] - s.dist_hz) < 1e-5) found = 1;
+        CHECK(found, "the line's frequency is found to 1e-5 Hz");
+    }
+    CHECK(!(sea.flags & GYROCAL_FLAG_SEA_OFF), "the sea stage ran");
+    signal_free(&d);
+}
+
+/* A broadband vertical rate omega_v (200 random tones over 0.01-1 Hz plus the earth's
+ * vertical rate, none declared): the vertical gyro 2 reads omega_v cos(theta), the horizontal
+ * gyro 0, perpendicular to the dither axis, omega_v sin(theta) through the dither tilt. The
+ * kinematic column g2 tan(theta) removes it from gyro 0 exactly. */
+static void test_kinematic_product_removes_the_tilted_vertical_rate(void) {
+    signal_spec s;
+    signal_default(&s);
+    const double w0 = 2.0 * M_PI / 20.0;
+    const double c[3] = {62 * ARCSEC, -1.0002, 35 * ARCSEC};
+    for (int k = 0; k < 3; ++k) {
+        s.coupling[k] = c[k];
+        s.noise[k] = 1.45e-6;
+    }
+    s.seed = 11;
+    signal_data d = signal_make(&s);
+    unsigned state = 12345;
+    enum { TONES = 200 };
+    double f[TONES], a[TONES], ph[TONES];
+    for (int j = 0; j < TONES; ++j) {
+        f[j] = 0.01 * pow(100.0, (double)(j + 0.5) / TONES) * (1.0 + 0.01 * signal_gauss(&state));
+        a[j] = 2e-3 * signal_gauss(&state);
+        ph[j] = 2.0 * M_PI * (double)j / 7.0;
+    }
+    for (size_t i = 0; i < d.n; ++i) {
+        double wv = 5.7e-5;
+        for (int j = 0; j < TONES; ++j) wv += a[j] * sin(2.0 * M_PI * f[j] * d.t[i] + ph[j]);
+        const double th = s.theta0 * sin(w0 * d.t[i]);
+        d.gyro[3 * i + 0] += wv * sin(th);
+        d.gyro[3 * i + 2] += wv * cos(th);
+    }
+    gyrocal_dither_result plain, sea;
+    gyrocal_estimator_config cfg = plain_ls();
+    CHECK_STATUS(run(&cfg, &d, &plain), GYROCAL_OK);
+    cfg = signal_config(GYROCAL_METHOD_LS);
+    CHECK_STATUS(run(&cfg, &d, &sea), GYROCAL_OK);
+    const double bound = coupling_bound(1.45e-6, 100.0, 600.0, s.theta0, w0);
+    CHECK(fabs(plain.coupling[0] - c[0]) > 5.0 * bound, "the plain fit is hurt by the tilted vertical rate");
+    CHECK_CLOSE(sea.coupling[0], c[0], 0.0, 4.0 * sea.coupling_std[0], "gyro 0 within 4 sigma at sea");
+    CHECK(sea.coupling_std[0] < 3.0 * bound, "gyro 0: sigma within 3x the white-noise bound");
+    CHECK_CLOSE(sea.coupling[0], c[0], 0.0, 4.0 * bound, "gyro 0 within 4x the white-noise bound");
+    /* gyro 2 has omega_v at f0 itself and nobody measures it for it: sigma must say so */
+    CHECK_CLOSE(sea.coupling[2], c[2], 0.0, 4.0 * sea.coupling_std[2], "gyro 2 within its (large) sigma");
+    CHECK(sea.coupling_std[2] > 10.0 * bound, "gyro 2's sigma admits the motion at f0");
+    signal_free(&d);
+}
+
+static void test_record_past_max_record_s_is_the_plain_fit(void) {
+    signal_spec s;
+    signal_default(&s);
+    for (int k = 0; k < 3; ++k) s.noise[k] = 1e-6;
+    s.coupling[1] = -1.0;
+    signal_data d = signal_make(&s);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+    cfg.max_record_s = 300.0;  /* the record has 600 s of whole periods */
+    gyrocal_dither_result capped, plain;
+    CHECK_STATUS(run(&cfg, &d, &capped), GYROCAL_OK);
+    gyrocal_estimator_config pcfg = plain_ls();
+    CHECK_STATUS(run(&pcfg, &d, &plain), GYROCAL_OK);
+    CHECK(capped.flags & GYROCAL_FLAG_SEA_OFF, "SEA_OFF flagged");
+    for (int k = 0; k < 3; ++k) {
+        CHECK(capped.coupling[k] == plain.coupling[k], "bitwise the plain fit");
+        CHECK(capped.coupling_std[k] == plain.coupling_std[k], "bitwise the plain std");
+        CHECK(capped.n_lines[k] == 0, "no lines");
+    }
+    /* invalid settings are refused with the field's name */
+    gyrocal_estimator *e = NULL;
+    cfg.max_lines = GYROCAL_MAX_FOUND_LINES + 1;
+    CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_E_INVALID_ARG);
+    CHECK(strstr(gyrocal_create_error(), "max_lines") != NULL, "message names max_lines");
+    cfg = signal_config(GYROCAL_METHOD_LS);
+    cfg.line_false_alarm = 1.0;
+    CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_E_INVALID_ARG);
+    CHECK(strstr(gyrocal_create_error(), "line_false_alarm") != NULL, "message names line_false_alarm");
+    signal_free(&d);
+}
+
+int main(void) {
+    test_undeclared_line_is_found_and_removed();
+    test_kinematic_product_removes_the_tilted_vertical_rate();
+    test_record_past_max_record_s_is_the_plain_fit();
+    return gyrocal_test_finish("test_estimator_sea");
+}
