@@ -2,7 +2,8 @@
 
 docs/estimators.md fixes the tolerances: couplings, quadratures and dither figures to 1e-10
 relative; the noise-derived quantities (stds, noise level) to 1e-6, because the streaming
-noise sum keeps fewer digits than the direct one.
+noise sum keeps fewer digits than the direct one. The ls at sea is checked on paper2003 (its
+declared lines as hints) and, with nothing declared, on sea_lines and swell.
 """
 from __future__ import annotations
 
@@ -19,7 +20,13 @@ def session() -> sim.SimSession:
     return sim.simulate("paper2003", seed=3, duration_s=420.0, overrides={"declare_sea": True})
 
 
+#: "ls" is the default ls at sea; "ls_plain" the plain ls fit (no kinematic columns, no search).
+PLAIN = dict(kinematic_regressors=False, max_lines=0)
+
+
 def run_both(exp: sim.SimExperiment, method: str, **options):
+    if method == "ls_plain":
+        method, options = "ls", {**PLAIN, **options}
     kwargs = dict(sample_rate_hz=100.0, dither_period_s=exp.dither_period_s,
                   dither_amplitude_rad=np.deg2rad(exp.dither_amplitude_deg), method=method,
                   settle_s=exp.settle_s + 1.0, dither_start_s=exp.settle_s,
@@ -40,7 +47,7 @@ def assert_close(c, r, rtol, what, scale=None):
     assert err <= rtol, f"{what}: C {c} vs reference {r}, relative error {err:.2e} > {rtol:.0e}"
 
 
-@pytest.mark.parametrize("method", ["ls", "paper"])
+@pytest.mark.parametrize("method", ["ls", "ls_plain", "paper"])
 @pytest.mark.parametrize("index", [0, 1, 2])
 def test_c_equals_reference(session, method, index):
     exp = session.experiments[index]
@@ -54,16 +61,36 @@ def test_c_equals_reference(session, method, index):
         scale = np.maximum(scale, np.sqrt(np.mean(exp.gyro ** 2, axis=0)) / theta0_w0)
     assert_close(c.coupling, r.coupling, 1e-10, "coupling", scale=scale)
     # A quadrature is a second component of the same phasor: relative to the channel's phasor.
-    assert_close(c.quadrature, r.quadrature, 1e-10, "quadrature",
-                 scale=np.maximum(scale, np.hypot(r.coupling, r.quadrature)))
+    # (ls at sea: to 1e-11 absolute, 2e-6 arcsec: its line frequencies are refined
+    # iteratively from the fit, whose rounding differs between the two implementations, and a
+    # line near f0 turns the quadrature by that much)
+    qscale = np.maximum(scale, np.hypot(r.coupling, r.quadrature))
+    if method == "ls":
+        assert_close(c.quadrature, r.quadrature, 1e-11, "quadrature", scale=np.ones(3))
+    else:
+        assert_close(c.quadrature, r.quadrature, 1e-10, "quadrature", scale=qscale)
     assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
     for name in ("dither_amplitude_rad", "dither_frequency_hz"):
         assert_close(getattr(c, name), getattr(r, name), 1e-10, name)
     assert abs(c.dither_phase_rad - r.dither_phase_rad) <= 1e-10
     assert (c.periods, c.samples_used, c.flags) == (r.periods, r.samples_used, r.flags)
-    if method == "ls":
+    if method != "paper":
         assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
         assert_close(c.bias_rad_s, r.bias_rad_s, 1e-8, "bias")
+
+
+@pytest.mark.parametrize("scenario", ["sea_lines", "swell"])
+def test_c_equals_reference_at_sea_with_nothing_declared(scenario):
+    # The ls at sea on its own ground: lines found, kinematic columns dropped or kept, sigma
+    # near f0 -- every data-dependent choice must come out the same in both implementations.
+    exp = sim.simulate(scenario, seed=2, duration_s=300.0).experiments[0]
+    assert not exp.disturbance_hz
+    c, r = run_both(exp, "ls")
+    assert any(len(x) for x in c.lines_hz), "the search found lines"
+    assert_close(c.coupling, r.coupling, 1e-9, "coupling", scale=np.maximum(np.abs(r.coupling), 1e-4))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
+    assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
+    assert c.flags == r.flags
 
 
 def test_c_equals_reference_with_bad_samples(session):
@@ -72,14 +99,14 @@ def test_c_equals_reference_with_bad_samples(session):
     gyro[5000, 1] = np.nan
     gyro[7000, 0] = np.inf
     bad = sim.SimExperiment(**{**exp.__dict__, "gyro": gyro})
-    for method in ("ls", "paper"):
+    for method in ("ls", "ls_plain", "paper"):
         c, r = run_both(bad, method, saturation_rad_s=0.05)
         assert (c.n_nonfinite, c.n_saturated) == (r.n_nonfinite, r.n_saturated)
         assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with bad samples",
                      scale=np.maximum(np.abs(r.coupling), 1e-3))
 
 
-@pytest.mark.parametrize("method", ["ls", "paper"])
+@pytest.mark.parametrize("method", ["ls", "ls_plain", "paper"])
 def test_c_equals_reference_with_bad_samples_in_unfinished_period(session, method):
     # Results asked for while the period holding a bad sample is still being pushed: only
     # complete periods count, so that bad sample must not change anything yet (a dropped block

@@ -45,8 +45,13 @@ def make_record(duration=620.0, fs=FS, t_first=1000.0, t_d=1003.7, c=(3e-4,), q=
     return t, theta, dtheta, g
 
 
+#: The plain ls fit, which this file checks against analytic truth (the ls at sea is checked
+#: against the C library in test_cross_check.py and against truth in tests/c/test_estimator_sea.c).
+PLAIN = dict(kinematic_regressors=False, max_lines=0)
+
+
 def cfg(**kw):
-    base = dict(sample_rate_hz=FS, dither_amplitude_rad=THETA0, dither_period_s=T0, channels=1)
+    base = dict(sample_rate_hz=FS, dither_amplitude_rad=THETA0, dither_period_s=T0, channels=1, **PLAIN)
     base.update(kw)
     return EstimatorConfig(**base)
 
@@ -106,7 +111,7 @@ def test_ls_non_integer_samples_per_period():
     c = -1.7e-4
     t, theta, _, g = make_record(duration=200.0, fs=10.0, period=2.05, c=(c,), q=(3e-5,),
                                  bias=1e-5, t_d=1000.0)
-    conf = EstimatorConfig(10.0, THETA0, 2.05, channels=1, settle_s=3.0)
+    conf = EstimatorConfig(10.0, THETA0, 2.05, channels=1, settle_s=3.0, **PLAIN)
     r = estimate(conf, t, theta, g)
     assert abs(r.coupling[0] / c - 1) < 1e-9
     n_used = len(t) - 30
@@ -332,7 +337,7 @@ def test_dither_frequency_off_nominal():
 def _scatter_trials(noise_fn, seed, trials=200):
     """Short record (20 periods of 2 s at 20 Hz); returns estimates, stds, noise levels."""
     fs, period, theta0 = 20.0, 2.0, 0.05
-    conf = EstimatorConfig(fs, theta0, period, channels=1, settle_s=0.0)
+    conf = EstimatorConfig(fs, theta0, period, channels=1, settle_s=0.0, **PLAIN)
     n = int(20.5 * period * fs)
     t = np.arange(n) / fs
     w = 2 * math.pi / period
