@@ -157,10 +157,9 @@ def run(args) -> int:
 
     if args.plot:
         check_writable(args.plot, args.force)
-    # The paper's scenario with its ship lines declared, as the demo always ran: the simulator
-    # no longer declares the sea by default (issue 10); drop this once ls finds lines itself.
-    session = simulate("paper2003", seed=args.seed, duration_s=args.duration,
-                       overrides={"declare_sea": True})
+    # The paper's scenario as a crew would log it: nothing about the ship's motion declared
+    # (the ls method finds its lines itself, docs/estimators.md).
+    session = simulate("paper2003", seed=args.seed, duration_s=args.duration)
     cal_paper, err_paper = _calibrate(session, "paper")
     cal_ls, err_ls = _calibrate(session, "ls")
     dur = args.duration if args.duration is not None else session.params.get("dither_s")
