@@ -119,22 +119,63 @@ def bench_estimator(quick: bool) -> list[dict]:
     print("| method | lines | push ns/sample | numpy+scipy ns/sample | speedup (min) [median] "
           "| c0 est (true 1e-4) |")
     print("|---|---:|---:|---:|---:|---:|")
-    for method in ("ls", "paper"):
-        for lines in (0, 2):
-            est = gyrocal.DitherEstimator(FS, T0, THETA0, method=method, channels=3,
-                                          settle_s=SETTLE, disturbance_hz=LINES[:lines])
+    configs = [("ls", 0, {}), ("ls", 2, {}), ("ls plain", 0, PLAIN), ("paper", 0, {}), ("paper", 2, {})]
+    for label, lines, extra in configs:
+        method = label.split()[0]
+        est = gyrocal.DitherEstimator(FS, T0, THETA0, method=method, channels=3,
+                                      settle_s=SETTLE, disturbance_hz=LINES[:lines], **extra)
+
+        def push():
+            est.reset()
+            est.push(t, dither, gyro)
+
+        tp, ts = interleaved([push, scipy_pipeline], reps)
+        r = ratios(ts, tp)
+        c0 = est.result().coupling[0]
+        rows.append(dict(method=label, lines=lines, push_ns=min(tp) / n * 1e9,
+                         scipy_ns=min(ts) / n * 1e9, speedup_min=r[0], speedup_median=r[1]))
+        print(f"| {label} | {lines} | {min(tp) / n * 1e9:.2f} | {min(ts) / n * 1e9:.2f} | "
+              f"{fmt_ratio(r)} | {c0:.4g} |", flush=True)
+    print()
+    return rows
+
+
+#: The plain ls fit (no kinematic columns, no line search), for comparison.
+PLAIN = dict(kinematic_regressors=False, max_lines=0)
+
+
+def bench_result(quick: bool) -> list[dict]:
+    """What result() costs at sea: one 600 s experiment per scenario, against the push of the
+    same record in the same process (a ratio, as everything here)."""
+    import gyrocal
+    from gyrocal import sim
+
+    rows = []
+    print("## DitherEstimator.result() at sea (600 s of dither, 3 channels, nothing declared)\n")
+    print("| scenario | experiment | lines found | result() ms (min) | push ms (min) | result / push |")
+    print("|---|---|---|---:|---:|---:|")
+    reps = 2 if quick else 3
+    for scenario in ("paper2003", "sea_lines"):
+        for e in sim.simulate(scenario, seed=1).experiments:
+            est = gyrocal.DitherEstimator(FS, T0, THETA0, settle_s=e.settle_s)
 
             def push():
                 est.reset()
-                est.push(t, dither, gyro)
+                est.push(e.t, e.dither, e.gyro)
 
-            tp, ts = interleaved([push, scipy_pipeline], reps)
-            r = ratios(ts, tp)
-            c0 = est.result().coupling[0]
-            rows.append(dict(method=method, lines=lines, push_ns=min(tp) / n * 1e9,
-                             scipy_ns=min(ts) / n * 1e9, speedup_min=r[0], speedup_median=r[1]))
-            print(f"| {method} | {lines} | {min(tp) / n * 1e9:.2f} | {min(ts) / n * 1e9:.2f} | "
-                  f"{fmt_ratio(r)} | {c0:.4g} |", flush=True)
+            def result():
+                return est.result()
+
+            push()
+            tp, tr = [], []
+            for _ in range(reps):
+                a = time.perf_counter(); push(); tp.append(time.perf_counter() - a)
+                a = time.perf_counter(); res = result(); tr.append(time.perf_counter() - a)
+            lines = "/".join(str(len(x)) for x in res.lines_hz)
+            rows.append(dict(scenario=scenario, experiment=e.name, result_ms=min(tr) * 1e3,
+                             push_ms=min(tp) * 1e3))
+            print(f"| {scenario} | {e.name} | {lines} | {min(tr) * 1e3:.0f} | {min(tp) * 1e3:.1f} | "
+                  f"{min(tr) / min(tp):.0f} |", flush=True)
     print()
     return rows
 
@@ -305,6 +346,7 @@ def main() -> int:
     if not args.skip_memory:
         results["memory"] = bench_memory(args.quick)
     results["estimator"] = bench_estimator(args.quick)
+    results["result_at_sea"] = bench_result(args.quick)
     results["compensator"] = bench_compensator(args.quick)
     gc.enable()
     if args.json:
