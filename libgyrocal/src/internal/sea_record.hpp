@@ -13,28 +13,17 @@
 namespace gyrocal {
 
 // tan(x) for the per-sample kinematic products, without a libm call per sample. Dither angles
-// are a few degrees, where the odd Taylor polynomial through x^23 is exact to rounding
-// (|x| <= 0.25: the first dropped term is below 1e-19 of tan x); larger angles take std::tan.
+// are a few degrees: for |x| <= 0.1 rad (5.7 deg) the odd Taylor polynomial through x^15 is
+// exact to rounding (the first dropped term is below 1e-19 of tan x), evaluated by Estrin's
+// scheme so that few multiplies sit on the dependency chain; larger angles take std::tan.
 inline double kinematic_tan(double x) {
-    if (!(std::fabs(x) <= 0.25)) return std::tan(x);
-    // tan x = x + x^3/3 + 2x^5/15 + 17x^7/315 + ...: the coefficients of x^3 ... x^23.
-    static constexpr double c[11] = {
-        1.0 / 3.0,
-        2.0 / 15.0,
-        17.0 / 315.0,
-        62.0 / 2835.0,
-        1382.0 / 155925.0,
-        21844.0 / 6081075.0,
-        929569.0 / 638512875.0,
-        6404582.0 / 10854718875.0,
-        443861162.0 / 1856156927625.0,
-        18888466084.0 / 194896477400625.0,
-        113927491862.0 / 2900518163668125.0,
-    };
-    const double x2 = x * x;
-    double p = c[10];
-    for (int k = 9; k >= 0; --k) p = p * x2 + c[k];
-    return x + x * x2 * p;
+    if (!(std::fabs(x) <= 0.1)) return std::tan(x);
+    // tan x = x + x^3 P(x^2), P(z) = 1/3 + 2z/15 + 17z^2/315 + 62z^3/2835 + ...
+    constexpr double c0 = 1.0 / 3.0, c1 = 2.0 / 15.0, c2 = 17.0 / 315.0, c3 = 62.0 / 2835.0,
+                     c4 = 1382.0 / 155925.0, c5 = 21844.0 / 6081075.0, c6 = 929569.0 / 638512875.0;
+    const double z = x * x, z2 = z * z, z4 = z2 * z2;
+    const double p = (c0 + c1 * z) + z2 * (c2 + c3 * z) + z4 * ((c4 + c5 * z) + z2 * c6);
+    return x + x * z * p;
 }
 
 struct SeaRecord {
