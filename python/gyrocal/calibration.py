@@ -307,9 +307,10 @@ def _is_session(obj) -> bool:
 _SAMPLE_RE = re.compile(r"sample (\d+)")
 
 
-def _feed_file(e: ManifestExperiment, chunk_rows: int):
+def _feed_file(e: ManifestExperiment, chunk_rows: int, columns: dict | None = None):
     def feed(est):
-        for ch in iter_log_chunks(e.file, e.units, chunk_rows, REQUIRED_COLUMNS, e.format):
+        for ch in iter_log_chunks(e.file, e.units, chunk_rows, REQUIRED_COLUMNS, e.format,
+                                  columns=e.columns or columns):
             try:
                 est.push(ch.t, ch.dither, ch.gyro)
             except TimeError as err:
@@ -331,7 +332,7 @@ def _sha256_file(path) -> str:
     return h.hexdigest()
 
 
-def _specs_from_manifest(man: Manifest, chunk_rows: int) -> list:
+def _specs_from_manifest(man: Manifest, chunk_rows: int, columns: dict | None = None) -> list:
     out = []
     for e in man.experiments:
         out.append(_Spec(
@@ -339,7 +340,7 @@ def _specs_from_manifest(man: Manifest, chunk_rows: int) -> list:
             axis_vector=tuple(e.dither_axis_vector), psi_deg=e.psi_deg, psi_used_deg=e.psi_used_deg,
             amplitude_rad=e.dither_amplitude_rad, period_s=e.dither_period_s, settle_s=e.settle_s,
             sample_rate_hz=e.sample_rate_hz, disturbance_hz=tuple(e.disturbance_hz),
-            dither_start_s=e.dither_start_s, feed=_feed_file(e, chunk_rows), file=str(e.file),
+            dither_start_s=e.dither_start_s, feed=_feed_file(e, chunk_rows, columns), file=str(e.file),
             sha256=(lambda p=e.file: _sha256_file(p))))
     return out
 
@@ -371,7 +372,8 @@ def _utc_now() -> str:
 
 def calibrate(source, method: str = "ls", require_all: bool = False, *,
               chunk_rows: int = DEFAULT_CHUNK_ROWS, estimator_options: dict | None = None,
-              progress: Callable[[str], None] | None = None) -> Calibration:
+              progress: Callable[[str], None] | None = None,
+              columns: dict | None = None) -> Calibration:
     """Calibrate from a session.
 
     Parameters
@@ -390,6 +392,9 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
         unless given here.
     progress : callable, optional
         Called with each experiment's name before it is processed.
+    columns : dict, optional
+        The logs' column names (standard name -> name in the log, see
+        :func:`gyrocal.files.iter_table`) for experiments whose manifest gives no ``columns``.
 
     Raises
     ------
@@ -413,7 +418,7 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
     if isinstance(source, (str, os.PathLike)):
         source = load_manifest(source)
     if isinstance(source, Manifest):
-        specs = _specs_from_manifest(source, chunk_rows)
+        specs = _specs_from_manifest(source, chunk_rows, columns)
         src_info = {"kind": "manifest", "path": str(source.path), "sha256": source.sha256,
                     "metadata": source.metadata}
     elif _is_session(source):

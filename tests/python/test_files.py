@@ -371,16 +371,18 @@ def test_csv_chunked_reader_blocks_and_lines(tmp_path):
 
 
 def test_csv_error_in_a_late_block_is_raised_there_with_its_line(tmp_path):
-    log = make_log(n=1000)
+    # 3 MB: more than one of the reader's 1 MiB blocks, so the first rows stream out
+    log = make_log(n=50000)
     path = tmp_path / "a.csv"
     write_log(path, log)
     lines = path.read_text().splitlines()
-    lines[801] = lines[801].replace(",", ",x", 1)        # file line 802 = data row 800
+    lines[40001] = lines[40001].replace(",", ",x", 1)    # file line 40002 = data row 40000
     path.write_text("\n".join(lines) + "\n")
-    it = iter_log_chunks(path, chunk_rows=300)
-    assert next(it).n == 300 and next(it).n == 300       # the first blocks stream out fine
-    with expect_error(path, 802, "column 'dither'"):
-        next(it)
+    it = iter_log_chunks(path, chunk_rows=3000)
+    assert next(it).n == 3000 and next(it).n == 3000     # the first blocks stream out fine
+    with expect_error(path, 40002, "column 'dither'"):
+        for _ in it:
+            pass
 
 
 @pytest.mark.parametrize("ext", ["npz", "h5"])
@@ -469,7 +471,9 @@ def test_writer_is_invisible_until_commit(tmp_path):
     w.write({k: np.arange(3.0) for k in ("gx", "gy", "gz")})
     assert not target.exists()
     w.commit()
-    assert target.read_text().splitlines() == ["gx,gy,gz", "0.0,0.0,0.0", "1.0,1.0,1.0", "2.0,2.0,2.0"]
+    lines = target.read_text().splitlines()
+    assert lines[0] == "gx,gy,gz"        # numbers in shortest round-trip text ("1" or "1.0")
+    assert [[float(c) for c in ln.split(",")] for ln in lines[1:]] == [[0.0] * 3, [1.0] * 3, [2.0] * 3]
     assert _only(tmp_path) == ["out.csv"]
     # permissions as a plain open() would give them, not mkstemp's 0600
     (tmp_path / "plain").write_text("")

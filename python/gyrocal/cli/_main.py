@@ -129,14 +129,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fail (exit 3) unless every angle and scale factor is observable")
     c.add_argument("--chunk-rows", type=_positive_int, default=65536, metavar="N",
                    help="rows per block when streaming the logs (default 65536)")
+    c.add_argument("--columns", metavar="MAP", help="the logs' column names, e.g. "
+                   "t=timestamp,gx=w_RS_S_x,... (a manifest 'columns' key overrides it)")
     c.add_argument("--quiet", action="store_true", help="do not print the report")
     c.add_argument("--force", action="store_true", help="overwrite an existing output")
     c.set_defaults(func="calibrate")
 
     a = sub.add_parser("apply", help="correct a gyro log with a calibration (streaming)",
                        description="Apply omega_corrected = C (omega_meas - b) to the gx, gy, gz "
-                       "columns of a log (CSV, NPZ or HDF5) of any size; other columns are kept.")
-    a.add_argument("input", metavar="IN", help="input log (.csv, .npz, .h5)")
+                       "columns of a log (CSV, NPZ, HDF5, Parquet, Arrow IPC) of any size; other "
+                       "columns are kept.")
+    a.add_argument("input", metavar="IN", help="input log (.csv, .npz, .h5, .parquet, .arrow; "
+                   "- for standard input; with --dask a Parquet dataset folder)")
     a.add_argument("--cal", required=True, metavar="CAL.json", help="calibration file")
     a.add_argument("-o", "--output", required=True, metavar="OUT", help="corrected log")
     a.add_argument("--kind", choices=("rate", "increment"), default="rate",
@@ -149,6 +153,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="increment: sample interval in s (default: from the t column)")
     a.add_argument("--chunk-rows", type=_positive_int, default=65536, metavar="N",
                    help="rows per block (default 65536)")
+    a.add_argument("--format", metavar="FMT", help="format of IN/OUT given as - (csv, npz, "
+                   "hdf5, parquet, arrow)")
+    a.add_argument("--in-format", metavar="FMT", help="format of IN (default: its extension)")
+    a.add_argument("--out-format", metavar="FMT", help="format of OUT (default: its extension)")
+    a.add_argument("--columns", metavar="MAP", help="column names in IN, e.g. "
+                   "t=timestamp,gx=w_RS_S_x,gy=w_RS_S_y,gz=w_RS_S_z")
+    a.add_argument("--gyro-dataset", metavar="PATH", help="HDF5/NPZ: one (n, 3) gyro array, "
+                   "e.g. /imu/gyro")
+    a.add_argument("--time-dataset", metavar="PATH", help="HDF5: the time dataset, e.g. /imu/t")
+    a.add_argument("--dither-dataset", metavar="PATH", help="HDF5: the dither angle dataset")
+    a.add_argument("--dask", nargs="?", const="local", metavar="SCHEDULER",
+                   help="IN and OUT are Parquet dataset folders, corrected on Dask (a local "
+                   "cluster, or a scheduler address); needs gyrocal[dask]")
     a.add_argument("--force", action="store_true", help="overwrite an existing output")
     a.set_defaults(func="apply")
 

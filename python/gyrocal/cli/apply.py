@@ -1,8 +1,10 @@
 """``gyrocal apply``: calibration + log -> corrected log, streaming in blocks.
 
 Rates: ``C (omega - b)``; increments: ``C (dtheta - b dt)``.  Only ``gx``, ``gy``, ``gz`` change;
-every other column is copied (CSV: verbatim text).  The output is written atomically, so an
-error at any line leaves no output behind.
+every other column is copied (CSV to CSV: verbatim text).  Any log format in and out
+(``--format`` for ``-``, standard input/output), other loggers' column names through
+``--columns`` and the HDF5 dataset options.  The output is written atomically, so an error at
+any line leaves no output behind (standard output gets the bytes only at the end).
 """
 from __future__ import annotations
 
@@ -71,23 +73,106 @@ class _Steps:
         return self.dt
 
 
-def run(args) -> int:
-    from ..calibration import Calibration
-    from ..files import (GYRO_COLUMNS, STANDARD_COLUMNS, check_writable, iter_table, log_format,
-                         open_log_writer, unit_factor)
+def _column_map(args):
+    """--columns plus the HDF5 dataset options, as one ColumnMap (UsageError if bad)."""
+    from ..files import ColumnMap, parse_columns_option
 
-    src = pathlib.Path(args.input)
-    dst = pathlib.Path(args.output)
     try:
-        in_fmt, out_fmt = log_format(src), log_format(dst)
+        mapping = parse_columns_option(args.columns) if getattr(args, "columns", None) else {}
+        for key, opt in (("gyro", "gyro_dataset"), ("t", "time_dataset"),
+                         ("dither", "dither_dataset")):
+            value = getattr(args, opt, None)
+            if value:
+                if key in mapping:
+                    raise ValueError(f"--{opt.replace('_', '-')} and --columns both map {key!r}")
+                mapping[key] = value
+        return ColumnMap(mapping)
     except ValueError as err:
         raise UsageError(str(err)) from None
+
+
+def _formats(args, src, dst):
+    from ..files import LOG_FORMATS, log_format
+
+    both = getattr(args, "format", None)
+    fin = getattr(args, "in_format", None) or both
+    fout = getattr(args, "out_format", None) or (both if str(dst) == "-" else None)
+    for opt, f in (("--format/--in-format", fin), ("--out-format", fout)):
+        if f is not None and f not in LOG_FORMATS:
+            raise UsageError(f"{opt} {f!r} is not a log format (use {', '.join(LOG_FORMATS)})")
+    try:
+        return fin or log_format(src), fout or log_format(dst)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+
+
+def _output_columns(ch, cmap, y, in_fmt, out_fmt):
+    """The output block: the input's columns in order, the gyro ones replaced by ``y``.  A
+    mapped (n, 3) gyro array stays one column in NPZ/HDF5 and becomes gx, gy, gz elsewhere."""
+    from ..files import GYRO_COLUMNS, STANDARD_COLUMNS
+
+    sources = {cmap.source(g)[0]: j for j, g in enumerate(GYRO_COLUMNS)}
+    std_of = {cmap.source(s)[0]: s for s in STANDARD_COLUMNS if ch.has(s)}
+    gyro2d = cmap.as_dict().get("gyro")
+    cols = {}
+    for name in ch.names:
+        if gyro2d is not None and name == gyro2d:
+            if out_fmt in ("npz", "hdf5"):
+                cols[name] = y
+            else:
+                for j, g in enumerate(GYRO_COLUMNS):
+                    cols[g] = np.ascontiguousarray(y[:, j])
+            continue
+        if name in sources:
+            cols[name] = np.ascontiguousarray(y[:, sources[name]])
+        elif out_fmt == "csv" and in_fmt == "csv":
+            cols[name] = ch.raw(name)                  # text, copied verbatim
+        elif name in std_of:
+            cols[name] = ch.numeric(std_of[name])
+        else:
+            cols[name] = ch.text_or_numbers(name)
+    return cols
+
+
+def _progress(src, in_fmt):
+    """A progress bar on stderr when it is a terminal (rows against an estimate)."""
+    from .progress import ProgressBar
+
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        tty = False
+    if not tty or str(src) == "-":
+        return None
+    size = os.path.getsize(src)
+    if in_fmt == "csv":
+        with open(src, "rb") as fh:
+            head = fh.read(1 << 16)
+        lines = max(1, head.count(b"\n") - 1)
+        total = max(1, int(size / (len(head) / (lines + 1))) - 1)
+    else:
+        total = 0
+    return ProgressBar(total, label="apply", stream=sys.stderr) if total else None
+
+
+def run(args) -> int:
+    from ..calibration import Calibration
+    from ..files import GYRO_COLUMNS, check_writable, iter_table, open_log_writer, unit_factor
+
+    if getattr(args, "dask", None):
+        from ..dask import apply_dataset_cli
+        return apply_dataset_cli(args)
+    src = args.input if str(args.input) == "-" else pathlib.Path(args.input)
+    dst = args.output if str(args.output) == "-" else pathlib.Path(args.output)
+    in_fmt, out_fmt = _formats(args, src, dst)
     u_in, u_out = _units(args.kind, args.in_units, args.units)
-    if not src.is_file():
+    cmap = _column_map(args)
+    if src != "-" and not src.is_file():
         raise FileNotFoundError(f"input log {src} does not exist")
-    if dst.exists() and os.path.samefile(src, dst):
-        raise FileExistsError(f"{dst} is the input; inputs are never modified (choose another -o)")
-    check_writable(dst, args.force)
+    if dst != "-":
+        if src != "-" and dst.exists() and os.path.samefile(src, dst):
+            raise FileExistsError(f"{dst} is the input; inputs are never modified (choose another -o)")
+        check_writable(dst, args.force)
 
     cal = Calibration.load(args.cal)
     comp = cal.compensator()
@@ -97,50 +182,46 @@ def run(args) -> int:
     need_t = args.kind == "increment" and has_bias and args.dt is None
     required = GYRO_COLUMNS + (("t",) if need_t else ())
     steps = _Steps(src, 1.0) if need_t else None   # t is in seconds (the only time unit)
+    # CSV -> CSV keeps every other column as text; other outputs want numbers
+    numeric = required if (in_fmt == "csv" and out_fmt == "csv") else None
 
     writer = None
     rows = 0
+    bar = _progress(src, in_fmt)
     try:
-        for ch in iter_table(src, args.chunk_rows, required, in_fmt):
+        for ch in iter_table(src, args.chunk_rows, required, in_fmt, columns=cmap,
+                             numeric=numeric):
             x = np.empty((ch.n, 3))
             for j, name in enumerate(GYRO_COLUMNS):
                 x[:, j] = ch.numeric(name)
             x *= f_in
             if args.kind == "rate":
-                y = comp.apply(x)
+                y = comp.apply(x, out=x)
             else:
                 dt = args.dt if args.dt is not None else (steps.feed(ch) if steps else 1.0)
                 if not np.isfinite(dt):   # a one-row log: no interval to read, no bias to remove
                     dt = 1.0
-                y = comp.apply_increment(x, float(dt))
-            y = y / f_out
-            cols = {}
-            for name in ch.names:
-                if name in GYRO_COLUMNS:
-                    continue
-                raw = ch.raw(name)
-                if out_fmt != "csv" and in_fmt == "csv":
-                    if name in STANDARD_COLUMNS:
-                        raw = ch.numeric(name)
-                    else:
-                        try:
-                            raw = np.array(raw, dtype=np.float64)
-                        except ValueError:
-                            raw = np.array(raw)
-                cols[name] = raw
-            for j, name in enumerate(GYRO_COLUMNS):
-                cols[name] = np.ascontiguousarray(y[:, j])
+                y = comp.apply_increment(x, float(dt), out=x)
+            if f_out != 1.0:
+                y /= f_out
+            cols = _output_columns(ch, cmap, y, in_fmt, out_fmt)
             if writer is None:
-                writer = open_log_writer(dst, ch.names, args.force, out_fmt)
+                writer = open_log_writer(dst, list(cols), args.force, out_fmt)
             writer.write(cols)
             rows += ch.n
+            if bar is not None:
+                bar.update(min(rows, bar.total - 1))
         if writer is not None:
             writer.commit()
     except BaseException:
         if writer is not None:
             writer.abort()
         raise
-    print(f"wrote {dst}: {rows} samples, {args.kind} in {u_in} -> {u_out}, "
-          f"C from {args.cal}{'' if has_bias else ' (no bias)'}")
-    sys.stdout.flush()
+    finally:
+        if bar is not None:
+            bar.close()
+    where = sys.stderr if dst == "-" else sys.stdout
+    print(f"wrote {dst if dst != '-' else 'standard output'}: {rows} samples, {args.kind} in "
+          f"{u_in} -> {u_out}, C from {args.cal}{'' if has_bias else ' (no bias)'}", file=where)
+    where.flush()
     return 0

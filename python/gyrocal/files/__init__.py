@@ -1,16 +1,21 @@
 """File formats of gyrocal (SPEC §6): session manifests, experiment logs, calibration files.
 
-Pure Python (numpy; h5py for HDF5 logs); importable without the compiled extension.  Every
+Pure Python (numpy; pyarrow for fast CSV, Parquet and Arrow IPC; h5py for HDF5 logs); importable without the compiled extension.  Every
 bad input is a :class:`FileFormatError` (a :class:`gyrocal.InvalidInputError`) whose message
 is ``"FILE:LINE: problem"``.  Writes are atomic and never overwrite without ``force``.
 """
 from .atomic import AtomicFile, atomic_write_bytes, atomic_write_text, check_writable
 from .calibration_file import CALIBRATION_SCHEMA, read_calibration_file, write_calibration_file
 from .errors import FileFormatError
+from ._columnar import ArrowLogWriter, ParquetLogWriter
+from ._csv import CsvLogWriter
+from ._hdf5 import Hdf5LogWriter
+from ._npz import NpzLogWriter
 from .logs import (DEFAULT_CHUNK_ROWS, GYRO_COLUMNS, REQUIRED_COLUMNS, STANDARD_COLUMNS,
-                   CsvLogWriter, Hdf5LogWriter, Log, LogChunk, NpzLogWriter, TableChunk,
-                   data_line, iter_log_chunks, iter_table, open_log_writer, read_log, write_log)
-from .manifest import (SESSION_SCHEMA, Manifest, ManifestExperiment, load_manifest, log_format)
+                   ColumnMap, Log, LogChunk, TableChunk, data_line, iter_log_chunks, iter_table,
+                   open_log_writer, parse_columns_option, read_log, write_log)
+from .manifest import (LOG_FORMATS, SESSION_SCHEMA, Manifest, ManifestExperiment, load_manifest,
+                       log_format)
 from .units import ANGLE_UNITS, RATE_UNITS, SI_UNITS, TIME_UNITS, Units, unit_factor
 
 __all__ = [
@@ -20,6 +25,7 @@ __all__ = [
     "STANDARD_COLUMNS", "REQUIRED_COLUMNS", "GYRO_COLUMNS", "DEFAULT_CHUNK_ROWS",
     "Log", "LogChunk", "TableChunk", "read_log", "iter_log_chunks", "iter_table", "data_line",
     "open_log_writer", "write_log", "CsvLogWriter", "NpzLogWriter", "Hdf5LogWriter",
+    "ParquetLogWriter", "ArrowLogWriter", "ColumnMap", "parse_columns_option", "LOG_FORMATS",
     "CALIBRATION_SCHEMA", "read_calibration_file", "write_calibration_file",
     "AtomicFile", "atomic_write_text", "atomic_write_bytes", "check_writable",
 ]

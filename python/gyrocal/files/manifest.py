@@ -41,24 +41,31 @@ _SCHEMA_FAMILY = "gyrocal.session/"
 #: The estimator accepts at most this many disturbance base frequencies.
 MAX_DISTURBANCES = 4
 
-_TOP_KEYS = {"schema", "sample_rate_hz", "units", "experiments", "metadata"}
+_TOP_KEYS = {"schema", "sample_rate_hz", "units", "experiments", "metadata", "columns"}
 _EXP_KEYS = {"name", "file", "dither_axis", "psi_deg", "psi_measured_deg", "dither_amplitude_deg",
              "dither_period_s", "settle_s", "units", "disturbance_hz", "dither_start_s",
-             "sample_rate_hz", "metadata"}
+             "sample_rate_hz", "metadata", "columns"}
 _UNIT_TABLES = {"time": TIME_UNITS, "angle": ANGLE_UNITS, "rate": RATE_UNITS}
 _LOG_FORMATS = {".csv": "csv", ".txt": "csv", ".npz": "npz", ".h5": "hdf5", ".hdf5": "hdf5",
-                ".hdf": "hdf5"}
+                ".hdf": "hdf5", ".parquet": "parquet", ".pq": "parquet", ".arrow": "arrow",
+                ".feather": "arrow", ".ipc": "arrow", ".arrows": "arrow"}
+#: Log format names (``--format``, the ``fmt`` arguments).
+LOG_FORMATS = ("csv", "npz", "hdf5", "parquet", "arrow")
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 
 def log_format(path: str | os.PathLike) -> str:
-    """``"csv"``, ``"npz"`` or ``"hdf5"`` from the file name; ``ValueError`` otherwise."""
+    """``"csv"``, ``"npz"``, ``"hdf5"``, ``"parquet"`` or ``"arrow"`` from the file name;
+    ``ValueError`` otherwise (``-``, standard input/output, needs an explicit format)."""
+    if os.fspath(path) == "-":
+        raise ValueError("'-' (standard input/output) needs an explicit --format "
+                         f"({', '.join(LOG_FORMATS)})")
     ext = pathlib.Path(path).suffix.lower()
     try:
         return _LOG_FORMATS[ext]
     except KeyError:
         raise ValueError(f"unknown log format {ext or '(no extension)'!r} "
-                         f"(use .csv, .npz, .h5 or .hdf5)") from None
+                         f"(use .csv, .npz, .h5, .hdf5, .parquet or .arrow)") from None
 
 
 @dataclass(frozen=True)
@@ -82,6 +89,7 @@ class ManifestExperiment:
     metadata: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
     line: int | None = None         # manifest line where the experiment starts
+    columns: dict = field(default_factory=dict)   # standard name -> the log's column name
 
     @property
     def psi_used_deg(self) -> float:
@@ -170,6 +178,20 @@ def _table(doc: _Doc, obj: dict, key: str, where: tuple) -> dict:
     if not isinstance(v, dict):
         raise doc.error(where + (key,), f"key {_keyname(where + (key,))!r} must be a table/object")
     return v
+
+
+def _columns(doc: _Doc, obj: dict, where: tuple, base: dict) -> dict:
+    """The ``columns`` mapping (standard name -> the log's column name), checked; an
+    experiment's own mapping replaces the session's."""
+    if "columns" not in obj:
+        return dict(base)
+    from ._table import ColumnMap
+
+    table = _table(doc, obj, "columns", where)
+    try:
+        return ColumnMap(table).as_dict()
+    except ValueError as err:
+        raise doc.error(where + ("columns",), f"{_keyname(where + ('columns',))}: {err}") from None
 
 
 def _units(doc: _Doc, obj: dict, where: tuple, base: Units) -> Units:
@@ -284,6 +306,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
 
     fs = _number(doc, value, "sample_rate_hz", (), positive=True)
     units = _units(doc, value, (), Units())
+    columns = _columns(doc, value, (), {})
     metadata = _table(doc, value, "metadata", ())
     extra = _warn_unknown(doc, value, _TOP_KEYS, ())
 
@@ -332,6 +355,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
         efs = _number(doc, e, "sample_rate_hz", where, required=False, default=fs, positive=True)
         start = _number(doc, e, "dither_start_s", where, required=False)
         eunits = _units(doc, e, where, units)
+        ecolumns = _columns(doc, e, where, columns)
         dist = e.get("disturbance_hz", [])
         kp = where + ("disturbance_hz",)
         if not isinstance(dist, list):
@@ -349,7 +373,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
             psi_deg=psi, psi_measured_deg=psi_meas, dither_amplitude_deg=amp,
             dither_period_s=period, settle_s=settle, sample_rate_hz=efs, units=eunits,
             disturbance_hz=tuple(float(f) for f in dist), dither_start_s=start,
-            metadata=dict(emeta), extra=eextra, line=doc.line(where)))
+            metadata=dict(emeta), extra=eextra, line=doc.line(where), columns=ecolumns))
 
     return Manifest(path=path.resolve(), schema=schema, sample_rate_hz=fs, units=units,
                     experiments=out, metadata=dict(metadata), extra=extra,
