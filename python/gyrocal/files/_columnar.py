@@ -91,7 +91,8 @@ def iter_parquet(path, chunk_rows: int, required: Iterable[str], cmap: ColumnMap
     if not pathlib.Path(path).is_file():
         raise FileNotFoundError(f"{path} does not exist")
     try:
-        pf = pq.ParquetFile(path, memory_map=False)
+        # buffered, not pre-buffered: without these the reader holds the whole file
+        pf = pq.ParquetFile(path, memory_map=False, buffer_size=1 << 20, pre_buffer=False)
     except (pa.ArrowException, OSError) as err:
         raise FileFormatError(path, None, f"not a readable Parquet file: {str(err)[:200]}") from None
     names = _check_schema(path, pf.schema_arrow, tuple(required), cmap)
