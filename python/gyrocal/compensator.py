@@ -27,7 +27,8 @@ class Compensator:
     -----
     ``apply`` works on float64 ``(n, 3)`` arrays without copying when each row is contiguous,
     releases the GIL, and may run in one thread while another calls ``update``: every call
-    uses one whole calibration, never a mix.
+    uses one whole calibration, never a mix.  A compensator pickles (multiprocessing, Dask,
+    Spark): the copy holds the same calibration and applies it bit for bit alike.
     """
 
     def __init__(self, correction: ArrayLike | object, bias: ArrayLike | None = None) -> None:
@@ -38,6 +39,7 @@ class Compensator:
                 bias = getattr(cal, "bias_rad_s", None)
         self._core = _core.Compensator.from_correction(np.asarray(correction, dtype=float),
                                                        None if bias is None else np.asarray(bias, float))
+        self._from_model = False
 
     @classmethod
     def from_model(cls, model: ArrayLike, bias: ArrayLike | None = None) -> "Compensator":
@@ -45,7 +47,16 @@ class Compensator:
         self = cls.__new__(cls)
         self._core = _core.Compensator.from_model(np.asarray(model, dtype=float),
                                                   None if bias is None else np.asarray(bias, float))
+        self._from_model = True
         return self
+
+    def __reduce__(self):
+        # Rebuilt from the matrix it was given (C, or M for from_model/update_model): the
+        # other one is derived by the same inversion, so the copy applies bit for bit alike.
+        correction, model, bias = self._core.get()
+        if self._from_model:
+            return (_rebuild, (model, bias, True))
+        return (_rebuild, (correction, bias, False))
 
     def apply(self, x: ArrayLike, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """Correct rates (rad/s, shape (n, 3)); ``out`` may be ``x`` itself."""
@@ -65,11 +76,13 @@ class Compensator:
         """Replace the calibration (safe while another thread applies)."""
         self._core.update(np.asarray(correction, dtype=float),
                           None if bias is None else np.asarray(bias, float), False)
+        self._from_model = False
 
     def update_model(self, model: ArrayLike, bias: ArrayLike | None = None) -> None:
         """Replace the calibration from a forward model ``M``."""
         self._core.update(np.asarray(model, dtype=float),
                           None if bias is None else np.asarray(bias, float), True)
+        self._from_model = True
 
     @property
     def correction(self) -> NDArray[np.float64]:
@@ -85,3 +98,10 @@ class Compensator:
     def bias(self) -> NDArray[np.float64]:
         """The bias (rad/s) in use."""
         return self._core.get()[2]
+
+
+def _rebuild(matrix, bias, is_model: bool) -> Compensator:
+    """Unpickle a :class:`Compensator` (module level, so pickle finds it by name)."""
+    if is_model:
+        return Compensator.from_model(matrix, bias)
+    return Compensator(matrix, bias)

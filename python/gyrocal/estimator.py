@@ -181,6 +181,13 @@ class DitherEstimator:
             raise InsufficientDataError(message, res)
         return res
 
+    def __reduce__(self):
+        # The C estimator's state (period rings, noise batches, solve workspace) has no
+        # export yet; see docs/estimators.md "Pickling".  Say so instead of pickle's
+        # "cannot pickle '_core.Estimator' object".
+        raise TypeError("a DitherEstimator cannot be pickled yet (its C state has no export); "
+                        "send the log or the manifest to the worker and estimate there")
+
     def reset(self) -> None:
         """Forget every sample; the configuration stays."""
         self._core.reset()

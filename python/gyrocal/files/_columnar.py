@@ -185,7 +185,7 @@ class _ArrowWriterBase:
     def abort(self) -> None:
         try:
             if self._writer is not None:
-                self._writer.close()
+                getattr(self._writer, "discard", self._writer.close)()
         except Exception:
             pass
         finally:
@@ -202,11 +202,49 @@ class _ArrowWriterBase:
 
 
 class ParquetLogWriter(_ArrowWriterBase):
-    """Streaming atomic Parquet writer (one row group per block)."""
+    """Streaming atomic Parquet writer.  Blocks are gathered into row groups of about
+    :attr:`ROW_GROUP_ROWS` rows (65536-row groups cost ~3x in writing time); memory
+    stays bounded at one row group (~12 MB for the six log columns)."""
+
+    ROW_GROUP_ROWS = 1 << 18
 
     def _open(self, schema):
         import pyarrow.parquet as pq
-        return pq.ParquetWriter(str(self._base.atomic.tmp_path), schema)
+        return _GatheringWriter(pq.ParquetWriter(str(self._base.atomic.tmp_path), schema),
+                                self.ROW_GROUP_ROWS)
+
+
+class _GatheringWriter:
+    """Keeps blocks until ``rows`` are there, then writes them as one table."""
+
+    def __init__(self, writer, rows: int) -> None:
+        self._writer, self._rows = writer, rows
+        self._pending: list = []
+        self._n = 0
+
+    def write_table(self, table) -> None:
+        self._pending.append(table)
+        self._n += table.num_rows
+        if self._n >= self._rows:
+            self._flush()
+
+    def _flush(self) -> None:
+        import pyarrow as pa
+
+        if self._pending:
+            self._writer.write_table(pa.concat_tables(self._pending),
+                                     row_group_size=max(self._n, 1))
+        self._pending, self._n = [], 0
+
+    def close(self) -> None:
+        try:
+            self._flush()
+        finally:
+            self._writer.close()
+
+    def discard(self) -> None:
+        self._pending = []
+        self._writer.close()
 
 
 class ArrowLogWriter(_ArrowWriterBase):
