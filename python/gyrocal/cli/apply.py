@@ -16,7 +16,7 @@ import numpy as np
 
 from ._main import UsageError
 
-__all__ = ["run"]
+__all__ = ["run", "apply_file"]
 
 _RATE_UNITS = ("rad/s", "deg/s", "deg/h")
 _ANGLE_UNITS = ("rad", "deg", "arcsec")
@@ -157,7 +157,7 @@ def _progress(src, in_fmt):
 
 def run(args) -> int:
     from ..calibration import Calibration
-    from ..files import GYRO_COLUMNS, check_writable, iter_table, open_log_writer, unit_factor
+    from ..files import check_writable
 
     if getattr(args, "dask", None):
         from ..dask import apply_dataset_cli
@@ -175,11 +175,38 @@ def run(args) -> int:
         check_writable(dst, args.force)
 
     cal = Calibration.load(args.cal)
+    rows, has_bias = apply_file(src, dst, cal, kind=args.kind, in_units=u_in, out_units=u_out,
+                                dt=args.dt, chunk_rows=args.chunk_rows, columns=cmap,
+                                in_fmt=in_fmt, out_fmt=out_fmt, force=args.force,
+                                progress=True)
+    where = sys.stderr if dst == "-" else sys.stdout
+    print(f"wrote {dst if dst != '-' else 'standard output'}: {rows} samples, {args.kind} in "
+          f"{u_in} -> {u_out}, C from {args.cal}{'' if has_bias else ' (no bias)'}", file=where)
+    where.flush()
+    return 0
+
+
+def apply_file(src, dst, cal, *, kind: str = "rate", in_units: str | None = None,
+               out_units: str | None = None, dt: float | None = None, chunk_rows: int = 65536,
+               columns=None, in_fmt: str | None = None, out_fmt: str | None = None,
+               force: bool = False, progress: bool = False) -> tuple:
+    """Correct one log file with a :class:`~gyrocal.Calibration` (streaming, atomic).
+
+    The work of ``gyrocal apply``, also run by ``gyrocal.dask`` on each file of a dataset.
+    Returns ``(rows, has_bias)``.
+    """
+    from ..files import (GYRO_COLUMNS, ColumnMap, iter_table, log_format, open_log_writer,
+                         unit_factor)
+
+    in_fmt = in_fmt or log_format(src)
+    out_fmt = out_fmt or log_format(dst)
+    u_in, u_out = _units(kind, in_units, out_units)
+    cmap = columns if isinstance(columns, ColumnMap) else ColumnMap(columns)
     comp = cal.compensator()
     has_bias = cal.bias_rad_s is not None and np.any(np.asarray(cal.bias_rad_s) != 0.0)
     f_in, f_out = unit_factor(u_in), unit_factor(u_out)
 
-    need_t = args.kind == "increment" and has_bias and args.dt is None
+    need_t = kind == "increment" and has_bias and dt is None
     required = GYRO_COLUMNS + (("t",) if need_t else ())
     steps = _Steps(src, 1.0) if need_t else None   # t is in seconds (the only time unit)
     # CSV -> CSV keeps every other column as text; other outputs want numbers
@@ -187,26 +214,26 @@ def run(args) -> int:
 
     writer = None
     rows = 0
-    bar = _progress(src, in_fmt)
+    bar = _progress(src, in_fmt) if progress else None
     try:
-        for ch in iter_table(src, args.chunk_rows, required, in_fmt, columns=cmap,
-                             numeric=numeric):
+        for ch in iter_table(src, chunk_rows, required, in_fmt, columns=cmap, numeric=numeric):
             x = np.empty((ch.n, 3))
             for j, name in enumerate(GYRO_COLUMNS):
                 x[:, j] = ch.numeric(name)
-            x *= f_in
-            if args.kind == "rate":
+            if f_in != 1.0:
+                x *= f_in
+            if kind == "rate":
                 y = comp.apply(x, out=x)
             else:
-                dt = args.dt if args.dt is not None else (steps.feed(ch) if steps else 1.0)
-                if not np.isfinite(dt):   # a one-row log: no interval to read, no bias to remove
-                    dt = 1.0
-                y = comp.apply_increment(x, float(dt), out=x)
+                step = dt if dt is not None else (steps.feed(ch) if steps else 1.0)
+                if not np.isfinite(step):   # a one-row log: no interval to read, no bias to remove
+                    step = 1.0
+                y = comp.apply_increment(x, float(step), out=x)
             if f_out != 1.0:
                 y /= f_out
             cols = _output_columns(ch, cmap, y, in_fmt, out_fmt)
             if writer is None:
-                writer = open_log_writer(dst, list(cols), args.force, out_fmt)
+                writer = open_log_writer(dst, list(cols), force, out_fmt)
             writer.write(cols)
             rows += ch.n
             if bar is not None:
@@ -220,8 +247,4 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    where = sys.stderr if dst == "-" else sys.stdout
-    print(f"wrote {dst if dst != '-' else 'standard output'}: {rows} samples, {args.kind} in "
-          f"{u_in} -> {u_out}, C from {args.cal}{'' if has_bias else ' (no bias)'}", file=where)
-    where.flush()
-    return 0
+    return rows, bool(has_bias)

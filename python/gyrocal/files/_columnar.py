@@ -12,7 +12,7 @@ from typing import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from ._table import ColumnMap, TableChunk, check_names
+from ._table import ColumnMap, TableChunk, check_names, f64_to_arrow
 from .errors import FileFormatError
 
 __all__ = ["pyarrow_module", "iter_parquet", "iter_arrow_ipc", "rechunk", "ParquetLogWriter",
@@ -137,7 +137,7 @@ def _to_arrow(c):
     a = np.asarray(c)
     if a.ndim != 1:
         raise ValueError("Parquet/Arrow columns are 1-D")
-    return pa.array(a)
+    return f64_to_arrow(a)
 
 
 class _ArrowWriterBase:
@@ -161,7 +161,7 @@ class _ArrowWriterBase:
         import pyarrow as pa
 
         cols, n = self._base.columns(columns)
-        table = pa.table([_to_arrow(c) for c in cols], names=self.names)
+        table = pa.Table.from_arrays([_to_arrow(c) for c in cols], names=self.names)
         if self._writer is None:
             self._schema = table.schema
             self._writer = self._open(table.schema)

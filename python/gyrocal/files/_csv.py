@@ -17,7 +17,7 @@ from typing import Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from ._csvscan import MAX_LINE_BYTES, read_header, scan_rows
-from ._table import ColumnMap, TableChunk, check_names
+from ._table import ColumnMap, TableChunk, check_names, f64_to_arrow
 from .errors import FileFormatError
 
 __all__ = ["arrow_csv_available", "iter_csv", "CsvLogWriter"]
@@ -233,12 +233,12 @@ class CsvLogWriter:
             elif isinstance(c, list) or c.dtype.kind in "USO":
                 a = pa.array([str(s) for s in c] if not isinstance(c, list) else c, pa.string())
             else:
-                a = pa.array(np.asarray(c))
+                a = f64_to_arrow(np.asarray(c))
             if pa.types.is_string(a.type) or pa.types.is_large_string(a.type):
                 if pc.any(pc.match_substring_regex(a, '[,"\r\n]')).as_py():
                     quote = True
             arrays.append(a)
-        table = pa.table(arrays, names=[f"c{i}" for i in range(len(arrays))])
+        table = pa.Table.from_arrays(arrays, names=[f"c{i}" for i in range(len(arrays))])
         buf = io.BytesIO()
         self._pcsv.write_csv(table, buf, self._pcsv.WriteOptions(
             include_header=False, quoting_style="needed" if quote else "none"))

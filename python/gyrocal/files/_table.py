@@ -128,8 +128,34 @@ def _is_number(s: str) -> bool:
     return NUMBER.fullmatch(s) is not None
 
 
-def _is_arrow(a) -> bool:
-    return type(a).__module__.startswith("pyarrow")
+def arrow_to_f64(a) -> np.ndarray:
+    """A float64 copy of a pyarrow float64 array or chunked array without nulls, read from
+    its buffers: ``to_numpy`` would import pandas (half a second of start-up) when it is
+    installed."""
+    import pyarrow as pa
+
+    chunks = a.chunks if isinstance(a, pa.ChunkedArray) else [a]
+    parts = []
+    for c in chunks:
+        if c.type == pa.float64() and c.null_count == 0:
+            buf = c.buffers()[1]
+            parts.append(np.frombuffer(buf, dtype=np.float64, count=len(c) + c.offset)[c.offset:])
+        else:
+            parts.append(np.asarray(c.to_numpy(zero_copy_only=False), dtype=np.float64))
+    if not parts:
+        return np.empty(0)
+    return np.concatenate(parts) if len(parts) > 1 else parts[0].copy()
+
+
+def f64_to_arrow(a: np.ndarray):
+    """A pyarrow array over a 1-D numpy array (zero-copy for float64; ``pa.array`` would
+    import pandas)."""
+    import pyarrow as pa
+
+    if a.dtype == np.float64 and a.ndim == 1:
+        a = np.ascontiguousarray(a)
+        return pa.Array.from_buffers(pa.float64(), len(a), [None, pa.py_buffer(a)])
+    return pa.array(a)
 
 
 class TableChunk:
@@ -206,10 +232,10 @@ class TableChunk:
                                       else self.first_line + i,
                                       f"column {label!r}: missing (null) value at row "
                                       f"{self.start + i}")
-            return np.ascontiguousarray(a.to_numpy(zero_copy_only=False), dtype=np.float64)
+            return arrow_to_f64(a)
         if pa.types.is_string(t) or pa.types.is_large_string(t):
             try:
-                return pc.cast(pc.ascii_trim(a, " \t"), pa.float64()).to_numpy(zero_copy_only=False)
+                return arrow_to_f64(pc.cast(pc.ascii_trim(a, " \t"), pa.float64()))
             except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
                 pass
             from ._csvscan import NUMBER, cell_problem
@@ -237,7 +263,7 @@ class TableChunk:
         import pyarrow.compute as pc
         if pa.types.is_string(a.type):
             try:
-                return pc.cast(pc.ascii_trim(a, " \t"), pa.float64()).to_numpy(zero_copy_only=False)
+                return arrow_to_f64(pc.cast(pc.ascii_trim(a, " \t"), pa.float64()))
             except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
                 return np.array(a.to_pylist())
         return a.to_numpy(zero_copy_only=False)
