@@ -268,9 +268,11 @@ def _peak_mb(code: str) -> int:
 
 @pytest.mark.parametrize("ext", ["npz", "parquet", "csv"])
 def test_apply_memory_does_not_grow_with_the_file(tmp_path, cal_file, ext):
-    """Peak RSS of apply on 1.5e6 rows (60 MB of float64) stays near that of 1e5 rows."""
+    """Peak RSS of apply on 2e6 rows stays within 30 MB of that on 4e5 rows (holding the
+    extra 1.6e6 rows of five float64 columns would take 64 MB).  Both sizes span several
+    read blocks and Parquet row groups, whose size bounds the memory."""
     peaks = []
-    for n in (100_000, 1_500_000):
+    for n in (400_000, 2_000_000):
         src = tmp_path / f"in{n}.{ext}"
         rng = np.random.default_rng(0)
         g = rng.standard_normal((n, 3))
@@ -280,7 +282,7 @@ def test_apply_memory_does_not_grow_with_the_file(tmp_path, cal_file, ext):
         peaks.append(_peak_mb(f"from gyrocal.cli import main\nassert main(['apply', '--cal', "
                               f"{str(cal_file)!r}, {str(src)!r}, '-o', "
                               f"{str(tmp_path / ('o' + str(n) + '.' + ext))!r}]) == 0"))
-    assert peaks[1] < peaks[0] + 40, peaks
+    assert peaks[1] < peaks[0] + 30, peaks
 
 
 # ------------------------------------------------------------------------------ stdin / stdout
