@@ -335,3 +335,27 @@ def test_progress_on_a_terminal_only(tmp_path, cal_file, monkeypatch, capsys):
     monkeypatch.undo()
     assert main(["apply", "--cal", str(cal_file), str(src), "-o", str(tmp_path / "o2.csv")]) == 0
     assert "apply [" not in capsys.readouterr().err
+
+
+def test_calibrate_progress_on_a_terminal(tmp_path, monkeypatch):
+    assert main(["simulate", "--scenario", "lab", "-o", str(tmp_path / "s"), "--duration", "40"]) == 0
+    tty = _Tty()
+    monkeypatch.setattr(sys, "stderr", tty)
+    assert main(["calibrate", str(tmp_path / "s" / "session.json"), "-o", str(tmp_path / "c.json"),
+                 "--quiet"]) == 0
+    text = tty.getvalue()
+    assert "calibrate" in text and "3/3" in text and "azimuth" in text
+
+
+def test_apply_increments_csv_keeps_the_time_text_verbatim(tmp_path, cal_file):
+    doc = json.loads(cal_file.read_text())
+    doc["bias_rad_s"] = [1e-5, -2e-5, 3e-6]        # so t is needed for dt
+    cal = tmp_path / "bias.json"
+    cal.write_text(json.dumps(doc))
+    src = tmp_path / "inc.csv"
+    src.write_text("t,dither,gx,gy,gz\n0.000,0,1e-4,2e-4,3e-4\n0.010,0,1e-4,2e-4,3e-4\n"
+                   "0.020,0,1e-4,2e-4,3e-4\n")
+    assert main(["apply", "--cal", str(cal), str(src), "-o", str(tmp_path / "o.csv"),
+                 "--kind", "increment"]) == 0
+    out = (tmp_path / "o.csv").read_text().splitlines()
+    assert [ln.split(",")[0] for ln in out] == ["t", "0.000", "0.010", "0.020"]

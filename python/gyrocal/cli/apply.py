@@ -209,8 +209,9 @@ def apply_file(src, dst, cal, *, kind: str = "rate", in_units: str | None = None
     need_t = kind == "increment" and has_bias and dt is None
     required = GYRO_COLUMNS + (("t",) if need_t else ())
     steps = _Steps(src, 1.0) if need_t else None   # t is in seconds (the only time unit)
-    # CSV -> CSV keeps every other column as text; other outputs want numbers
-    numeric = required if (in_fmt == "csv" and out_fmt == "csv") else None
+    # CSV -> CSV keeps every other column as text (t included: read as a number only for
+    # the step check); other outputs want numbers
+    numeric = GYRO_COLUMNS if (in_fmt == "csv" and out_fmt == "csv") else None
 
     writer = None
     rows = 0
