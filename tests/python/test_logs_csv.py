@@ -237,3 +237,38 @@ def test_apply_csv_to_csv_equals_the_old_pipeline_bitwise(tmp_path, cal_file, en
     got = np.array([[float(c) for c in r[2:5]] for r in out[1:]])
     np.testing.assert_array_equal(bits(got), bits(want))
     assert [r[:2] + r[5:] for r in out[1:]] == [r[:2] + r[5:] for r in cells]
+
+
+# ------------------------------------------------------------------------------ differential
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from test_fuzz_readers import VALID_CSV, mutate  # noqa: E402  the readers' fuzz corpus
+
+
+def _outcome(path, engine_name):
+    os.environ["GYROCAL_CSV_ENGINE"] = engine_name
+    try:
+        log = read_log(path)
+    except FileFormatError as err:
+        return ("error", err.line, err.problem)
+    finally:
+        del os.environ["GYROCAL_CSV_ENGINE"]
+    return ("ok", bits(log.gyro).tobytes(), bits(log.t).tobytes(),
+            {k: np.asarray(v).tolist() for k, v in log.extra.items()})
+
+
+@settings(max_examples=300, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(data=st.data())
+def test_arrow_and_python_engines_agree_on_mutated_files(tmp_path, data):
+    """Same numbers, or the same error at the same line, from both engines."""
+    text = VALID_CSV.replace("dither_cmd", "note", 1)
+    if data.draw(st.booleans()):
+        text = text.replace(",0.0,", ',"a, ""b""",', 3)
+    for _ in range(data.draw(st.integers(1, 3))):
+        text = mutate(text, data)
+    path = tmp_path / "m.csv"
+    path.write_bytes(text.encode("utf-8", errors="surrogatepass")
+                     if data.draw(st.booleans()) else text.replace("\n", "\r\n").encode())
+    assert _outcome(path, "arrow") == _outcome(path, "python")
