@@ -183,6 +183,17 @@ def cal_file(tmp_path_factory):
     return d / "cal.json"
 
 
+def test_a_header_of_too_many_columns_is_refused_at_line_1(tmp_path, engine):
+    # 100 000 columns in 1.7 MB took 540 MB and 15 s in pyarrow before the cap
+    path = tmp_path / "wide.csv"
+    n = 20000
+    path.write_text(HEADER + "," + ",".join(f"c{i}" for i in range(n)) + "\n"
+                    + ",".join(["1"] * (n + 5)) + "\n")
+    with pytest.raises(FileFormatError) as info:
+        read_log(path)
+    assert info.value.line == 1 and "20005 columns" in info.value.problem
+
+
 def _run_apply(cal, log, out, engine_name):
     code = ("import sys\nfrom gyrocal.cli import main\n"
             f"rc = main(['apply', '--cal', {str(cal)!r}, {str(log)!r}, '-o', {str(out)!r}])\n"

@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import FileFormatError
 
-__all__ = ["MAX_LINE_BYTES", "NUMBER", "show", "read_header", "scan_rows", "cell_problem",
+__all__ = ["MAX_LINE_BYTES", "MAX_COLUMNS", "NUMBER", "show", "read_header", "scan_rows", "cell_problem",
            "parse_numbers"]
 
 #: Longest line accepted (bytes, line end included); pyarrow's block size is the same, so a
@@ -36,6 +36,10 @@ NUMBER = re.compile(r"[ \t]*[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9
                     r"|(?i:inf(?:inity)?|nan))[ \t]*", re.ASCII)
 
 _SHOW_CHARS = 40
+
+#: Most columns accepted in a header: a log needs six; pyarrow keeps per-column state, so a
+#: 1 MiB header of 300 000 short names would take gigabytes.
+MAX_COLUMNS = 10000
 
 
 def show(text: str) -> str:
@@ -94,7 +98,11 @@ def read_header(path, fh) -> list:
     header = header.rstrip("\r\n")
     if not header.strip():
         raise FileFormatError(path, 1, "empty header row")
-    return [c.strip().strip('"').strip("'").strip() for c in _split(path, header, 1)]
+    names = [c.strip().strip('"').strip("'").strip() for c in _split(path, header, 1)]
+    if len(names) > MAX_COLUMNS:
+        raise FileFormatError(path, 1, f"{len(names)} columns in the header; a log may have at "
+                                       f"most {MAX_COLUMNS}")
+    return names
 
 
 def cell_problem(name: str, cell: str) -> str:
