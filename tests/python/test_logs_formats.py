@@ -258,6 +258,15 @@ def test_npz_damaged_truncated_or_npy_is_exit_3_not_internal_error(tmp_path, cal
         assert not (tmp_path / f"o_{name}").exists()
 
 
+def test_npz_member_of_huge_items_is_refused_before_reading(tmp_path):
+    log = make_log(n=10)
+    p = tmp_path / "a.npz"
+    np.savez(p, t=log["t"], dither=log["dither"], gx=log["gyro"][:, 0], gy=log["gyro"][:, 1],
+             gz=log["gyro"][:, 2], note=np.array(["x" * 300] * 10))
+    with pytest.raises(FileFormatError, match="1200-byte items"):
+        read_log(p)
+
+
 def _peak_mb(code: str) -> int:
     script = code + ("\nhwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
                      "print(int(hwm.split()[1]) // 1024)\n")

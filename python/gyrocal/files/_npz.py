@@ -27,6 +27,11 @@ from .errors import FileFormatError
 __all__ = ["iter_npz", "NpzLogWriter"]
 
 
+#: Largest item of a column (bytes): a block is ``chunk_rows`` items, so a header claiming
+#: megabyte strings would make one block gigabytes.
+_MAX_ITEM_BYTES = 1024
+
+
 def _header(path, name, fh) -> tuple:
     version = npformat.read_magic(fh)
     if version == (1, 0):
@@ -38,6 +43,10 @@ def _header(path, name, fh) -> tuple:
     if dtype.hasobject:
         raise FileFormatError(path, None, f"member {name!r} holds Python objects (needs pickle, "
                                           f"which is never loaded)")
+    if dtype.itemsize > _MAX_ITEM_BYTES:
+        raise FileFormatError(path, None, f"member {name!r} has {dtype.itemsize}-byte items "
+                                          f"(dtype {str(dtype)[:40]}); a log column has at most "
+                                          f"{_MAX_ITEM_BYTES}")
     if fortran and len(shape) > 1:
         raise FileFormatError(path, None, f"member {name!r} is in Fortran order; save it "
                                           f"C-contiguous")
