@@ -283,3 +283,28 @@ def test_arrow_and_python_engines_agree_on_mutated_files(tmp_path, data):
     path.write_bytes(text.encode("utf-8", errors="surrogatepass")
                      if data.draw(st.booleans()) else text.replace("\n", "\r\n").encode())
     assert _outcome(path, "arrow") == _outcome(path, "python")
+
+
+def test_without_pyarrow_csv_works_and_parquet_names_the_extra(tmp_path):
+    """A platform without pyarrow wheels: CSV logs through the pure-Python engine, Parquet
+    refused with the extra to install."""
+    code = f"""
+import sys
+for m in ("pyarrow", "pyarrow.csv", "pyarrow.compute", "pyarrow.parquet"):
+    sys.modules[m] = None
+import numpy as np
+from gyrocal.files import read_log, write_log
+from gyrocal.files._csv import arrow_csv_available
+assert not arrow_csv_available()
+g = np.random.default_rng(1).standard_normal((5000, 3))
+log = {{"t": np.arange(5000) * 0.01, "dither": np.zeros(5000), "gyro": g}}
+write_log({str(tmp_path / 'a.csv')!r}, log)
+assert (read_log({str(tmp_path / 'a.csv')!r}).gyro == g).all()
+try:
+    write_log({str(tmp_path / 'a.parquet')!r}, log)
+except ImportError as err:
+    print(err)
+"""
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "gyrocal[arrow]" in p.stdout
