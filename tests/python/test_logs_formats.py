@@ -317,6 +317,23 @@ def test_stdin_to_stdout_csv_and_parquet(tmp_path, cal_file):
                                   corrected(cal_file, log["gyro"])[:, 0])
 
 
+def test_stdin_parquet_and_arrow_stream(tmp_path, cal_file):
+    log = make_log()
+    write_log(tmp_path / "in.parquet", log)
+    p = _cli(["apply", "--cal", cal_file, "-", "-o", tmp_path / "o.csv", "--in-format", "parquet"],
+             (tmp_path / "in.parquet").read_bytes())
+    assert p.returncode == 0, p.stderr
+    np.testing.assert_array_equal(read_log(tmp_path / "o.csv").gyro, corrected(cal_file, log["gyro"]))
+    table = pq.read_table(tmp_path / "in.parquet")
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, table.schema) as w:      # the IPC stream format, as piped
+        w.write_table(table, max_chunksize=97)
+    p = _cli(["apply", "--cal", cal_file, "-", "-o", tmp_path / "o.arrow", "--in-format", "arrow"],
+             sink.getvalue().to_pybytes())
+    assert p.returncode == 0, p.stderr
+    np.testing.assert_array_equal(read_log(tmp_path / "o.arrow").gyro, corrected(cal_file, log["gyro"]))
+
+
 def test_stdin_errors_name_stdin_and_write_nothing(tmp_path, cal_file):
     bad = b"t,dither,gx,gy,gz\n0,0,1,2,3\n0.01,0,1,x,3\n"
     p = _cli(["apply", "--cal", cal_file, "-", "-o", "-", "--format", "csv"], bad)
