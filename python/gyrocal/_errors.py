@@ -20,11 +20,32 @@ class InvalidInputError(GyrocalError, ValueError):
 
 
 class TimeError(InvalidInputError):
-    """Timestamps off the nominal sample grid: gap, duplicate, backwards, or wrong rate."""
+    """Timestamps off the nominal sample grid: gap, duplicate, backwards, or wrong rate.
+
+    Attributes
+    ----------
+    sample_index : int or None
+        0-based index of the offending sample counted from the estimator's creation (or
+        reset): the samples before it were accepted, so it is also ``estimator.samples``.
+    chunk_index : int or None
+        Its index within the arrays of the ``push`` call that raised.
+    """
+
+    def __init__(self, message: str, sample_index: int | None = None,
+                 chunk_index: int | None = None) -> None:
+        super().__init__(message)
+        self.sample_index = sample_index
+        self.chunk_index = chunk_index
+
+    def __reduce__(self):  # keep the fields through pickling (multiprocessing, Dask)
+        return (type(self), (str(self), self.sample_index, self.chunk_index))
 
 
-class InsufficientDataError(GyrocalError):
+class InsufficientDataError(GyrocalError, ValueError):
     """Not enough data for an estimate (fewer than two whole dither periods, ...).
+
+    A ValueError like every other error about the caller's data, so ``except ValueError``
+    catches all of them.
 
     ``result`` holds the partial result (counts and flags valid, estimates NaN) when one exists.
     """
@@ -32,6 +53,9 @@ class InsufficientDataError(GyrocalError):
     def __init__(self, message: str, result: object | None = None) -> None:
         super().__init__(message)
         self.result = result
+
+    def __reduce__(self):
+        return (type(self), (str(self), self.result))
 
 
 class NoDitherError(InsufficientDataError):
@@ -42,8 +66,9 @@ class SingularMatrixError(InvalidInputError):
     """A matrix that must be inverted is singular or too ill-conditioned."""
 
 
-class UnobservableError(GyrocalError):
-    """The experiment plan cannot observe the parameters that were asked for."""
+class UnobservableError(GyrocalError, ValueError):
+    """The experiment plan cannot observe the parameters that were asked for (a ValueError:
+    the plan is the caller's input)."""
 
 
 class CapacityError(InvalidInputError):

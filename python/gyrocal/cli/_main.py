@@ -15,18 +15,11 @@ import argparse
 import os
 import sys
 
+from .._names import METHODS, SCENARIO_NAMES
+from ._usage import EXIT_BAD_INPUT, EXIT_OK, EXIT_OTHER, EXIT_USAGE, UsageError
+
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_OTHER", "EXIT_USAGE",
            "EXIT_BAD_INPUT"]
-
-EXIT_OK = 0
-EXIT_OTHER = 1
-EXIT_USAGE = 2
-EXIT_BAD_INPUT = 3
-
-
-class UsageError(Exception):
-    """A command-line value that argparse could not check itself (exit code 2)."""
-
 
 class _Parser(argparse.ArgumentParser):
     """argparse that raises instead of exiting, so ``main`` can return the code."""
@@ -93,9 +86,8 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from ..sim import scenario_names
-
-    scenarios = scenario_names()
+    # Names only: importing the simulator here would load scipy for every command, --help too.
+    scenarios = SCENARIO_NAMES
     p = _Parser(prog="gyrocal", description="Gyro installation-error calibration by the "
                 "gyro-axis dither technique (Yang et al. 2003), with an efficient least-squares "
                 "estimator.  See docs/cli.md.")
@@ -123,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "misalignment angles and write the calibration file.")
     c.add_argument("manifest", metavar="MANIFEST", help="session manifest (.json or .toml)")
     c.add_argument("-o", "--output", required=True, metavar="CAL.json", help="calibration file")
-    c.add_argument("--method", choices=("ls", "paper"), default="ls",
+    c.add_argument("--method", choices=METHODS, default=METHODS[0],
                    help="coupling estimator (default ls)")
     c.add_argument("--require-all", action="store_true",
                    help="fail (exit 3) unless every angle and scale factor is observable")
@@ -179,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds of dither per experiment (default: scenario's)")
     m.add_argument("--set", dest="overrides", action="append", type=_key_value, default=[],
                    metavar="KEY=VALUE")
-    m.add_argument("--method", choices=("ls", "paper", "both"), default="both")
+    m.add_argument("--method", choices=(*METHODS, "both"), default="both")
     m.add_argument("-o", "--output", metavar="TABLE", help="write the table (.json or .csv)")
     m.add_argument("--force", action="store_true", help="overwrite an existing output")
     m.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

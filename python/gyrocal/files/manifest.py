@@ -20,6 +20,7 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
+from .._names import GIMBAL_AXES
 from ._jsonlines import DuplicateKeyError, loads_with_lines
 from ._tomllines import toml_key_lines
 from .errors import FileFormatError
@@ -51,7 +52,7 @@ _LOG_FORMATS = {".csv": "csv", ".txt": "csv", ".npz": "npz", ".h5": "hdf5", ".hd
                 ".feather": "arrow", ".ipc": "arrow", ".arrows": "arrow"}
 #: Log format names (``--format``, the ``fmt`` arguments).
 LOG_FORMATS = ("csv", "npz", "hdf5", "parquet", "arrow")
-_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+_AXES = GIMBAL_AXES
 
 
 def log_format(path: str | os.PathLike) -> str:

@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._names import ARCSEC  # defined once for the whole package
 from .sea_models import draw_sea_lines, draw_swell
 
 #: The manifest (and the estimator) take at most this many declared base lines.
 MAX_DECLARED_LINES = 4
 
-ARCSEC = np.pi / 648000.0
 DEG = np.pi / 180.0
 
 __all__ = ["ShipMotion", "Sinusoids"]
