@@ -45,7 +45,7 @@ def run(args) -> int:
     columns = None
     if getattr(args, "columns", None):
         from ..files import parse_columns_option
-        from ._main import UsageError
+        from ._usage import UsageError
         try:
             columns = parse_columns_option(args.columns)
         except ValueError as err:
