@@ -275,13 +275,15 @@ def _peak_mb(code: str) -> int:
     return int(p.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.parametrize("ext", ["npz", "parquet", "csv"])
-def test_apply_memory_does_not_grow_with_the_file(tmp_path, cal_file, ext):
-    """Peak RSS of apply on 2e6 rows stays within 30 MB of that on 4e5 rows (holding the
-    extra 1.6e6 rows of five float64 columns would take 64 MB).  Both sizes span several
-    read blocks and Parquet row groups, whose size bounds the memory."""
+@pytest.mark.parametrize("ext,big,slack_mb", [("npz", 4_000_000, 60), ("parquet", 4_000_000, 60),
+                                              ("csv", 2_000_000, 30)])
+def test_apply_memory_does_not_grow_with_the_file(tmp_path, cal_file, ext, big, slack_mb):
+    """Peak RSS of apply on ``big`` rows stays within ``slack_mb`` of that on 4e5 rows; holding
+    the extra rows of five float64 columns would take 144 MB (4e6) or 64 MB (2e6).  Both sizes
+    span several read blocks and Parquet row groups, whose size bounds the memory (the Parquet
+    writer's peak varies by ~30 MB from run to run, hence its larger file and slack)."""
     peaks = []
-    for n in (400_000, 2_000_000):
+    for n in (400_000, big):
         src = tmp_path / f"in{n}.{ext}"
         rng = np.random.default_rng(0)
         g = rng.standard_normal((n, 3))
@@ -291,7 +293,8 @@ def test_apply_memory_does_not_grow_with_the_file(tmp_path, cal_file, ext):
         peaks.append(_peak_mb(f"from gyrocal.cli import main\nassert main(['apply', '--cal', "
                               f"{str(cal_file)!r}, {str(src)!r}, '-o', "
                               f"{str(tmp_path / ('o' + str(n) + '.' + ext))!r}]) == 0"))
-    assert peaks[1] < peaks[0] + 30, peaks
+        src.unlink()
+    assert peaks[1] < peaks[0] + slack_mb, peaks
 
 
 # ------------------------------------------------------------------------------ stdin / stdout
