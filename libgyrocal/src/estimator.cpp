@@ -27,7 +27,8 @@ struct gyrocal_estimator {
     gyrocal::SeaRecord sea_record;
     gyrocal::SeaSolver sea;
     gyrocal::SeaSolution sea_solution;
-    double tan_sums[GYROCAL_MAX_CHANNELS] = {0.0, 0.0, 0.0};  // the current block's rate * tan(theta)
+    // the current block's sums of rate * tan(theta) per channel, then of tan(theta)
+    double tan_sums[GYROCAL_MAX_CHANNELS + 1] = {0.0, 0.0, 0.0, 0.0};
     bool paper = false;
     int64_t n_total = 0;    // samples accepted since create/reset
     double t_first = 0.0;   // s
@@ -83,11 +84,12 @@ GatherResult gather(const Input &in, size_t first, int run, double t_first, int6
                     double *staged_theta, unsigned char *bad, double *tsums = nullptr) {
     GatherResult r{0, 0, 0};
     double s0 = sums[0], s1 = sums[1], s2 = sums[2], s3 = sums[3];
-    double t0 = 0.0, t1 = 0.0, t2 = 0.0;
+    double t0 = 0.0, t1 = 0.0, t2 = 0.0, t3 = 0.0;
     if (Sea) {
         t0 = tsums[0];
         t1 = tsums[1];
         t2 = tsums[2];
+        t3 = tsums[3];
     }
     for (; r.done < run; ++r.done) {
         const ptrdiff_t ii = static_cast<ptrdiff_t>(first) + r.done;
@@ -123,6 +125,7 @@ GatherResult gather(const Input &in, size_t first, int run, double t_first, int6
             if (Sea) {
                 // the kinematic products of the ls at sea (docs/estimators.md)
                 const double tt = gyrocal::kinematic_tan(theta);
+                t3 += tt;
                 t0 += g0 * tt;
                 if (NCH > 1) t1 += g1 * tt;
                 if (NCH > 2) t2 += g2 * tt;
@@ -137,6 +140,7 @@ GatherResult gather(const Input &in, size_t first, int run, double t_first, int6
         tsums[0] = t0;
         tsums[1] = t1;
         tsums[2] = t2;
+        tsums[3] = t3;
     }
     return r;
 }

@@ -335,11 +335,22 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     // projected off the dither columns, they could not change the coupling at all
     // (Frisch-Waugh) and would only hide from the residual, and so from sigma, the motion
     // they leave in it.
+    // The channel's own bias and drift (its polynomial on the common columns) are taken out of
+    // the product first: times tan(theta) they would lie at f0.
     const bool kin = cfg.kinematic_regressors != 0;
-    if (kin)
-        for (int j = 0; j < nch_; ++j)
-            std::memcpy(kin_.data() + static_cast<size_t>(j) * n, rec.gt[j].data(),
-                        sizeof(double) * static_cast<size_t>(n_));
+    if (kin) {
+        const int po = 4 + 2 * (H - 1);
+        for (int j = 0; j < nch_; ++j) {
+            st = wls(pc_, rec.g[j].data(), beta, false, slot);
+            if (st != GYROCAL_OK) return st;
+            double *col = kin_.data() + static_cast<size_t>(j) * n;
+            for (int64_t b = 0; b < n_; ++b) {
+                double poly = 0.0;
+                for (int p = po; p < pc_; ++p) poly += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
+                col[b] = rec.gt[j][static_cast<size_t>(b)] - poly * rec.tan_theta[static_cast<size_t>(b)];
+            }
+        }
+    }
 
     // The periodogram's grid and its searchable bins.
     const int64_t n_grid = n_ > 0 ? grid_[static_cast<size_t>(n_ - 1)] + 1 : 1;

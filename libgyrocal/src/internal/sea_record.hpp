@@ -35,6 +35,7 @@ struct SeaRecord {
     std::vector<int> length;        // samples in the block
     std::vector<unsigned char> good;
     std::vector<double> theta;      // mean dither angle, rad
+    std::vector<double> tan_theta;  // mean tan(dither angle)
     std::vector<double> g[GYROCAL_MAX_CHANNELS];   // mean rate, rad/s
     std::vector<double> gt[GYROCAL_MAX_CHANNELS];  // mean rate * tan(dither angle), rad/s
 
@@ -46,6 +47,7 @@ struct SeaRecord {
         length.assign(cap, 0);
         good.assign(cap, 0);
         theta.assign(cap, 0.0);
+        tan_theta.assign(cap, 0.0);
         for (int c = 0; c < GYROCAL_MAX_CHANNELS; ++c) {
             g[c].assign(c < nch ? cap : 0, 0.0);
             gt[c].assign(c < nch ? cap : 0, 0.0);
@@ -56,7 +58,8 @@ struct SeaRecord {
         n = 0;
         overflow = false;
     }
-    // sums: dither angle then the channels' rates; tsums: the channels' rate * tan(angle).
+    // sums: dither angle then the channels' rates; tsums: the channels' rate * tan(angle), then
+    // tan(angle).
     void append(int64_t first, int count, bool bad, const double *sums, const double *tsums) {
         if (n >= capacity) {
             overflow = true;
@@ -68,6 +71,7 @@ struct SeaRecord {
         good[b] = bad ? 0 : 1;
         const double L = static_cast<double>(count);
         theta[b] = bad ? 0.0 : sums[0] / L;
+        tan_theta[b] = bad ? 0.0 : tsums[GYROCAL_MAX_CHANNELS] / L;
         for (int c = 0; c < channels; ++c) {
             g[c][b] = bad ? 0.0 : sums[1 + c] / L;
             gt[c][b] = bad ? 0.0 : tsums[c] / L;

@@ -41,6 +41,7 @@ class BlockTable:
     theta: np.ndarray    # (B,) mean dither angle, rad
     g: np.ndarray        # (B, nch) mean gyro rates, rad/s
     gt: np.ndarray       # (B, nch) mean of gyro * tan(dither angle), rad/s
+    tt: np.ndarray       # (B,) mean of tan(dither angle)
     period: np.ndarray   # (B,) period index of each block
     K: int
 
@@ -60,12 +61,14 @@ def block_table(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, di
         s_th = np.add.reduceat(th, starts)
         s_g = np.add.reduceat(g, starts, axis=0)
         s_gt = np.add.reduceat(g * np.tan(th)[:, None], starts, axis=0)
+        s_tt = np.add.reduceat(np.tan(th), starts)
     good = np.add.reduceat(bad[:n].astype(np.int64), starts) == 0
     Lf = L.astype(float)
     period = np.repeat(np.arange(K), np.diff(np.append(first, len(L))))
     return BlockTable(m=starts, L=L, good=good, theta=np.where(good, s_th / Lf, 0.0),
                       g=np.where(good[:, None], s_g / Lf[:, None], 0.0),
-                      gt=np.where(good[:, None], s_gt / Lf[:, None], 0.0), period=period, K=K)
+                      gt=np.where(good[:, None], s_gt / Lf[:, None], 0.0),
+                      tt=np.where(good, s_tt / Lf, 0.0), period=period, K=K)
 
 
 def _dirichlet(omega: float, L: np.ndarray, dt: float) -> np.ndarray:
@@ -240,7 +243,10 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
 
     # kinematic columns: every channel's rate * tan(dither angle), as it is (docs: why the
     # rates themselves are no columns)
-    kin = [bt.gt[:, j] for j in range(nch)] if config.kinematic_regressors else []
+    # (less the channel's own polynomial times tan(theta), which would lie at f0)
+    poly = slice(4 + 2 * (config.harmonics - 1), Pc)
+    kin = [bt.gt[:, j] - (Xc[:, poly] @ common.solve(bt.g[:, j])[poly]) * bt.tt
+           for j in range(nch)] if config.kinematic_regressors else []
 
     # noise batches (as plain ls): B = 2^l periods, the largest l leaving >= 8 batches
     level = max([l for l in range(24) if K // 2 ** l >= 8] or [0])
