@@ -178,7 +178,8 @@ typedef struct gyrocal_estimator_config {
                                       white noise, (0, 1) (default 0.01) */
     double max_record_s;         /**< ls: longest record of whole periods the sea stage keeps,
                                       s, > 0 (default 1800); create allocates about
-                                      1.4 KB per block (10 blocks/s by default) for it */
+                                      2 KB per block (10 blocks/s by default: about
+                                      36 MB at 1800 s) for it */
 } gyrocal_estimator_config;
 
 /** Estimator result. Couplings are dimensionless (gyro rad/s per rad/s of dither rate). */
