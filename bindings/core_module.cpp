@@ -7,6 +7,7 @@
 #include <pybind11/stl.h>
 
 #include <cmath>
+#include <cstring>
 #include <string>
 
 #include "gyrocal/gyrocal.h"
@@ -349,6 +350,80 @@ private:
     gyrocal_compensator *handle_ = nullptr;
 };
 
+// ----------------------------------------------------------------------------- calibration image
+
+// gyrocal.files.calibration_image.CalibrationImageError with the C message; kind by status.
+[[noreturn]] void raise_image_error(gyrocal_status status) {
+    const char *kind = "field";
+    switch (status) {
+    case GYROCAL_E_IMAGE_SIZE: kind = "size"; break;
+    case GYROCAL_E_IMAGE_MAGIC: kind = "magic"; break;
+    case GYROCAL_E_IMAGE_BYTE_ORDER: kind = "byte_order"; break;
+    case GYROCAL_E_IMAGE_VERSION: kind = "version"; break;
+    case GYROCAL_E_IMAGE_CRC: kind = "crc"; break;
+    case GYROCAL_E_IMAGE_MATRIX: kind = "matrix"; break;
+    case GYROCAL_E_IMAGE_NOT_INVERSE: kind = "not_inverse"; break;
+    case GYROCAL_E_IMAGE_FIELD: kind = "field"; break;
+    default: raise_status(status, gyrocal_create_error());
+    }
+    py::object cls = py::module_::import("gyrocal.files.calibration_image").attr("CalibrationImageError");
+    py::object err = cls("<buffer>", kind, std::string(gyrocal_create_error()));
+    PyErr_SetObject(cls.ptr(), err.ptr());
+    throw py::error_already_set();
+}
+
+void fill(const py::dict &d, const char *key, double *out, py::ssize_t n) {
+    auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(d[key]);
+    if (!a || a.size() != n) throw py::value_error(std::string(key) + " has the wrong size");
+    std::copy(a.data(), a.data() + n, out);
+}
+
+// dict (keys of gyrocal.files.calibration_image.CalibrationImage) -> the C writer's bytes.
+py::bytes image_write(const py::dict &d) {
+    gyrocal_calibration cal;
+    std::memset(&cal, 0, sizeof cal);
+    cal.struct_size = sizeof cal;
+    fill(d, "M", cal.forward_model_M, 9);
+    fill(d, "C", cal.correction_C, 9);
+    fill(d, "bias_rad_s", cal.bias_rad_s, 3);
+    fill(d, "misalignment_rad", cal.misalignment_rad, 6);
+    fill(d, "misalignment_std_rad", cal.misalignment_std_rad, 6);
+    fill(d, "scale_factor", cal.scale_factor, 3);
+    fill(d, "scale_factor_std", cal.scale_factor_std, 3);
+    cal.observable = d["observable"].cast<uint32_t>();
+    cal.created_unix_us = d["created_unix_us"].cast<int64_t>();
+    const std::string source = d["source"].cast<std::string>();
+    if (source.size() >= sizeof cal.source || source.find('\0') != std::string::npos) {
+        raise_image_error(GYROCAL_E_IMAGE_FIELD);
+    }
+    std::memcpy(cal.source, source.data(), source.size());
+    char buf[GYROCAL_CALIBRATION_IMAGE_SIZE];
+    size_t written = 0;
+    const gyrocal_status st = gyrocal_calibration_image_write(&cal, buf, sizeof buf, &written);
+    if (st != GYROCAL_OK) raise_image_error(st);
+    return py::bytes(buf, written);
+}
+
+// bytes -> dict of what the C reader decoded.
+py::dict image_read(const py::bytes &data) {
+    const std::string raw = data;
+    gyrocal_calibration cal;
+    const gyrocal_status st = gyrocal_calibration_image_read(raw.data(), raw.size(), &cal);
+    if (st != GYROCAL_OK) raise_image_error(st);
+    py::dict d;
+    d["M"] = copy_matrix(cal.forward_model_M);
+    d["C"] = copy_matrix(cal.correction_C);
+    d["bias_rad_s"] = copy_vector(cal.bias_rad_s, 3);
+    d["misalignment_rad"] = copy_vector(cal.misalignment_rad, 6);
+    d["misalignment_std_rad"] = copy_vector(cal.misalignment_std_rad, 6);
+    d["scale_factor"] = copy_vector(cal.scale_factor, 3);
+    d["scale_factor_std"] = copy_vector(cal.scale_factor_std, 3);
+    d["observable"] = cal.observable;
+    d["created_unix_us"] = cal.created_unix_us;
+    d["source"] = py::bytes(cal.source, std::strlen(cal.source));
+    return d;
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_core, m) {
@@ -366,6 +441,9 @@ PYBIND11_MODULE(_core, m) {
             return py::array_t<double>(py::module_::import("numpy").attr("array")(sos[py::slice(0, static_cast<py::ssize_t>(n), 1)]));
         },
         py::arg("order"), py::arg("cutoff_hz"), py::arg("sample_rate_hz"));
+    m.def("calibration_image_write", &image_write, py::arg("fields"));
+    m.def("calibration_image_read", &image_read, py::arg("data"));
+    m.attr("CALIBRATION_IMAGE_SIZE") = GYROCAL_CALIBRATION_IMAGE_SIZE;
     m.def("plan_paper", []() {
         gyrocal_experiment_def plan[8];
         const size_t n = gyrocal_plan_paper(plan, 8);

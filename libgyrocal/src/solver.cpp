@@ -282,6 +282,8 @@ gyrocal_status gyrocal_solver_solve(gyrocal_solver *solver, gyrocal_calibration 
         out.chi2 = chi2;
         out.dof = observations - rank;
         out.observable = 0u;
+        // The dither procedure does not estimate the bias; time and source are the caller's.
+        for (double &b : out.bias_rad_s) b = kNaN;
 
         for (int i = 0; i < 3; ++i) {
             const RowFit &f = fits[i];

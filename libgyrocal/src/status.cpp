@@ -25,6 +25,14 @@ const char *gyrocal_strerror(gyrocal_status status) {
     case GYROCAL_E_UNOBSERVABLE: return "the experiment plan observes none of the angles";
     case GYROCAL_E_CAPACITY: return "a fixed capacity is exhausted";
     case GYROCAL_E_INTERNAL: return "internal error in libgyrocal";
+    case GYROCAL_E_IMAGE_SIZE: return "calibration image: wrong size";
+    case GYROCAL_E_IMAGE_MAGIC: return "calibration image: bad magic";
+    case GYROCAL_E_IMAGE_BYTE_ORDER: return "calibration image: wrong byte order marker";
+    case GYROCAL_E_IMAGE_VERSION: return "calibration image: unknown layout version";
+    case GYROCAL_E_IMAGE_CRC: return "calibration image: CRC-32 mismatch";
+    case GYROCAL_E_IMAGE_MATRIX: return "calibration image: M or C non-finite or singular";
+    case GYROCAL_E_IMAGE_NOT_INVERSE: return "calibration image: M and C are not inverses";
+    case GYROCAL_E_IMAGE_FIELD: return "calibration image: a field is out of range";
     }
     return "unknown status code";
 }

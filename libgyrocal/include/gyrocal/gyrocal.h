@@ -67,7 +67,17 @@ typedef enum gyrocal_status {
     GYROCAL_E_SINGULAR = 7,          /**< a matrix that must be inverted is singular */
     GYROCAL_E_UNOBSERVABLE = 8,      /**< the experiment plan observes none of the angles */
     GYROCAL_E_CAPACITY = 9,          /**< a fixed capacity (e.g. experiments) is exhausted */
-    GYROCAL_E_INTERNAL = 10          /**< a bug in libgyrocal; please report it */
+    GYROCAL_E_INTERNAL = 10,         /**< a bug in libgyrocal; please report it */
+    /* Calibration image (gyrocal_calibration_image_read/_write), docs/file-formats.md: */
+    GYROCAL_E_IMAGE_SIZE = 11,       /**< buffer length is not the image size (or too small) */
+    GYROCAL_E_IMAGE_MAGIC = 12,      /**< not a calibration image: bad magic */
+    GYROCAL_E_IMAGE_BYTE_ORDER = 13, /**< byte order marker is not the layout's little endian */
+    GYROCAL_E_IMAGE_VERSION = 14,    /**< unknown image layout version */
+    GYROCAL_E_IMAGE_CRC = 15,        /**< CRC-32 does not match the image bytes */
+    GYROCAL_E_IMAGE_MATRIX = 16,     /**< M or C non-finite or singular */
+    GYROCAL_E_IMAGE_NOT_INVERSE = 17, /**< M C differs from I by more than the tolerance */
+    GYROCAL_E_IMAGE_FIELD = 18       /**< another field out of range (angle, scale factor,
+                                          bias, observability bits, reserved, source text) */
 } gyrocal_status;
 
 /** Static English description of a status code (never NULL). */
@@ -79,7 +89,12 @@ GYROCAL_API int gyrocal_version_number(void);
 /** "MAJOR.MINOR.PATCH" of the library actually linked. */
 GYROCAL_API const char *gyrocal_version_string(void);
 
-/** Message of the last failed *_create() on the calling thread ("" if none). */
+/**
+ * Message of the last failed call on the calling thread that has no handle to hold one:
+ * every *_create(), gyrocal_butter_sos(), gyrocal_calibration_image_read/_write() ("" if
+ * none). A successful call of these clears it. Each *_last_error(NULL) returns the same
+ * text as this function, so passing the NULL handle of a failed create is safe everywhere.
+ */
 GYROCAL_API const char *gyrocal_create_error(void);
 
 /* ---------------------------------------------------------------------------------------- */
@@ -259,6 +274,9 @@ typedef struct gyrocal_experiment_def {
  */
 GYROCAL_API size_t gyrocal_plan_paper(gyrocal_experiment_def *plan, size_t max);
 
+/** Bytes of gyrocal_calibration.source, terminating NUL included. */
+#define GYROCAL_CALIBRATION_SOURCE_SIZE 128
+
 /** Solved calibration. M is the forward model, C = M^-1 the correction (row-major 3x3). */
 typedef struct gyrocal_calibration {
     size_t struct_size;              /**< sizeof(gyrocal_calibration), set by _solve */
@@ -274,6 +292,12 @@ typedef struct gyrocal_calibration {
     int n_observations;              /**< couplings used (channels with finite std > 0) */
     double chi2;                     /**< sum of squared normalised residuals */
     int dof;                         /**< n_observations - observable row components */
+    double bias_rad_s[3];            /**< gyro bias b, rad/s; NaN (all three) when not estimated
+                                          (the dither procedure does not estimate it) */
+    int64_t created_unix_us;         /**< creation time, microseconds since 1970-01-01 UTC;
+                                          0 = unknown (the solver leaves it 0) */
+    char source[GYROCAL_CALIBRATION_SOURCE_SIZE]; /**< provenance, UTF-8, NUL-terminated,
+                                          at most GYROCAL_CALIBRATION_SOURCE_SIZE - 1 bytes */
 } gyrocal_calibration;
 
 typedef struct gyrocal_solver gyrocal_solver;
@@ -362,6 +386,40 @@ GYROCAL_API gyrocal_status gyrocal_compensator_get(gyrocal_compensator *comp,
                                                    double bias_rad_s[3]);
 GYROCAL_API void gyrocal_compensator_destroy(gyrocal_compensator *comp);
 GYROCAL_API const char *gyrocal_compensator_last_error(const gyrocal_compensator *comp);
+
+/* ---------------------------------------------------------------------------------------- */
+/* Calibration image for firmware (byte layout: docs/file-formats.md)                        */
+/* ---------------------------------------------------------------------------------------- */
+
+/** Bytes of a calibration image of layout version GYROCAL_CALIBRATION_IMAGE_VERSION. */
+#define GYROCAL_CALIBRATION_IMAGE_SIZE 480
+/** Layout version written by _write and the only one _read accepts. */
+#define GYROCAL_CALIBRATION_IMAGE_VERSION 1
+/** Largest allowed max |(M C - I)_ij| (-) of an image (read and write). */
+#define GYROCAL_CALIBRATION_INVERSE_TOL 1e-9
+
+/**
+ * Decodes the image in buf[0 .. len) into cal: len must be GYROCAL_CALIBRATION_IMAGE_SIZE.
+ * Checked in this order, each with its own status: size, magic, byte order marker, layout
+ * version, CRC-32, then the content (M and C finite and non-singular, M C = I within
+ * GYROCAL_CALIBRATION_INVERSE_TOL, angles and scale factors finite or NaN where the image
+ * says unobservable, bias all finite or all NaN, reserved bytes zero, source NUL-terminated).
+ * Fields the image does not hold (row_covariance, chi2, counts) are NaN or 0. Works on any
+ * host byte order and alignment of buf; no file system, no allocation. On failure cal is
+ * untouched and gyrocal_create_error() names the problem.
+ */
+GYROCAL_API gyrocal_status gyrocal_calibration_image_read(const void *buf, size_t len,
+                                                          gyrocal_calibration *cal);
+
+/**
+ * Encodes cal into buf (capacity len bytes, at least GYROCAL_CALIBRATION_IMAGE_SIZE) and sets
+ * *written (may be NULL) to the image size. cal is checked as _read checks an image, so an
+ * image that is written always reads back; on failure nothing is written to buf, *written is
+ * 0 and gyrocal_create_error() names the problem.
+ */
+GYROCAL_API gyrocal_status gyrocal_calibration_image_write(const gyrocal_calibration *cal,
+                                                           void *buf, size_t len,
+                                                           size_t *written);
 
 #ifdef __cplusplus
 } /* extern "C" */
