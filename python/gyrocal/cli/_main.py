@@ -177,6 +177,18 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--plot", metavar="FILE.png", help="write a figure (needs matplotlib)")
     d.add_argument("--force", action="store_true", help="overwrite an existing plot")
     d.set_defaults(func="demo")
+
+    x = sub.add_parser("export", help="calibration JSON <-> firmware image (.bin), C header (.h)",
+                       description="Convert a calibration file to the firmware calibration image "
+                       "(-o cal.bin) or to a C header of constants (-o cal.h), or an image back "
+                       "to a calibration file (-o cal.json). See docs/integration.md.")
+    x.add_argument("input", metavar="IN", help="calibration file (.json) or calibration image")
+    x.add_argument("-o", "--output", required=True, metavar="OUT",
+                   help="output: .bin/.img (image), .h (C header) or .json (from an image)")
+    x.add_argument("--c-prefix", metavar="NAME",
+                   help="prefix of the C identifiers in a .h output (default gyrocal_cal)")
+    x.add_argument("--force", action="store_true", help="overwrite an existing output")
+    x.set_defaults(func="export")
     return p
 
 
@@ -189,6 +201,8 @@ def _handler(name: str):
         from .apply import run
     elif name == "montecarlo":
         from .montecarlo import run
+    elif name == "export":
+        from .export import run
     else:
         from .demo import run
     return run

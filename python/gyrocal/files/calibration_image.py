@@ -96,11 +96,16 @@ def _usable(a: np.ndarray) -> bool:
         return False
     scale = float(np.max(np.abs(a)))
     d = _det3(a)
-    return scale > 0 and math.isfinite(d) and abs(d) > 1e-12 * scale ** 3
+    return scale > 0 and math.isfinite(d) and abs(d) > 1e-12 * scale * scale * scale
 
 
 def _check(img: CalibrationImage, path) -> None:
     """The content checks (docs/file-formats.md), raising the first that fails."""
+    with np.errstate(all="ignore"):  # huge values overflow to inf, which the checks reject
+        _check_content(img, path)
+
+
+def _check_content(img: CalibrationImage, path) -> None:
     M = np.asarray(img.M, dtype=float).reshape(3, 3)
     C = np.asarray(img.C, dtype=float).reshape(3, 3)
 
@@ -193,10 +198,10 @@ def unpack_image(data: bytes, path: str | os.PathLike = "<image>") -> Calibratio
         raise fail("byte_order", f"byte order marker 0x{bom:04x}, expected 0x{BYTE_ORDER_MARK:04x} "
                                  f"(the layout is little endian; this image was written byte-swapped)")
     if version != IMAGE_VERSION:
-        raise fail("version", f"unknown image layout version {version} (this gyrocal reads "
+        raise fail("version", f"unknown image layout version {version} (this library reads "
                               f"version {IMAGE_VERSION})")
     if size != IMAGE_SIZE or len(data) != IMAGE_SIZE:
-        raise fail("size", f"wrong size: {len(data)} bytes, image header says {size}, version "
+        raise fail("size", f"wrong size: buffer {len(data)} bytes, image header says {size}, version "
                            f"{IMAGE_VERSION} images are {IMAGE_SIZE} bytes")
     (stored,) = struct.unpack_from("<I", data, IMAGE_SIZE - 4)
     actual = zlib.crc32(data[:IMAGE_SIZE - 4])
