@@ -7,7 +7,7 @@
 #
 # Usage: bash scripts/fuzz.sh [SECONDS_PER_HARNESS] [HARNESS ...]
 #   SECONDS_PER_HARNESS  default 60; CI uses 20; 0 = build and replay the reproducers only
-#   HARNESS              estimator, solver, compensator (default: all three)
+#   HARNESS              estimator, solver, compensator, calibration_image (default: all four)
 # Findings: build/fuzz/artifacts/<name>-crash-<sha1>; reproduce with
 #   build/fuzz/tests/fuzz/fuzz_<name> build/fuzz/artifacts/<name>-crash-<sha1>
 set -euo pipefail
@@ -16,7 +16,7 @@ root=$(pwd)
 seconds="${1:-60}"
 shift || true
 harnesses=("$@")
-[ ${#harnesses[@]} -gt 0 ] || harnesses=(estimator solver compensator)
+[ ${#harnesses[@]} -gt 0 ] || harnesses=(estimator solver compensator calibration_image)
 case "$seconds" in
     ''|*[!0-9]*) echo "fuzz.sh: SECONDS_PER_HARNESS must be a whole number, got '$seconds'" >&2; exit 2 ;;
 esac

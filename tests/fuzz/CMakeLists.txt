@@ -19,7 +19,7 @@ target_compile_definitions(gyrocal_fuzz_lib PUBLIC GYROCAL_STATIC_DEFINE PRIVATE
 target_compile_options(gyrocal_fuzz_lib PRIVATE ${_fuzz_common} -fsanitize=fuzzer-no-link)
 target_link_libraries(gyrocal_fuzz_lib PRIVATE Eigen3::Eigen PUBLIC Threads::Threads)
 
-foreach(_name fuzz_estimator fuzz_solver fuzz_compensator)
+foreach(_name fuzz_estimator fuzz_solver fuzz_compensator fuzz_calibration_image)
   add_executable(${_name} ${_name}.cpp)
   target_compile_options(${_name} PRIVATE ${_fuzz_common} -fsanitize=fuzzer -Wall -Wextra)
   target_link_options(${_name} PRIVATE -fsanitize=fuzzer,${GYROCAL_FUZZ_SANITIZERS})

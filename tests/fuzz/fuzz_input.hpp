@@ -74,7 +74,7 @@ private:
 
 inline bool valid_status(gyrocal_status s) {
     const int v = static_cast<int>(s);
-    return v >= GYROCAL_OK && v <= GYROCAL_E_INTERNAL;
+    return v >= GYROCAL_OK && v <= GYROCAL_E_IMAGE_FIELD;
 }
 
 // The status is one of the listed codes (and never INTERNAL, which means a bug).

@@ -307,9 +307,37 @@ def compensator_seeds() -> dict[str, bytes]:
     return seeds
 
 
+# ---- calibration image --------------------------------------------------------------------
+
+def calibration_image_seeds() -> dict[str, bytes]:
+    """Mode byte 0: a raw buffer (the golden image of tests/c/golden, whole and cut short);
+    1: edits of a valid image with the CRC re-stamped; 2: field edits for the writer."""
+    golden = (pathlib.Path(__file__).resolve().parents[1] / "c" / "golden" /
+              "calibration_image_v1.bin").read_bytes()
+    seeds = {"seed-golden.bin": b"\0" + golden, "seed-golden-short.bin": b"\0" + golden[:200],
+             "seed-golden-header.bin": b"\0" + golden[:16]}
+    b = Bytes().u8(1)
+    for off, v in ((24 + 8 * 4 + 7, 0x7F), (200, 0x11), (344 + 5, 0x41)):
+        b.u16(off).u8(v)
+    seeds["seed-edit-content.bin"] = bytes(b.b)
+    b = Bytes().u8(1).u16(8).u8(2).u16(10).u8(0xFE)
+    seeds["seed-edit-header.bin"] = bytes(b.b)
+    b = Bytes().u8(2).u8(3)               # writer: three field edits
+    b.u8(1).u8(4).u8(1).i8(5)             # C[4] += 5e-9
+    b.u8(2).u8(0).u8(0).f64(1e-3)         # m_xy raw
+    b.u8(6).u8(1).u8(2)                   # bias[1] = NaN
+    b.u8(1).u32(0x1FF).u8(0).u8(1).u8(8)  # observable = all, time kept, 8-byte source
+    b.b += b"gyrocal!"
+    b.u8(1)
+    seeds["seed-write-fields.bin"] = bytes(b.b)
+    seeds["seed-write-plain.bin"] = bytes(Bytes().u8(2).u8(0).u8(0).u8(0).u8(0).u8(1).b)
+    return seeds
+
+
 def main() -> None:
     for name, seeds in (("estimator", estimator_seeds()), ("solver", solver_seeds()),
-                        ("compensator", compensator_seeds())):
+                        ("compensator", compensator_seeds()),
+                        ("calibration_image", calibration_image_seeds())):
         d = ROOT / name
         d.mkdir(parents=True, exist_ok=True)
         for file, data in seeds.items():

@@ -73,6 +73,27 @@ def main() -> None:
            f"#define GOLDEN_CRC32 0x{int.from_bytes(data[-4:], 'little'):08x}u", ""]
     (HERE / "calibration_image_v1.h").write_text("\n".join(out))
 
+    # A second calibration of the same unit, every parameter observed and a bias estimated
+    # elsewhere: the "new calibration" the example nav loop swaps in while correcting.
+    m2 = np.array([63.5, -40.2, 35.8, 57.1, -26.0, 50.2]) * arcsec
+    k2 = np.array([121.0e-6, -79.5e-6, 61.2e-6])
+    M2 = np.eye(3)
+    for p, (i, j) in enumerate(((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))):
+        M2[i, j] = m2[p]
+    for i in range(3):
+        off = [M2[i, j] for j in range(3) if j != i]
+        M2[i, i] = math.sqrt(1.0 - sum(v * v for v in off))
+        M2[i] *= 1.0 + k2[i]
+    n2 = [math.sqrt(M2[i] @ M2[i]) for i in range(3)]
+    img2 = ci.CalibrationImage(
+        M=M2, C=np.linalg.inv(M2),
+        misalignment_rad=np.array([M2[i, j] / n2[i] for i, j in ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))]),
+        misalignment_std_rad=np.full(6, 0.3 * arcsec), scale_factor=np.array(n2) - 1.0,
+        scale_factor_std=np.full(3, 5e-6), observable=0x1FF,
+        bias_rad_s=np.array([2.0e-7, -1.0e-7, 5.0e-8]), created_unix_us=1718000000000000,
+        source="gyrocal 0.1.0 ls recalibration (golden b)")
+    (HERE / "calibration_image_v1_b.bin").write_bytes(ci.pack_image(img2))
+
 
 if __name__ == "__main__":
     main()
