@@ -93,6 +93,7 @@ endif()
 if(GYROCAL_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests/c)
+  add_subdirectory(examples)
 endif()
 
 if(GYROCAL_BUILD_BENCH)
