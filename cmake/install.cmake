@@ -24,3 +24,6 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/gyrocalConfig.cmake
 file(RELATIVE_PATH GYROCAL_PC_TO_PREFIX "/prefix/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/prefix")
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/cmake/gyrocal.pc.in ${CMAKE_CURRENT_BINARY_DIR}/gyrocal.pc @ONLY)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/gyrocal.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+configure_file(${CMAKE_CURRENT_SOURCE_DIR}/cmake/gyrocal-static.pc.in
+  ${CMAKE_CURRENT_BINARY_DIR}/gyrocal-static.pc @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/gyrocal-static.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
