@@ -150,6 +150,7 @@ gyrocal_status gyrocal_butter_sos(int order, double cutoff_hz, double sample_rat
                         max_sections);
     gyrocal::butter_lowpass_sos(order, cutoff_hz, sample_rate_hz, sos);
     *n_sections = needed;
+    slot.clear();  // as every create: a success leaves ""
     return GYROCAL_OK;
 }
 

@@ -203,7 +203,7 @@ extern "C" {
 gyrocal_status gyrocal_calibration_image_read(const void *buf, size_t len,
                                               gyrocal_calibration *cal) {
     gyrocal::ErrorSlot &err = gyrocal::create_error_slot();
-    err.clear();
+    err.clear();  // as every create: a success leaves ""
     static const char *const fn = "gyrocal_calibration_image_read";
     if (buf == nullptr) return err.set(GYROCAL_E_NULL, "%s: buf is NULL", fn);
     if (cal == nullptr) return err.set(GYROCAL_E_NULL, "%s: cal is NULL", fn);
@@ -287,7 +287,7 @@ gyrocal_status gyrocal_calibration_image_read(const void *buf, size_t len,
 gyrocal_status gyrocal_calibration_image_write(const gyrocal_calibration *cal, void *buf,
                                                size_t len, size_t *written) {
     gyrocal::ErrorSlot &err = gyrocal::create_error_slot();
-    err.clear();
+    err.clear();  // as every create: a success leaves ""
     static const char *const fn = "gyrocal_calibration_image_write";
     if (written != nullptr) *written = 0;
     if (cal == nullptr) return err.set(GYROCAL_E_NULL, "%s: cal is NULL", fn);

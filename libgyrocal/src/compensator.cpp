@@ -46,14 +46,15 @@ struct PublishedCalibration {
 // 24 and 48 MB, streaming stores keep ~80-100 %.)
 constexpr std::size_t kStreamingBytes = std::size_t{32} << 20;
 
-// The contiguous kernels in use: chosen once from the CPU (comp::best_isa), or forced by the
+// The contiguous kernels in use: chosen once by the library's CPU switch (dispatch_isa), or
+// forced by the
 // internal test hook gyrocal_internal_compensator_kernel. One relaxed load per block call.
 std::atomic<const gyrocal::comp::ContiguousKernels *> g_kernels{nullptr};
 
 const gyrocal::comp::ContiguousKernels &active_kernels() noexcept {
     const gyrocal::comp::ContiguousKernels *k = g_kernels.load(std::memory_order_relaxed);
     if (GYROCAL_TB_UNLIKELY(k == nullptr)) {
-        k = gyrocal::comp::contiguous_kernels(gyrocal::comp::best_isa());
+        k = gyrocal::comp::contiguous_kernels(gyrocal::dispatch_isa());
         g_kernels.store(k, std::memory_order_relaxed);
     }
     return *k;
@@ -268,14 +269,14 @@ gyrocal_status gyrocal_compensator_update_model(gyrocal_compensator *comp,
 int gyrocal_internal_compensator_kernel(int isa) {
     namespace comp = gyrocal::comp;
     if (isa == -1) {
-        g_kernels.store(comp::contiguous_kernels(comp::best_isa()), std::memory_order_relaxed);
-    } else if (isa >= 0 && isa < comp::kIsaCount) {
-        const comp::ContiguousKernels *k = comp::contiguous_kernels(static_cast<comp::Isa>(isa));
+        g_kernels.store(comp::contiguous_kernels(gyrocal::dispatch_isa()), std::memory_order_relaxed);
+    } else if (isa >= 0 && isa < gyrocal::kIsaCount) {
+        const comp::ContiguousKernels *k = comp::contiguous_kernels(static_cast<gyrocal::Isa>(isa));
         if (k != nullptr) g_kernels.store(k, std::memory_order_relaxed);
     }
     const comp::ContiguousKernels *now = &active_kernels();
-    for (int i = 0; i < comp::kIsaCount; ++i) {
-        if (comp::contiguous_kernels(static_cast<comp::Isa>(i)) == now) return i;
+    for (int i = 0; i < gyrocal::kIsaCount; ++i) {
+        if (comp::contiguous_kernels(static_cast<gyrocal::Isa>(i)) == now) return i;
     }
     return -1;
 }
@@ -350,7 +351,8 @@ gyrocal_status gyrocal_compensator_get(gyrocal_compensator *comp, double correct
 void gyrocal_compensator_destroy(gyrocal_compensator *comp) { delete comp; }
 
 const char *gyrocal_compensator_last_error(const gyrocal_compensator *comp) {
-    if (comp == nullptr) return "";
+    // NULL: the handle of a failed create, so its message (the same rule for every handle).
+    if (comp == nullptr) return gyrocal_create_error();
     switch (comp->last_error_kind.load(std::memory_order_acquire)) {
     case 1:
         return comp->apply_error.message;

@@ -9,11 +9,11 @@
 
 #include <cstdint>
 
-#if GYROCAL_COMP_HAVE_SSE2
+#if GYROCAL_HAVE_SSE2
 #include <emmintrin.h>
 #include <xmmintrin.h>
 #endif
-#if GYROCAL_COMP_HAVE_DISPATCH
+#if GYROCAL_HAVE_DISPATCH
 #include <immintrin.h>
 #endif
 
@@ -56,7 +56,7 @@ void contiguous_scalar(std::size_t n, const double *in, double *out, const doubl
     transform_strided(n, in, 3, out, 3, K, beta);
 }
 
-#if GYROCAL_COMP_HAVE_SSE2
+#if GYROCAL_HAVE_SSE2
 // Two samples at a time: the six doubles of a pair are transposed into X = (x0, x1), Y, Z,
 // combined with broadcast coefficients and transposed back. Each pair is fully loaded before
 // it is stored, so in == out works.
@@ -111,7 +111,7 @@ void contiguous_sse2(std::size_t n, const double *in, double *out, const double 
 const ContiguousKernels kSse2Kernels = {contiguous_sse2<false>, contiguous_sse2<true>};
 #endif
 
-#if GYROCAL_COMP_HAVE_DISPATCH
+#if GYROCAL_HAVE_DISPATCH
 // AVX2: four samples (12 doubles) per iteration, the SSE2 pair scheme in each 128-bit half:
 // the halves hold samples (0, 1) and (2, 3), so every shuffle stays within its half.
 struct Avx2Constants {
@@ -367,36 +367,23 @@ void transform_strided(std::size_t n, const double *in, std::ptrdiff_t is, doubl
 }
 
 const ContiguousKernels *contiguous_kernels(Isa isa) noexcept {
+    if (!cpu_has(isa)) return nullptr;
     switch (isa) {
-    case kScalar:
+    case Isa::portable:
         return &kScalarKernels;
-#if GYROCAL_COMP_HAVE_SSE2
-    case kSse2:
+#if GYROCAL_HAVE_SSE2
+    case Isa::sse2:
         return &kSse2Kernels;
 #endif
-#if GYROCAL_COMP_HAVE_DISPATCH
-    case kAvx2:
-        return __builtin_cpu_supports("avx2") ? &kAvx2Kernels : nullptr;
-    case kAvx512:
-        return __builtin_cpu_supports("avx512f") ? &kAvx512Kernels : nullptr;
+#if GYROCAL_HAVE_DISPATCH
+    case Isa::avx2:
+        return &kAvx2Kernels;
+    case Isa::avx512:
+        return &kAvx512Kernels;
 #endif
     default:
         return nullptr;
     }
-}
-
-Isa best_isa() noexcept {
-    // The best kernels the CPU runs, capped like every dispatched kernel by GYROCAL_MAX_ISA
-    // (internal/cpu_dispatch.hpp; "baseline" leaves SSE2, part of x86-64).
-    static const Isa best = [] {
-        const gyrocal::Isa cap = gyrocal::dispatch_isa();
-        const int limit = cap >= gyrocal::Isa::avx512 ? kAvx512 : cap >= gyrocal::Isa::avx2 ? kAvx2 : kSse2;
-        for (int isa = limit; isa > kScalar; --isa) {
-            if (contiguous_kernels(static_cast<Isa>(isa)) != nullptr) return static_cast<Isa>(isa);
-        }
-        return kScalar;
-    }();
-    return best;
 }
 
 }  // namespace comp

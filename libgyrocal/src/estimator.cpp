@@ -454,7 +454,8 @@ void gyrocal_estimator_reset(gyrocal_estimator *e) {
 void gyrocal_estimator_destroy(gyrocal_estimator *e) { delete e; }
 
 const char *gyrocal_estimator_last_error(const gyrocal_estimator *e) {
-    return e ? e->error.message : "gyrocal_estimator_last_error: estimator is NULL";
+    // NULL: the handle of a failed create, so its message (the same rule for every handle).
+    return e ? e->error.message : gyrocal_create_error();
 }
 
 }  // extern "C"

@@ -413,7 +413,8 @@ void gyrocal_solver_reset(gyrocal_solver *solver) {
 void gyrocal_solver_destroy(gyrocal_solver *solver) { delete solver; }
 
 const char *gyrocal_solver_last_error(const gyrocal_solver *solver) {
-    return solver == nullptr ? "" : solver->error.message;
+    // NULL: the handle of a failed create, so its message (the same rule for every handle).
+    return solver == nullptr ? gyrocal_create_error() : solver->error.message;
 }
 
 }  // extern "C"

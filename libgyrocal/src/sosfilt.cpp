@@ -70,7 +70,8 @@ void gyrocal_sosfilt_reset(gyrocal_sosfilt *filter) {
 void gyrocal_sosfilt_destroy(gyrocal_sosfilt *filter) { delete filter; }
 
 const char *gyrocal_sosfilt_last_error(const gyrocal_sosfilt *filter) {
-    return filter ? filter->error.message : "gyrocal_sosfilt_last_error: filter is NULL";
+    // NULL: the handle of a failed create, so its message (the same rule for every handle).
+    return filter ? filter->error.message : gyrocal_create_error();
 }
 
 }  // extern "C"

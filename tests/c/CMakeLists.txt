@@ -17,7 +17,7 @@ foreach(_source IN LISTS GYROCAL_C_TESTS)
   add_test(NAME ${_name} COMMAND ${_name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
   # The same test on each narrower dispatch path (internal/cpu_dispatch.hpp), so a machine
   # with AVX-512 also checks the AVX2 and portable kernels.
-  foreach(_isa avx2 baseline)
+  foreach(_isa avx2 baseline portable)
     add_test(NAME ${_name}.${_isa} COMMAND ${_name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
     set_tests_properties(${_name}.${_isa} PROPERTIES ENVIRONMENT GYROCAL_MAX_ISA=${_isa})
   endforeach()

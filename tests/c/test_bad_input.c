@@ -515,7 +515,7 @@ static void test_null_everywhere(void) {
         gyrocal_sosfilt_destroy(f);
         gyrocal_sosfilt_destroy(NULL);
         gyrocal_sosfilt_reset(NULL);
-        CHECK(strlen(gyrocal_sosfilt_last_error(NULL)) > 0, "sosfilt_last_error(NULL)");
+        CHECK(gyrocal_sosfilt_last_error(NULL) == gyrocal_create_error(), "sosfilt_last_error(NULL)");
     }
     {
         size_t n = 99;
@@ -641,7 +641,50 @@ static void test_compensator_inverse_overflow(void) {
     }
 }
 
+/* Handle-less failures (every create, gyrocal_butter_sos) report through the per-thread
+ * create-error slot, and *_last_error(NULL) -- the handle of a failed create -- returns that
+ * message for every handle type (it used to be "" for two and a fixed text for the others). */
+static void test_last_error_of_null_is_the_create_error(void) {
+    gyrocal_estimator_config cfg;
+    gyrocal_estimator *e = NULL;
+    gyrocal_solver *s = NULL;
+    gyrocal_sosfilt *f = NULL;
+    gyrocal_compensator *comp = NULL;
+    const double bad_sos[6] = {1, 0, 0, 0, 0, 0}; /* a0 = 0 */
+    const double singular[9] = {1, 0, 0, 1, 0, 0, 0, 0, 1};
+    double sos[6 * 4];
+    size_t n = 0;
+
+    gyrocal_estimator_config_init(&cfg); /* required fields left 0 */
+    CHECK(gyrocal_estimator_create(&cfg, &e) != GYROCAL_OK && e == NULL, "estimator create fails");
+    CHECK(strlen(gyrocal_create_error()) > 0, "estimator create message");
+    CHECK(strcmp(gyrocal_estimator_last_error(e), gyrocal_create_error()) == 0, "estimator_last_error(NULL)");
+
+    CHECK(gyrocal_sosfilt_create(bad_sos, 1, &f) != GYROCAL_OK && f == NULL, "sosfilt create fails");
+    CHECK(strcmp(gyrocal_sosfilt_last_error(f), gyrocal_create_error()) == 0, "sosfilt_last_error(NULL)");
+
+    CHECK_STATUS(gyrocal_compensator_create_from_model(singular, NULL, &comp), GYROCAL_E_SINGULAR);
+    CHECK(comp == NULL && contains(gyrocal_compensator_last_error(comp), "singular"),
+          "compensator_last_error(NULL) is the create message");
+
+    CHECK_STATUS(gyrocal_solver_create(NULL), GYROCAL_E_NULL);
+    CHECK(contains(gyrocal_solver_last_error(s), "gyrocal_solver_create"), "solver_last_error(NULL)");
+
+    /* gyrocal_butter_sos has no handle: its message is in the same slot */
+    CHECK_STATUS(gyrocal_butter_sos(9, 1.0, 100.0, sos, 4, &n), GYROCAL_E_INVALID_ARG);
+    CHECK(contains(gyrocal_create_error(), "gyrocal_butter_sos: order 9"), "butter_sos message");
+    CHECK(strcmp(gyrocal_estimator_last_error(NULL), gyrocal_create_error()) == 0 &&
+          strcmp(gyrocal_solver_last_error(NULL), gyrocal_create_error()) == 0 &&
+          strcmp(gyrocal_sosfilt_last_error(NULL), gyrocal_create_error()) == 0 &&
+          strcmp(gyrocal_compensator_last_error(NULL), gyrocal_create_error()) == 0,
+          "every *_last_error(NULL) is the same text");
+    /* a success clears it, as a successful create does */
+    CHECK_STATUS(gyrocal_butter_sos(3, 1.0, 100.0, sos, 4, &n), GYROCAL_OK);
+    CHECK(strcmp(gyrocal_create_error(), "") == 0, "a success clears the message");
+}
+
 int main(void) {
+    test_last_error_of_null_is_the_create_error();
     test_bad_samples_paper();
     test_bad_samples_where_they_do_not_count();
     test_every_sample_bad();

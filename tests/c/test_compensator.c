@@ -401,7 +401,24 @@ static void test_rejected(void) {
     gyrocal_compensator_destroy(NULL);
 }
 
+/* The compensator's automatic kernel follows the library's one CPU switch: under
+ * GYROCAL_MAX_ISA (set by the ctest variants .avx2, .baseline, .portable) it never uses a
+ * wider kernel than the cap allows; "portable" means the plain scalar loop. */
+static void test_kernel_follows_the_cpu_switch(void) {
+    const char *cap = getenv("GYROCAL_MAX_ISA");
+    int automatic;
+    gyrocal_internal_compensator_kernel(-1);
+    automatic = gyrocal_internal_compensator_kernel(-2); /* query */
+    CHECK(automatic >= 0 && automatic <= 3, "a kernel is in use");
+    if (cap == NULL) return;
+    fprintf(stderr, "  GYROCAL_MAX_ISA=%s: automatic kernel %d\n", cap, automatic);
+    if (strcmp(cap, "portable") == 0) CHECK(automatic == 0, "portable: the scalar kernel");
+    if (strcmp(cap, "baseline") == 0) CHECK(automatic <= 1, "baseline: SSE2 at most");
+    if (strcmp(cap, "avx2") == 0) CHECK(automatic <= 2, "avx2: no AVX-512");
+}
+
 int main(void) {
+    test_kernel_follows_the_cpu_switch();
     test_apply_layouts();
     test_large_block();
     test_kernels_bitwise();

@@ -274,7 +274,8 @@ static void test_invalid_arguments(void) {
     gyrocal_estimator_destroy(NULL);
     gyrocal_estimator_reset(NULL);
     CHECK(gyrocal_estimator_samples(NULL) == 0, "samples(NULL)");
-    CHECK(strlen(gyrocal_estimator_last_error(NULL)) > 0, "last_error(NULL) is a message");
+    /* NULL is the handle of a failed create: its message, "" after a successful create */
+    CHECK(gyrocal_estimator_last_error(NULL) == gyrocal_create_error(), "last_error(NULL)");
 }
 
 static void test_version(void) {

@@ -9,8 +9,12 @@
  *  - Every function is prefixed gyrocal_. Objects are opaque handles with create / reset /
  *    destroy; destroy(NULL) is a no-op.
  *  - Functions that can fail return a gyrocal_status. A failing call on a handle stores a
- *    message naming the problem, read with the handle's *_last_error(). A failing create has
- *    no handle: its message is read with gyrocal_create_error() on the same thread.
+ *    message naming the problem, read with the handle's *_last_error(). A failing call
+ *    without a handle -- every *_create(), gyrocal_butter_sos(), the calibration image
+ *    read/write -- stores it in one per-thread slot read with gyrocal_create_error(); a
+ *    success of any of these clears it.
+ *  - Every *_last_error(NULL) returns gyrocal_create_error(): the handle of a failed create
+ *    is NULL, so `if (create(&h) != GYROCAL_OK) puts(x_last_error(h));` prints why.
  *  - Units are SI and stated on every argument: s, rad, rad/s, Hz. Angles in arcsec exist only
  *    in file formats and in the Python layer, never here.
  *  - Array strides are in elements (doubles), not bytes, and may be any non-zero value.
@@ -92,8 +96,8 @@ GYROCAL_API const char *gyrocal_version_string(void);
 /**
  * Message of the last failed call on the calling thread that has no handle to hold one:
  * every *_create(), gyrocal_butter_sos(), gyrocal_calibration_image_read/_write() ("" if
- * none). A successful call of these clears it. Each *_last_error(NULL) returns the same
- * text as this function, so passing the NULL handle of a failed create is safe everywhere.
+ * the last of these calls succeeded). Every *_last_error(NULL) returns this text, so
+ * passing the NULL handle of a failed create gives its message, for every handle type.
  */
 GYROCAL_API const char *gyrocal_create_error(void);
 
@@ -111,7 +115,8 @@ GYROCAL_API size_t gyrocal_butter_sections(int order);
  * 0 < cutoff_hz < sample_rate_hz / 2, by analog prototype and prewarped bilinear transform.
  * Writes gyrocal_butter_sections(order) rows of 6 coefficients [b0 b1 b2 1 a1 a2] to sos
  * (row-major), the layout and values of scipy.signal.butter(order, cutoff_hz,
- * fs=sample_rate_hz, output='sos'). max_sections is the capacity of sos in rows.
+ * fs=sample_rate_hz, output='sos'). max_sections is the capacity of sos in rows. No handle:
+ * a failure's message is read with gyrocal_create_error().
  */
 GYROCAL_API gyrocal_status gyrocal_butter_sos(int order, double cutoff_hz, double sample_rate_hz,
                                               double *sos, size_t max_sections,

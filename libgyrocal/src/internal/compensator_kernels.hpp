@@ -15,15 +15,9 @@
 #pragma STDC FP_CONTRACT OFF
 #endif
 
-// Run-time dispatch to AVX2 / AVX-512F builds of the contiguous kernels: the library's one
-// switch (internal/cpu_dispatch.hpp; GYROCAL_NO_DISPATCH keeps the baseline path only).
+// Run-time dispatch to SSE2 / AVX2 / AVX-512F builds of the contiguous kernels through the
+// library's one switch (internal/cpu_dispatch.hpp: gyrocal::Isa, cpu_has, dispatch_isa).
 #include "internal/cpu_dispatch.hpp"
-#define GYROCAL_COMP_HAVE_DISPATCH GYROCAL_HAVE_DISPATCH
-#if defined(__SSE2__) || defined(_M_X64)
-#define GYROCAL_COMP_HAVE_SSE2 1
-#else
-#define GYROCAL_COMP_HAVE_SSE2 0
-#endif
 
 namespace gyrocal {
 namespace comp {
@@ -49,18 +43,14 @@ void transform_strided(std::size_t n, const double *in, std::ptrdiff_t is, doubl
 using ContiguousFn = void (*)(std::size_t n, const double *in, double *out, const double *K,
                               const double *beta) noexcept;
 
-// Instruction sets of the contiguous kernels, in order of preference.
-enum Isa : int { kScalar = 0, kSse2 = 1, kAvx2 = 2, kAvx512 = 3, kIsaCount = 4 };
-
 struct ContiguousKernels {
     ContiguousFn plain;
     ContiguousFn streaming;
 };
 
-// Kernels of `isa`, or nullptr if this build or this CPU lacks it.
+// Kernels of `isa` (Isa::portable: the scalar loop), or nullptr if this build or this CPU
+// lacks it (cpu_has).
 const ContiguousKernels *contiguous_kernels(Isa isa) noexcept;
-// The best kernels this CPU runs (decided once).
-Isa best_isa() noexcept;
 
 }  // namespace comp
 }  // namespace gyrocal
