@@ -3,6 +3,7 @@
 // follows the "nearest" rule (poles closest to the unit circle go last, each with its nearest
 // zeros) so the sections equal scipy.signal.butter(..., output='sos') section for section;
 // that makes our filter a drop-in for the scipy pipeline users already validate against.
+#include <algorithm>
 #include <cmath>
 #include <complex>
 
@@ -19,9 +20,12 @@ struct Pool {
     cplx item[kButterMaxOrder + 2];
     int count = 0;
     void add(cplx v) { item[count++] = v; }
+    // Removes item i keeping the order of the others (ties in nearest() keep the first).
+    // std::move, not an index loop: GCC 12 on s390x reports the loop's reads of the pool as
+    // maybe-uninitialized, a false positive that -Werror turns into a failed build.
     cplx take(int i) {
-        cplx v = item[i];
-        for (int j = i; j + 1 < count; ++j) item[j] = item[j + 1];
+        const cplx v = item[i];
+        std::move(item + i + 1, item + count, item + i);
         --count;
         return v;
     }

@@ -46,10 +46,13 @@ inline std::size_t samples_to_align(const double *out, std::uintptr_t align) noe
     return i;
 }
 
+#if GYROCAL_HAVE_SSE2 || GYROCAL_HAVE_DISPATCH
+// The samples after the last whole vector, for the SIMD kernels (none on other CPUs).
 void tail(std::size_t i, std::size_t n, const double *in, double *out, const double *K,
           const double *beta) noexcept {
     for (; i < n; ++i) transform_one(K, beta, in + 3 * i, out + 3 * i);
 }
+#endif
 
 void contiguous_scalar(std::size_t n, const double *in, double *out, const double *K,
                        const double *beta) noexcept {

@@ -16,9 +16,12 @@ foreach(_source IN LISTS GYROCAL_C_TESTS)
   endif()
   add_test(NAME ${_name} COMMAND ${_name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
   # The same test on each narrower dispatch path (internal/cpu_dispatch.hpp), so a machine
-  # with AVX-512 also checks the AVX2 and portable kernels.
-  foreach(_isa avx2 baseline portable)
-    add_test(NAME ${_name}.${_isa} COMMAND ${_name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
-    set_tests_properties(${_name}.${_isa} PROPERTIES ENVIRONMENT GYROCAL_MAX_ISA=${_isa})
-  endforeach()
+  # with AVX-512 also checks the AVX2, SSE2 and portable kernels. Other CPUs have the portable
+  # path only (scripts/cross-test.sh): the variants would repeat the same run.
+  if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+    foreach(_isa avx2 baseline portable)
+      add_test(NAME ${_name}.${_isa} COMMAND ${_name} WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
+      set_tests_properties(${_name}.${_isa} PROPERTIES ENVIRONMENT GYROCAL_MAX_ISA=${_isa})
+    endforeach()
+  endif()
 endforeach()
