@@ -1,4 +1,5 @@
-"""File formats of gyrocal (SPEC §6): session manifests, experiment logs, calibration files.
+"""File formats of gyrocal (SPEC §6): session manifests, experiment logs, calibration files
+and the binary calibration image for firmware.
 
 Pure Python (numpy; h5py for HDF5 logs); importable without the compiled extension.  Every
 bad input is a :class:`FileFormatError` (a :class:`gyrocal.InvalidInputError`) whose message
@@ -6,6 +7,8 @@ is ``"FILE:LINE: problem"``.  Writes are atomic and never overwrite without ``fo
 """
 from .atomic import AtomicFile, atomic_write_bytes, atomic_write_text, check_writable
 from .calibration_file import CALIBRATION_SCHEMA, read_calibration_file, write_calibration_file
+from .calibration_image import (CalibrationImage, CalibrationImageError, document_from_image,
+                                image_from_document, pack_image, unpack_image)
 from .errors import FileFormatError
 from .logs import (DEFAULT_CHUNK_ROWS, GYRO_COLUMNS, REQUIRED_COLUMNS, STANDARD_COLUMNS,
                    CsvLogWriter, Hdf5LogWriter, Log, LogChunk, NpzLogWriter, TableChunk,
@@ -21,5 +24,7 @@ __all__ = [
     "Log", "LogChunk", "TableChunk", "read_log", "iter_log_chunks", "iter_table", "data_line",
     "open_log_writer", "write_log", "CsvLogWriter", "NpzLogWriter", "Hdf5LogWriter",
     "CALIBRATION_SCHEMA", "read_calibration_file", "write_calibration_file",
+    "CalibrationImage", "CalibrationImageError", "pack_image", "unpack_image",
+    "image_from_document", "document_from_image",
     "AtomicFile", "atomic_write_text", "atomic_write_bytes", "check_writable",
 ]
