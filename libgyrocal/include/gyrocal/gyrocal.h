@@ -282,7 +282,11 @@ GYROCAL_API size_t gyrocal_plan_paper(gyrocal_experiment_def *plan, size_t max);
 /** Bytes of gyrocal_calibration.source, terminating NUL included. */
 #define GYROCAL_CALIBRATION_SOURCE_SIZE 128
 
-/** Solved calibration. M is the forward model, C = M^-1 the correction (row-major 3x3). */
+/**
+ * A calibration: solved (gyrocal_solver_solve) or decoded from a calibration image
+ * (gyrocal_calibration_image_read). M is the forward model, C = M^-1 the correction
+ * (row-major 3x3). A plain struct: copy it, keep it in static storage, fill it by hand.
+ */
 typedef struct gyrocal_calibration {
     size_t struct_size;              /**< sizeof(gyrocal_calibration), set by _solve */
     double forward_model_M[9];       /**< omega_meas = M omega_P + b (-), row-major */
