@@ -17,6 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import gyrocal
 from gyrocal import _core
 from gyrocal.calibration import Calibration, calibrate
 from gyrocal.cli import main
@@ -97,7 +98,7 @@ def test_image_holds_what_the_calibration_says(partial_cal):
     assert img.observable == 0b011110101 and np.isnan(img.scale_factor[2])
     assert np.isnan(img.misalignment_std_rad[1]) and img.misalignment_rad[1] == 0.0
     assert np.all(np.isnan(img.bias_rad_s))
-    assert img.source.startswith("gyrocal 0.1.0 ls sim lab seed 1")
+    assert img.source.startswith(f"gyrocal {gyrocal.__version__} ls sim lab seed 1")
 
 
 def _corruptions(data: bytes):
