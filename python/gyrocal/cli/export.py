@@ -11,7 +11,7 @@ import hashlib
 import os
 import pathlib
 
-from ._main import UsageError
+from ._usage import UsageError
 
 __all__ = ["run", "OUTPUT_KINDS"]
 
