@@ -20,6 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._names import ANGLE_NAMES as _ANGLES
+from .._names import ARCSEC_PER_RAD
+from .._names import AXES as _AXES
 from .errors import FileFormatError
 
 __all__ = ["IMAGE_SIZE", "IMAGE_VERSION", "MAGIC", "SOURCE_SIZE", "INVERSE_TOL",
@@ -33,11 +36,8 @@ BYTE_ORDER_MARK = 0xFEFF
 SOURCE_SIZE = 128
 INVERSE_TOL = 1e-9       # max |(M C - I)_ij|
 AGREEMENT_TOL = 1e-9     # angles and scale factors against M (rad, -)
-ARCSEC_PER_RAD = 648000.0 / math.pi
 OBSERVABLE_BITS = {"xy": 0, "xz": 1, "yx": 2, "yz": 3, "zx": 4, "zy": 5,
                    "scale_x": 6, "scale_y": 7, "scale_z": 8}
-_ANGLES = ("xy", "xz", "yx", "yz", "zx", "zy")
-_AXES = ("x", "y", "z")
 _ROW_COL = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))
 
 # magic, version, byte order, size, observable, reserved, M, C, bias, angles, sigmas,
