@@ -282,6 +282,8 @@ gyrocal_status gyrocal_solver_solve(gyrocal_solver *solver, gyrocal_calibration 
         out.chi2 = chi2;
         out.dof = observations - rank;
         out.observable = 0u;
+        // The dither procedure does not estimate the bias; time and source are the caller's.
+        for (double &b : out.bias_rad_s) b = kNaN;
 
         for (int i = 0; i < 3; ++i) {
             const RowFit &f = fits[i];
@@ -411,7 +413,8 @@ void gyrocal_solver_reset(gyrocal_solver *solver) {
 void gyrocal_solver_destroy(gyrocal_solver *solver) { delete solver; }
 
 const char *gyrocal_solver_last_error(const gyrocal_solver *solver) {
-    return solver == nullptr ? "" : solver->error.message;
+    // NULL: the handle of a failed create, so its message (the same rule for every handle).
+    return solver == nullptr ? gyrocal_create_error() : solver->error.message;
 }
 
 }  // extern "C"

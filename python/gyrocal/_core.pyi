@@ -21,6 +21,14 @@ E_SINGULAR: int
 E_UNOBSERVABLE: int
 E_CAPACITY: int
 E_INTERNAL: int
+E_IMAGE_SIZE: int
+E_IMAGE_MAGIC: int
+E_IMAGE_BYTE_ORDER: int
+E_IMAGE_VERSION: int
+E_IMAGE_CRC: int
+E_IMAGE_MATRIX: int
+E_IMAGE_NOT_INVERSE: int
+E_IMAGE_FIELD: int
 STATUS: dict[str, int]          # "OK", "E_NULL", ... -> code
 FLAGS: dict[str, int]           # "NOT_SETTLED", ... -> GYROCAL_FLAG_* bit, in bit order
 METHODS: dict[str, int]         # "ls", "paper" -> GYROCAL_METHOD_*
@@ -33,6 +41,9 @@ def version() -> str: ...
 def strerror(code: int) -> str: ...
 def estimator_defaults() -> dict[str, Any]: ...
 def butter_sos(order: int, cutoff_hz: float, sample_rate_hz: float) -> NDArray[np.float64]: ...
+CALIBRATION_IMAGE_SIZE: int
+def calibration_image_write(fields: dict[str, Any]) -> bytes: ...
+def calibration_image_read(data: bytes) -> dict[str, Any]: ...
 def plan_paper() -> list[tuple[str, NDArray[np.float64], float]]: ...
 
 class Estimator:

@@ -103,7 +103,7 @@ def test_cli_subcommands_do_not_import_the_dispatcher():
     from gyrocal import cli
     from gyrocal.cli import _usage
     assert cli.UsageError is _usage.UsageError
-    for name in ("apply", "calibrate", "simulate", "montecarlo", "demo", "progress"):
+    for name in ("apply", "calibrate", "simulate", "montecarlo", "demo", "progress", "export"):
         assert "._main" not in _imports(PKG / "cli" / f"{name}.py"), name
 
 
