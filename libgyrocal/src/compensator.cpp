@@ -78,6 +78,33 @@ void transform(std::size_t n, const double *in, std::ptrdiff_t is, double *out,
 
 bool stride_ok(std::ptrdiff_t s) noexcept { return s >= 3 || s <= -3; }
 
+// Byte range [lo, hi) that n samples of 3 doubles starting at p, stride s (elements), touch.
+// Saturates instead of wrapping for an impossible n, so the result is still conservative.
+struct ByteRange {
+    std::uintptr_t lo, hi;
+};
+ByteRange byte_range(const double *p, std::size_t n, std::ptrdiff_t s) noexcept {
+    const std::uintptr_t base = reinterpret_cast<std::uintptr_t>(p);
+    const std::uintptr_t step = static_cast<std::uintptr_t>(s < 0 ? -s : s) * sizeof(double);
+    const std::uintptr_t last = n > 0 ? static_cast<std::uintptr_t>(n - 1) : 0u;
+    const std::uintptr_t max = static_cast<std::uintptr_t>(-1);
+    const std::uintptr_t span = (step != 0 && last > (max / 2) / step) ? max / 2 : last * step;
+    constexpr std::uintptr_t kRow = 3 * sizeof(double);
+    if (s >= 0) return {base, base + span + kRow < base ? max : base + span + kRow};
+    return {span > base ? 0u : base - span, base + kRow};
+}
+
+// True when the input and output blocks share any byte but are not the exact in-place case
+// (same start, same stride). Judged on the min/max byte extents: interleaved blocks that
+// touch no common element (e.g. columns 0-2 and 3-5 of one (n, 6) array) are refused too,
+// because the kernels read and write whole vectors and cache lines, not single elements.
+bool partial_overlap(std::size_t n, const double *in, std::ptrdiff_t is, const double *out,
+                     std::ptrdiff_t os) noexcept {
+    if (n == 0 || (in == out && is == os)) return false;
+    const ByteRange a = byte_range(in, n, is), b = byte_range(out, n, os);
+    return a.lo < b.hi && b.lo < a.hi;
+}
+
 }  // namespace
 
 struct gyrocal_compensator {
@@ -209,7 +236,7 @@ gyrocal_status update(const char *function, gyrocal_compensator *comp, const dou
 
 // Common checks of the block functions; on success the applier's current calibration.
 inline gyrocal_status check_block(gyrocal_compensator *comp, const char *function,
-                                  const double *in, std::ptrdiff_t in_stride, const double *out,
+                                  std::size_t n, const double *in, std::ptrdiff_t in_stride, const double *out,
                                   std::ptrdiff_t out_stride) noexcept {
     if (in == nullptr || out == nullptr) {
         comp->apply_error.set(GYROCAL_E_NULL, "%s: %s is NULL", function,
@@ -228,6 +255,17 @@ inline gyrocal_status check_block(gyrocal_compensator *comp, const char *functio
         comp->apply_error.set(GYROCAL_E_INVALID_ARG,
                               "%s: in-place use (in == out) needs equal strides (in %td, out %td)",
                               function, in_stride, out_stride);
+        comp->last_error_kind.store(1, std::memory_order_release);
+        return GYROCAL_E_INVALID_ARG;
+    }
+    if (partial_overlap(n, in, in_stride, out, out_stride)) {
+        // A sample would be read after an earlier one's output overwrote it: garbage with OK.
+        comp->apply_error.set(GYROCAL_E_INVALID_ARG,
+                              "%s: the input and output blocks overlap partially (in %p stride %td, "
+                              "out %p stride %td, %zu samples); only exact in-place use "
+                              "(in == out, equal strides) or disjoint blocks are allowed",
+                              function, static_cast<const void *>(in), in_stride,
+                              static_cast<const void *>(out), out_stride, n);
         comp->last_error_kind.store(1, std::memory_order_release);
         return GYROCAL_E_INVALID_ARG;
     }
@@ -287,7 +325,7 @@ gyrocal_status gyrocal_compensator_apply_rate(gyrocal_compensator *comp, size_t 
                                               double *out, ptrdiff_t out_stride) {
     if (comp == nullptr) return GYROCAL_E_NULL;
     const gyrocal_status status =
-        check_block(comp, "gyrocal_compensator_apply_rate", in, in_stride, out, out_stride);
+        check_block(comp, "gyrocal_compensator_apply_rate", n, in, in_stride, out, out_stride);
     if (status != GYROCAL_OK) return status;
     const AppliedCalibration &cal = comp->buffer.read();
     transform(n, in, in_stride, out, out_stride, cal.C, cal.bias);
@@ -300,7 +338,7 @@ gyrocal_status gyrocal_compensator_apply_increment(gyrocal_compensator *comp, si
                                                    double dt_s) {
     if (comp == nullptr) return GYROCAL_E_NULL;
     const gyrocal_status status =
-        check_block(comp, "gyrocal_compensator_apply_increment", in, in_stride, out, out_stride);
+        check_block(comp, "gyrocal_compensator_apply_increment", n, in, in_stride, out, out_stride);
     if (status != GYROCAL_OK) return status;
     if (!(dt_s > 0.0) || !std::isfinite(dt_s)) {
         return comp->fail_apply(GYROCAL_E_INVALID_ARG,
@@ -321,7 +359,7 @@ gyrocal_status gyrocal_compensator_drift_equivalent(gyrocal_compensator *comp, s
                                                     const double *cmd, ptrdiff_t cmd_stride,
                                                     double *eps, ptrdiff_t eps_stride) {
     if (comp == nullptr) return GYROCAL_E_NULL;
-    const gyrocal_status status = check_block(comp, "gyrocal_compensator_drift_equivalent", cmd,
+    const gyrocal_status status = check_block(comp, "gyrocal_compensator_drift_equivalent", n, cmd,
                                               cmd_stride, eps, eps_stride);
     if (status != GYROCAL_OK) return status;
     const AppliedCalibration &cal = comp->buffer.read();
