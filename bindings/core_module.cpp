@@ -6,6 +6,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <atomic>
 #include <cmath>
 #include <string>
 
@@ -28,6 +29,40 @@ namespace {
     PyErr_SetString(cls.ptr(), message.c_str());
     throw py::error_already_set();
 }
+
+// One handle, one thread at a time (gyrocal.h): the C library has no lock on push, result or
+// apply, and the GIL is released around those calls, so two Python threads on one handle would
+// race inside the library (a push spinning forever or wrong couplings were seen). Every method
+// that touches the handle claims this flag first, with the GIL held; a second thread finding it
+// taken gets gyrocal.ConcurrentUseError at once. No lock: nobody waits, nothing serialises
+// silently, and a method that raised did nothing to the handle.
+class BusyFlag {
+public:
+    class Claim {
+    public:
+        Claim(BusyFlag &flag, const char *what) : flag_(flag) {
+            if (flag_.busy_.exchange(true, std::memory_order_acquire)) {
+                py::object cls = py::module_::import("gyrocal._errors").attr("ConcurrentUseError");
+                const std::string message =
+                    std::string(what) +
+                    ": this object is in use by another thread; one object (estimator, solver, "
+                    "compensator's apply side) serves one thread at a time — give each thread "
+                    "its own object, or serialise the calls";
+                PyErr_SetString(cls.ptr(), message.c_str());
+                throw py::error_already_set();
+            }
+        }
+        ~Claim() { flag_.busy_.store(false, std::memory_order_release); }
+        Claim(const Claim &) = delete;
+        Claim &operator=(const Claim &) = delete;
+
+    private:
+        BusyFlag &flag_;
+    };
+
+private:
+    std::atomic<bool> busy_{false};
+};
 
 void check_create(gyrocal_status status) {
     if (status != GYROCAL_OK) raise_status(status, gyrocal_create_error());
@@ -155,6 +190,7 @@ public:
             channel_stride = 1;
         }
         if (n == 0) return;
+        BusyFlag::Claim claim(busy_, "DitherEstimator.push");
         gyrocal_status st;
         {
             py::gil_scoped_release release;
@@ -166,6 +202,7 @@ public:
 
     // (status, message, fields): the Python layer decides what to raise.
     py::tuple result() {
+        BusyFlag::Claim claim(busy_, "DitherEstimator.result");
         gyrocal_dither_result r;
         gyrocal_status st;
         {
@@ -194,12 +231,19 @@ public:
         return py::make_tuple(static_cast<int>(st), message, d);
     }
 
-    void reset() { gyrocal_estimator_reset(handle_); }
-    int64_t samples() const { return gyrocal_estimator_samples(handle_); }
+    void reset() {
+        BusyFlag::Claim claim(busy_, "DitherEstimator.reset");
+        gyrocal_estimator_reset(handle_);
+    }
+    int64_t samples() {
+        BusyFlag::Claim claim(busy_, "DitherEstimator.samples");
+        return gyrocal_estimator_samples(handle_);
+    }
 
 private:
     gyrocal_estimator *handle_ = nullptr;
     int channels_ = 3;
+    BusyFlag busy_;
 };
 
 // ----------------------------------------------------------------------------- solver
@@ -215,13 +259,20 @@ public:
         auto a = vector3(axis, "dither_axis");
         auto c = vector3(coupling, "coupling");
         auto s = vector3(std, "coupling_std");
+        BusyFlag::Claim claim(busy_, "Solver.add");
         const gyrocal_status st = gyrocal_solver_add(handle_, a.data(), psi_rad, c.data(), s.data());
         if (st != GYROCAL_OK) raise_status(st, gyrocal_solver_last_error(handle_));
     }
 
     py::dict solve() {
+        BusyFlag::Claim claim(busy_, "Solver.solve");
         gyrocal_calibration cal;
-        const gyrocal_status st = gyrocal_solver_solve(handle_, &cal);
+        gyrocal_status st;
+        {
+            // The solve is the solver's only long call (a few microseconds to a millisecond).
+            py::gil_scoped_release release;
+            st = gyrocal_solver_solve(handle_, &cal);
+        }
         if (st != GYROCAL_OK) raise_status(st, gyrocal_solver_last_error(handle_));
         py::dict d;
         d["M"] = copy_matrix(cal.forward_model_M);
@@ -245,11 +296,18 @@ public:
         return d;
     }
 
-    void reset() { gyrocal_solver_reset(handle_); }
-    size_t experiments() const { return gyrocal_solver_experiments(handle_); }
+    void reset() {
+        BusyFlag::Claim claim(busy_, "Solver.reset");
+        gyrocal_solver_reset(handle_);
+    }
+    size_t experiments() {
+        BusyFlag::Claim claim(busy_, "Solver.experiments");
+        return gyrocal_solver_experiments(handle_);
+    }
 
 private:
     gyrocal_solver *handle_ = nullptr;
+    BusyFlag busy_;
 };
 
 // ----------------------------------------------------------------------------- compensator
@@ -326,6 +384,8 @@ public:
         const ptrdiff_t xs = n > 1 ? element_stride(x, 0) : 3, os = n > 1 ? element_stride(out, 0) : 3;
         const double *xp = x.data();
         double *op = out.mutable_data();
+        // The applying side is single-threaded (update and get may run on any thread).
+        BusyFlag::Claim claim(apply_busy_, "Compensator.apply");
         gyrocal_status st;
         {
             py::gil_scoped_release release;
@@ -347,6 +407,7 @@ public:
 private:
     Compensator() = default;
     gyrocal_compensator *handle_ = nullptr;
+    BusyFlag apply_busy_;
 };
 
 }  // namespace

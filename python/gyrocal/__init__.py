@@ -12,8 +12,8 @@ High-level API over the libgyrocal C library:
 from __future__ import annotations
 
 from . import _core
-from ._errors import (CapacityError, GyrocalError, InsufficientDataError, InvalidInputError,
-                      NoDitherError, SingularMatrixError, TimeError, UnobservableError)
+from ._errors import (CapacityError, ConcurrentUseError, GyrocalError, InsufficientDataError,
+                      InvalidInputError, NoDitherError, SingularMatrixError, TimeError, UnobservableError)
 from .compensator import Compensator
 from .estimator import FLAG_NAMES, DitherEstimator, DitherResult, butter_sos
 from .solver import ANGLE_NAMES, Solution, Solver, plan_paper
@@ -26,7 +26,7 @@ __version__: str = _core.version()
 __all__ = [
     "__version__", "GyrocalError", "InvalidInputError", "TimeError", "InsufficientDataError",
     "NoDitherError", "SingularMatrixError", "UnobservableError", "CapacityError",
-    "DitherEstimator", "DitherResult", "butter_sos", "FLAG_NAMES", "Solver", "Solution",
+    "ConcurrentUseError", "DitherEstimator", "DitherResult", "butter_sos", "FLAG_NAMES", "Solver", "Solution",
     "plan_paper", "ANGLE_NAMES", "Compensator", "Calibration", "calibrate", "FileFormatError",
     "Log", "LogChunk", "Manifest", "ManifestExperiment", "Units", "iter_log_chunks",
     "load_manifest", "open_log_writer", "read_log", "write_log",

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 __all__ = [
     "GyrocalError", "InvalidInputError", "TimeError", "InsufficientDataError", "NoDitherError",
-    "SingularMatrixError", "UnobservableError", "CapacityError",
+    "SingularMatrixError", "UnobservableError", "CapacityError", "ConcurrentUseError",
 ]
 
 
@@ -48,3 +48,12 @@ class UnobservableError(GyrocalError):
 
 class CapacityError(InvalidInputError):
     """A fixed capacity of the library (e.g. experiments per solver) is exhausted."""
+
+
+class ConcurrentUseError(GyrocalError, RuntimeError):
+    """One estimator, solver, or compensator's apply side was used by two threads at once.
+
+    Raised at once in the second thread, which did nothing to the object (no lock is waited
+    for). Give each thread its own object or serialise the calls; ``Compensator.update`` may
+    run on any thread while one thread applies.
+    """
