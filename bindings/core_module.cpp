@@ -227,6 +227,7 @@ public:
         d["flags"] = r.flags;
         d["n_nonfinite"] = r.n_nonfinite;
         d["n_saturated"] = r.n_saturated;
+        d["n_spikes"] = r.n_spikes;
         const std::string message = st == GYROCAL_OK ? "" : gyrocal_estimator_last_error(handle_);
         return py::make_tuple(static_cast<int>(st), message, d);
     }

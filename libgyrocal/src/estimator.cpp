@@ -11,6 +11,7 @@
 #include "internal/error.hpp"
 #include "internal/estimator_setup.hpp"
 #include "internal/lockin.hpp"
+#include "internal/spike_filter.hpp"
 
 #if GYROCAL_HAVE_DISPATCH
 #include <immintrin.h>
@@ -21,12 +22,14 @@ struct gyrocal_estimator {
     gyrocal::EstimatorSetup setup;
     gyrocal::BlockRegression regression;
     gyrocal::LockIn lockin;
+    gyrocal::SpikeFilter spikes;  // isolated bad cells, skipped like non-finite samples
     bool paper = false;
     int64_t n_total = 0;    // samples accepted since create/reset
     double t_first = 0.0;   // s
     double t_start = 0.0;   // s, first used sample
     int64_t n_nonfinite = 0;
     int64_t n_saturated = 0;
+    int64_t n_spikes = 0;
 };
 
 namespace {
@@ -42,6 +45,8 @@ void estimator_reset(gyrocal_estimator &e) {
     e.t_start = 0.0;
     e.n_nonfinite = 0;
     e.n_saturated = 0;
+    e.spikes.reset();
+    e.n_spikes = 0;
 }
 
 double wrap_pi(double a) {
@@ -209,6 +214,7 @@ gyrocal_status gyrocal_estimator_create(const gyrocal_estimator_config *cfg, gyr
         // The regression always measures the dither angle; ls regresses the gyros too.
         e->regression.configure(e->setup, e->paper ? 1 : 1 + e->setup.cfg.channels, !e->paper);
         if (e->paper) e->lockin.configure(e->setup);
+        e->spikes.configure(1 + e->setup.cfg.channels);
         estimator_reset(*e);
         *out = e;
         slot.clear();
@@ -304,13 +310,18 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
         const int done = g.done;
         e->n_nonfinite += g.nonfinite;
         e->n_saturated += g.saturated;
+        // Spikes are marked bad before the regression and the lock-in see the run.
+        const int spikes = e->spikes.scan(done, dither_rad + static_cast<ptrdiff_t>(i) * dither_stride,
+                                          dither_stride, gyro_rad_s + static_cast<ptrdiff_t>(i) * gyro_row_stride,
+                                          gyro_row_stride, gyro_channel_stride, limit, paper ? bad : nullptr);
+        e->n_spikes += spikes;
         if (done < run) {
             status = GYROCAL_E_TIME;
             bad_index = n_total + done;
             bad_time = t_s[(static_cast<ptrdiff_t>(i) + done) * t_stride];
         }
         if (done > 0 && !paper) {
-            reg.add_run(sums, done, g.nonfinite + g.saturated > 0);
+            reg.add_run(sums, done, g.nonfinite + g.saturated + spikes > 0);
             if (reg.block_full()) reg.close_block();
         } else if (done > 0) {
             // Where the lock-in and the sums read: the caller's arrays or the staged copies.
@@ -362,10 +373,12 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
         fill_nan(*r);
         r->n_nonfinite = e->n_nonfinite;
         r->n_saturated = e->n_saturated;
+        r->n_spikes = e->n_spikes;
         r->periods = e->regression.periods();
         uint32_t flags = 0;
         if (e->n_nonfinite) flags |= GYROCAL_FLAG_NONFINITE;
         if (e->n_saturated) flags |= GYROCAL_FLAG_SATURATED;
+        if (e->n_spikes) flags |= GYROCAL_FLAG_SPIKES;
         if (r->periods < cfg.min_periods) flags |= GYROCAL_FLAG_FEW_PERIODS;
         r->flags = flags;
 

@@ -19,7 +19,7 @@ __all__ = ["DitherEstimator", "DitherResult", "butter_sos", "FLAG_NAMES"]
 #: Result flag bits by name, as in docs/estimators.md.
 FLAG_NAMES: dict[int, str] = {
     0x01: "NOT_SETTLED", 0x02: "FEW_PERIODS", 0x04: "AMPLITUDE_OFF", 0x08: "FREQUENCY_OFF",
-    0x10: "NONFINITE", 0x20: "SATURATED", 0x40: "NO_DITHER",
+    0x10: "NONFINITE", 0x20: "SATURATED", 0x40: "NO_DITHER", 0x80: "SPIKES",
 }
 
 _STATUS_INSUFFICIENT = 5
@@ -68,8 +68,9 @@ class DitherResult:
         Measured dither (rad, Hz, rad relative to the dither start).
     flags : int
         ``GYROCAL_FLAG_*`` bits; ``flag_names`` lists them.
-    n_nonfinite, n_saturated : int
-        Samples skipped.
+    n_nonfinite, n_saturated, n_spikes : int
+        Samples skipped: non-finite, saturated, isolated spikes (finite values far off their
+        neighbours' trend, docs/estimators.md "Spikes").
     """
 
     coupling: NDArray[np.float64]
@@ -86,6 +87,7 @@ class DitherResult:
     flags: int
     n_nonfinite: int
     n_saturated: int
+    n_spikes: int
     flag_names: list[str] = field(default_factory=list)
 
     @property

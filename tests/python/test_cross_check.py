@@ -76,6 +76,9 @@ def test_c_equals_reference_with_bad_samples(session):
         assert (c.n_nonfinite, c.n_saturated) == (r.n_nonfinite, r.n_saturated)
         assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with bad samples",
                      scale=np.maximum(np.abs(r.coupling), 1e-3))
+        # The held (bad) samples enter the quadrature too, on every channel and every ISA path.
+        assert_close(c.quadrature, r.quadrature, 1e-10, f"{method} quadrature with bad samples",
+                     scale=np.maximum(np.hypot(r.coupling, r.quadrature), 1e-3))
 
 
 @pytest.mark.parametrize("method", ["ls", "paper"])
@@ -99,3 +102,33 @@ def test_c_equals_reference_with_bad_samples_in_unfinished_period(session, metho
     assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling, bad sample in open period",
                  scale=np.maximum(np.abs(r.coupling), 1e-3))
     assert_close(c.coupling_std, r.coupling_std, 1e-6, f"{method} std, bad sample in open period")
+
+
+@pytest.mark.parametrize("method", ["ls", "paper"])
+def test_c_equals_reference_with_spikes(session, method):
+    # Isolated spikes (docs/estimators.md "Spikes"): the C detector and the reference's take
+    # the same decisions, including the sequential cases (two cells in a row, a step, a spike
+    # right after a NaN, at a window edge, in the dither column).
+    exp = session.experiments[0]
+    start = int(round((exp.settle_s + 1.0) * 100.0))
+    gyro, dither = exp.gyro.copy(), exp.dither.copy()
+    gyro[start + 3000, 0] = 1e5
+    gyro[start + 4000, 1] = 1.0
+    gyro[start + 5000, 2] = 1e308
+    gyro[start + 6000:start + 6002, 0] = [0.3, -0.3]        # two cells in a row
+    gyro[start + 7000, 1] = np.nan
+    gyro[start + 7001, 1] = 0.2                             # right after a NaN (untested)
+    gyro[start + 7005, 1] = 0.2                             # history rebuilt: tested
+    gyro[start + 8 * 256 * 4 - 1, 2] += 5e-3                # last sample of a window
+    dither[start + 9000] += 1e-3
+    gyro[start + 20000:, 2] += 2e-3                         # a step: not isolated
+    bad = sim.SimExperiment(**{**exp.__dict__, "gyro": gyro, "dither": dither})
+    c, r = run_both(bad, method)
+    assert c.n_spikes == r.n_spikes >= 8
+    assert c.n_nonfinite == r.n_nonfinite == 1
+    assert c.flags == r.flags and c.flags & reference.FLAG_SPIKES
+    assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with spikes",
+                 scale=np.maximum(np.abs(r.coupling), 1e-3))
+    assert_close(c.quadrature, r.quadrature, 1e-10, f"{method} quadrature with spikes",
+                 scale=np.maximum(np.hypot(r.coupling, r.quadrature), 1e-3))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, f"{method} std with spikes")

@@ -433,8 +433,10 @@ def test_ls_saturated_sample_flagged_and_dropped():
     r = estimate(conf, t, theta, g1)
     assert r.flags == FLAG_SATURATED and r.n_saturated == 1 and r.n_nonfinite == 0
     assert abs(r.coupling[0] / c - 1) < 1e-9
-    r_off = estimate(cfg(), t, theta, g1)             # saturation check off: sample used
-    assert r_off.flags == 0 and abs(r_off.coupling[0] / c - 1) > 1e-6
+    # Saturation check off: the lone 0.5 rad/s cell is still caught, as an isolated spike.
+    r_off = estimate(cfg(), t, theta, g1)
+    assert r_off.flags == ref.FLAG_SPIKES and r_off.n_spikes == 1 and r_off.n_saturated == 0
+    assert abs(r_off.coupling[0] / c - 1) < 1e-9
 
 
 # --------------------------------------------------------------------------- flags

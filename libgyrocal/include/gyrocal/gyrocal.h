@@ -135,6 +135,7 @@ typedef enum gyrocal_method {
 #define GYROCAL_FLAG_NONFINITE 0x10u     /**< non-finite samples were seen (and skipped) */
 #define GYROCAL_FLAG_SATURATED 0x20u     /**< saturated gyro samples were seen (and skipped) */
 #define GYROCAL_FLAG_NO_DITHER 0x40u     /**< the dither is absent */
+#define GYROCAL_FLAG_SPIKES 0x80u        /**< isolated spikes were seen (and skipped) */
 
 /** Estimator configuration. Always fill with gyrocal_estimator_config_init() first. */
 typedef struct gyrocal_estimator_config {
@@ -184,6 +185,9 @@ typedef struct gyrocal_dither_result {
     uint32_t flags;                           /**< GYROCAL_FLAG_* */
     int64_t n_nonfinite;                      /**< samples skipped as non-finite */
     int64_t n_saturated;                      /**< samples skipped as saturated */
+    int64_t n_spikes;                         /**< samples skipped as isolated spikes (finite,
+                                                   unsaturated, far off their neighbours'
+                                                   trend: docs/estimators.md, "Spikes") */
 } gyrocal_dither_result;
 
 typedef struct gyrocal_estimator gyrocal_estimator;

@@ -19,7 +19,7 @@ import numpy as np
 
 from .common import (
     FLAG_AMPLITUDE_OFF, FLAG_FEW_PERIODS, FLAG_FREQUENCY_OFF, FLAG_NO_DITHER, FLAG_NONFINITE,
-    FLAG_NOT_SETTLED, FLAG_SATURATED, EstimatorConfig, EstimatorResult, InsufficientDataError,
+    FLAG_NOT_SETTLED, FLAG_SATURATED, FLAG_SPIKES, EstimatorConfig, EstimatorResult, InsufficientDataError,
     NoDitherError, ReferenceError, TimeError, block_length, disturbance_lines, regressor_names,
 )
 from .least_squares import estimate_ls
@@ -30,7 +30,7 @@ __all__ = [
     "disturbance_lines", "block_length", "regressor_names",
     "ReferenceError", "InsufficientDataError", "TimeError", "NoDitherError",
     "FLAG_NOT_SETTLED", "FLAG_FEW_PERIODS", "FLAG_AMPLITUDE_OFF", "FLAG_FREQUENCY_OFF",
-    "FLAG_NONFINITE", "FLAG_SATURATED", "FLAG_NO_DITHER",
+    "FLAG_NONFINITE", "FLAG_SATURATED", "FLAG_NO_DITHER", "FLAG_SPIKES",
 ]
 
 

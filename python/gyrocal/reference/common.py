@@ -16,7 +16,7 @@ __all__ = [
     "EstimatorConfig", "EstimatorResult",
     "ReferenceError", "InsufficientDataError", "TimeError", "NoDitherError",
     "FLAG_NOT_SETTLED", "FLAG_FEW_PERIODS", "FLAG_AMPLITUDE_OFF", "FLAG_FREQUENCY_OFF",
-    "FLAG_NONFINITE", "FLAG_SATURATED", "FLAG_NO_DITHER",
+    "FLAG_NONFINITE", "FLAG_SATURATED", "FLAG_NO_DITHER", "FLAG_SPIKES",
     "disturbance_lines", "block_length", "regressor_names",
 ]
 
@@ -27,6 +27,7 @@ FLAG_FREQUENCY_OFF = 8
 FLAG_NONFINITE = 16
 FLAG_SATURATED = 32
 FLAG_NO_DITHER = 64
+FLAG_SPIKES = 128
 
 METHODS = ("ls", "paper")
 MAX_DISTURBANCES = 4
@@ -233,6 +234,7 @@ class EstimatorResult:
     flags: int
     n_nonfinite: int
     n_saturated: int
+    n_spikes: int = 0
 
 
 # --------------------------------------------------------------------------- rounding

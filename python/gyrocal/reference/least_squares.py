@@ -14,10 +14,11 @@ import numpy as np
 
 from .common import (
     FLAG_AMPLITUDE_OFF, FLAG_FEW_PERIODS, FLAG_FREQUENCY_OFF, FLAG_NO_DITHER, FLAG_NONFINITE,
-    FLAG_SATURATED, EstimatorConfig, EstimatorResult, InsufficientDataError, NoDitherError,
-    bad_samples, block_length, check_inputs, check_times, period_bounds, poly_slice,
+    FLAG_SATURATED, FLAG_SPIKES, EstimatorConfig, EstimatorResult, InsufficientDataError,
+    NoDitherError, bad_samples, block_length, check_inputs, check_times, period_bounds, poly_slice,
     regressor_matrix, wrap_pi,
 )
+from .spikes import spike_mask
 
 __all__ = ["estimate_ls", "fit_series", "SeriesFit", "RCOND_MIN", "NO_DITHER_FRACTION"]
 
@@ -210,14 +211,18 @@ def prepare(config: EstimatorConfig, t, dither, gyro):
     # DECISION: bad samples are counted over every used sample (m >= 0), including those of
     # the trailing incomplete period; samples before n_s are only time-checked.
     nonfinite, saturated = bad_samples(config, th, g)
-    bad = nonfinite | saturated
+    spikes = spike_mask(th, g, config.saturation_rad_s, nonfinite | saturated)
+    bad = nonfinite | saturated | spikes
     flags = 0
     n_nonfinite = int(nonfinite.sum())
     n_saturated = int(saturated.sum())
+    n_spikes = int(spikes.sum())
     if n_nonfinite:
         flags |= FLAG_NONFINITE
     if n_saturated:
         flags |= FLAG_SATURATED
+    if n_spikes:
+        flags |= FLAG_SPIKES
     bounds = period_bounds(config, M)
     K = len(bounds) - 1
     if K < 2:
@@ -226,7 +231,8 @@ def prepare(config: EstimatorConfig, t, dither, gyro):
     if K < config.min_periods:
         flags |= FLAG_FEW_PERIODS
     return dict(t_start=t_start, dither=th, gyro=g, M=M, bad=bad, flags=flags,
-                n_nonfinite=n_nonfinite, n_saturated=n_saturated, bounds=bounds, K=K)
+                n_nonfinite=n_nonfinite, n_saturated=n_saturated, n_spikes=n_spikes,
+                bounds=bounds, K=K)
 
 
 def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
@@ -251,7 +257,7 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
             quadrature_std=nan.copy(), noise_rad_s=np.sqrt(sigma2), bias_rad_s=bias,
             periods=K, samples_used=fit.samples_used, dither_amplitude_rad=amp,
             dither_frequency_hz=f_m, dither_phase_rad=phase, flags=flags,
-            n_nonfinite=pre["n_nonfinite"], n_saturated=pre["n_saturated"])
+            n_nonfinite=pre["n_nonfinite"], n_saturated=pre["n_saturated"], n_spikes=pre["n_spikes"])
         raise NoDitherError(
             f"measured dither amplitude {amp!r} rad is below {NO_DITHER_FRACTION} x nominal "
             f"{config.dither_amplitude_rad!r} rad", res)
@@ -271,4 +277,4 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
         coupling=coupling, quadrature=quadrature, coupling_std=c_std, quadrature_std=q_std,
         noise_rad_s=np.sqrt(sigma2), bias_rad_s=bias, periods=K, samples_used=fit.samples_used,
         dither_amplitude_rad=amp, dither_frequency_hz=f_m, dither_phase_rad=phase, flags=flags,
-        n_nonfinite=pre["n_nonfinite"], n_saturated=pre["n_saturated"])
+        n_nonfinite=pre["n_nonfinite"], n_saturated=pre["n_saturated"], n_spikes=pre["n_spikes"])

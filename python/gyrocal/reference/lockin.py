@@ -98,7 +98,7 @@ def estimate_paper(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
         coupling=coupling, quadrature=quadrature, coupling_std=c_std, quadrature_std=q_std,
         noise_rad_s=nan.copy(), bias_rad_s=nan.copy(), periods=K, samples_used=samples_used,
         dither_amplitude_rad=amp, dither_frequency_hz=f_m, dither_phase_rad=phase, flags=flags,
-        n_nonfinite=pre["n_nonfinite"], n_saturated=pre["n_saturated"])
+        n_nonfinite=pre["n_nonfinite"], n_saturated=pre["n_saturated"], n_spikes=pre["n_spikes"])
     if flags & FLAG_NO_DITHER:
         res = dataclasses.replace(res, coupling=nan.copy(), quadrature=nan.copy(),
                                   coupling_std=nan.copy(), quadrature_std=nan.copy())

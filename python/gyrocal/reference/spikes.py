@@ -1,0 +1,121 @@
+"""Isolated-spike detection of the used samples, the rule of docs/estimators.md ("Spikes").
+
+Per series (the dither angle, then each gyro channel) the second difference against the
+cleaned history ``r[m] = x[m] - (2 h[m-1] - h[m-2])`` is compared with a threshold fixed per
+window of 256 samples, ``T = max(15 * median|r| (every 8th sample of the previous window),
+16 * q)``, ``q`` the smallest ``|r| > 2**-36 |x|`` accepted so far. A flagged value's history
+entry is the prediction ``2 h[m-1] - h[m-2]``; three flagged values in a row, or a non-finite
+(saturated) value, restart the history, whose first two values are accepted untested.
+
+The rule is sequential (a decision changes the history the next one is judged on), so this
+walks window by window: a window whose values are all finite, whose histories are warm and
+whose second differences all pass is done in whole-array form (then the cleaned history is the
+raw one and nothing is sequential); any other window is walked sample by sample. Every number
+is the same IEEE operation as in the C library, so the decisions are identical.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+WINDOW = 256
+ENTRY_STRIDE = 8
+MIN_ENTRIES = WINDOW // ENTRY_STRIDE // 2
+MEDIAN_FACTOR = 15.0
+QUANTUM_FACTOR = 16.0
+MAX_RUN = 3
+ROUNDING_FLOOR = 2.0 ** -36
+_MAX_FINITE = np.finfo(float).max
+
+
+class _Series:
+    __slots__ = ("h1", "h2", "threshold", "quantum", "warm", "run", "entries")
+
+    def __init__(self) -> None:
+        self.h1 = self.h2 = 0.0
+        self.threshold = np.inf
+        self.quantum = np.inf
+        self.warm = 0
+        self.run = 0
+        self.entries: list[float] = []
+
+    def close_window(self) -> None:
+        if len(self.entries) >= MIN_ENTRIES:
+            e = np.array(self.entries)
+            med = float(np.partition(e, len(e) // 2)[len(e) // 2])
+            self.threshold = max(MEDIAN_FACTOR * med, QUANTUM_FACTOR * self.quantum)
+        self.entries = []
+
+
+def _walk(s: _Series, x: np.ndarray, ok: np.ndarray, m0: int, flagged: np.ndarray) -> None:
+    """Sample by sample over one window of one series (x values, ok = finite/unsaturated)."""
+    for j in range(x.shape[0]):
+        v = float(x[j])
+        if not ok[j]:
+            s.warm = 0
+            s.run = 0
+            continue
+        if s.warm < 2:
+            s.h2, s.h1 = s.h1, v
+            s.warm += 1
+            continue
+        p = 2.0 * s.h1 - s.h2
+        a = abs(v - p)
+        if (m0 + j) % ENTRY_STRIDE == 0 and a <= _MAX_FINITE:
+            s.entries.append(a)
+        if not a <= s.threshold:
+            flagged[j] = True
+            s.h2, s.h1 = s.h1, p
+            s.run += 1
+            if s.run >= MAX_RUN:
+                s.warm = 0
+                s.run = 0
+        else:
+            s.h2, s.h1 = s.h1, v
+            s.run = 0
+            if a > ROUNDING_FLOOR * abs(v) and a < s.quantum:
+                s.quantum = a
+
+
+def _fast(s: _Series, x: np.ndarray, m0: int) -> bool:
+    """Whole-array form of one window when no value is flagged; False (state untouched) if
+    some value would be."""
+    full = np.concatenate(([s.h2, s.h1], x))
+    with np.errstate(over="ignore", invalid="ignore"):
+        a = np.abs(x - (2.0 * full[1:-1] - full[:-2]))
+    if not np.all(a <= s.threshold):
+        return False
+    m = m0 + np.arange(x.shape[0])
+    keep = (m % ENTRY_STRIDE == 0) & (a <= _MAX_FINITE)
+    s.entries.extend(a[keep].tolist())
+    cand = a[(a > ROUNDING_FLOOR * np.abs(x))]
+    if cand.size:
+        s.quantum = min(s.quantum, float(cand.min()))
+    s.h2, s.h1 = float(full[-2]), float(full[-1])
+    s.run = 0
+    return True
+
+
+def spike_mask(dither: np.ndarray, gyro: np.ndarray, saturation_rad_s: float,
+               already_bad: np.ndarray) -> np.ndarray:
+    """Boolean mask of the spike samples among the used samples.
+
+    ``dither`` (M,), ``gyro`` (M, channels) are the used samples in order; ``already_bad``
+    marks the non-finite or saturated ones, which are never counted as spikes.
+    """
+    series = np.column_stack([dither, gyro]).astype(float, copy=False)
+    n, ns = series.shape
+    limit = saturation_rad_s if saturation_rad_s > 0 else np.inf
+    with np.errstate(invalid="ignore"):
+        ok = np.abs(series) < limit
+        ok[:, 0] = np.abs(series[:, 0]) < np.inf
+    state = [_Series() for _ in range(ns)]
+    flagged = np.zeros(n, dtype=bool)
+    for m0 in range(0, n, WINDOW):
+        m1 = min(m0 + WINDOW, n)
+        for k, s in enumerate(state):
+            x, okk = series[m0:m1, k], ok[m0:m1, k]
+            if not (s.warm >= 2 and okk.all() and _fast(s, x, m0)):
+                _walk(s, x, okk, m0, flagged[m0:m1])
+            if m1 - m0 == WINDOW:
+                s.close_window()
+    return flagged & ~already_bad
