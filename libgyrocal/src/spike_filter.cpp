@@ -3,12 +3,19 @@
 // Exactness: the Python reference (gyrocal/reference/spikes.py) takes the same decisions, so
 // every quantity here is one IEEE operation in a fixed order: p = 2 h1 - h2 (2 h1 is exact, so
 // even a fused multiply-add rounds it the same), r = x - p, a = |r|, the median is an element
-// of the kept values (no arithmetic), T = max(15 med, 16 q).
+// of the kept values (no arithmetic, and the same whatever their order), q a minimum (order
+// free), T = max(15 med, 16 q). The AVX2 loop computes exactly these per lane.
 #include "internal/spike_filter.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
+
+#include "internal/cpu_dispatch.hpp"
+
+#if GYROCAL_HAVE_DISPATCH
+#include <immintrin.h>
+#endif
 
 namespace gyrocal {
 
@@ -24,35 +31,160 @@ void SpikeFilter::configure(int n_series) {
 }
 
 void SpikeFilter::reset() {
-    for (Series &s : series_) {
-        s.h1 = s.h2 = 0.0;
-        s.threshold = kInf;
-        s.quantum = kInf;
-        s.warm = 0;
-        s.run = 0;
-        s.n_entries = 0;
+    for (int k = 0; k < kMaxSeries; ++k) {
+        h1_[k] = h2_[k] = 0.0;
+        group_max_[k] = -1.0;
+        threshold_[k] = kInf;
+        quantum_[k] = kInf;
+        warm_[k] = 0;
+        run_[k] = 0;
+        n_entries_[k] = 0;
     }
     m_ = 0;
 }
 
 void SpikeFilter::close_window() {
     for (int k = 0; k < n_series_; ++k) {
-        Series &s = series_[k];
-        if (s.n_entries >= kMinEntries) {
-            double *mid = s.entries + s.n_entries / 2;
-            std::nth_element(s.entries, mid, s.entries + s.n_entries);
-            s.threshold = std::max(kMedianFactor * *mid, kQuantumFactor * s.quantum);
+        const int n = n_entries_[k];
+        if (n >= kMinEntries) {
+            double *e = entries_[k];
+            std::nth_element(e, e + n / 2, e + n);
+            threshold_[k] = std::max(kMedianFactor * e[n / 2], kQuantumFactor * quantum_[k]);
         }
-        s.n_entries = 0;
+        n_entries_[k] = 0;
     }
 }
+
+void SpikeFilter::end_sample() {
+    ++m_;
+    if (m_ % kGroup == 0) {
+        for (int k = 0; k < n_series_; ++k) {
+            if (group_max_[k] >= 0.0) entries_[k][n_entries_[k]++] = group_max_[k];
+            group_max_[k] = -1.0;
+        }
+        if (m_ % kWindow == 0) close_window();
+    }
+}
+
+bool SpikeFilter::step(const double *x, bool sample_bad, double limit) {
+    const bool group_end = (m_ + 1) % kGroup == 0;  // quantum candidates: these samples only
+    bool flagged = false;
+    for (int k = 0; k < n_series_; ++k) {
+        const double v = x[k];
+        if (!(std::fabs(v) < (k == 0 ? kInf : limit))) {
+            warm_[k] = 0;  // the history restarts after a bad value
+            run_[k] = 0;
+            continue;
+        }
+        if (warm_[k] < 2) {
+            h2_[k] = h1_[k];
+            h1_[k] = v;
+            ++warm_[k];
+            continue;
+        }
+        const double p = 2.0 * h1_[k] - h2_[k];
+        const double a = std::fabs(v - p);
+        if (a <= kMaxFinite && a > group_max_[k]) group_max_[k] = a;
+        if (!(a <= threshold_[k])) {
+            flagged = true;
+            h2_[k] = h1_[k];
+            h1_[k] = p;
+            if (++run_[k] >= kMaxRun) {
+                warm_[k] = 0;  // not isolated: restart the history from the next values
+                run_[k] = 0;
+            }
+        } else {
+            h2_[k] = h1_[k];
+            h1_[k] = v;
+            run_[k] = 0;
+            // Quantum candidates: |r| above the rounding of x - (2 h1 - h2) itself (a
+            // quantised series' "zero" second differences are ~1e-16 |x|, not 0).
+            if (group_end && a > kRoundingFloor * std::fabs(v) && a < quantum_[k]) quantum_[k] = a;
+        }
+    }
+    end_sample();
+    return flagged && !sample_bad;
+}
+
+#if GYROCAL_HAVE_DISPATCH
+__attribute__((target("avx2"))) int SpikeFilter::run_avx2(int j, int end, const double *dither,
+                                                          std::ptrdiff_t dither_stride,
+                                                          const double *gyro,
+                                                          std::ptrdiff_t row_stride,
+                                                          std::ptrdiff_t channel_stride,
+                                                          double limit) {
+    const int nch = n_series_ - 1;
+    const __m256d abs_mask = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffffLL));
+    // |x| < lim per lane: the dither is only checked for finiteness, unused lanes hold 0.
+    const __m256d lim = _mm256_set_pd(nch > 2 ? limit : kInf, nch > 1 ? limit : kInf,
+                                      nch > 0 ? limit : kInf, kInf);
+    const __m256d big = _mm256_set1_pd(kMaxFinite), floor = _mm256_set1_pd(kRoundingFloor);
+    // a <= T and a finite in one comparison: a <= min(T, DBL_MAX)
+    const __m256d inf = _mm256_set1_pd(kInf), thr = _mm256_min_pd(_mm256_load_pd(threshold_), big);
+    __m256d h1 = _mm256_load_pd(h1_), h2 = _mm256_load_pd(h2_);
+    __m256d q = _mm256_load_pd(quantum_), gmax = _mm256_load_pd(group_max_);
+    const __m256d none = _mm256_set1_pd(-1.0);
+    const int start = j;
+    // Samples left in the current group of kGroup, this one included.
+    int left = static_cast<int>(kGroup - m_ % kGroup);
+    for (; j < end; ++j) {
+        const double *row = gyro + static_cast<std::ptrdiff_t>(j) * row_stride;
+        const double d = dither[static_cast<std::ptrdiff_t>(j) * dither_stride];
+        const __m256d v = _mm256_set_pd(nch > 2 ? row[2 * channel_stride] : 0.0,
+                                        nch > 1 ? row[channel_stride] : 0.0, row[0], d);
+        const __m256d p = _mm256_sub_pd(_mm256_add_pd(h1, h1), h2);
+        const __m256d av = _mm256_and_pd(v, abs_mask);
+        const __m256d a = _mm256_and_pd(_mm256_sub_pd(v, p), abs_mask);
+        __m256d ok = _mm256_cmp_pd(av, lim, _CMP_LT_OQ);
+        ok = _mm256_and_pd(ok, _mm256_cmp_pd(a, thr, _CMP_LE_OQ));
+        if (_mm256_movemask_pd(ok) != 0xF) break;  // this sample takes the exact slow step
+        gmax = _mm256_max_pd(gmax, a);
+        if (--left == 0) {
+            alignas(32) double lanes[kMaxSeries];
+            _mm256_store_pd(lanes, gmax);
+            for (int k = 0; k < n_series_; ++k) entries_[k][n_entries_[k]++] = lanes[k];
+            gmax = none;
+            left = kGroup;
+            const __m256d cand = _mm256_blendv_pd(inf, a, _mm256_cmp_pd(a, _mm256_mul_pd(floor, av), _CMP_GT_OQ));
+            q = _mm256_min_pd(q, cand);
+        }
+        h2 = h1;
+        h1 = v;
+    }
+    _mm256_store_pd(h1_, h1);
+    _mm256_store_pd(h2_, h2);
+    _mm256_store_pd(quantum_, q);
+    _mm256_store_pd(group_max_, gmax);
+    for (int k = 0; k < kMaxSeries; ++k) run_[k] = j > start ? 0 : run_[k];
+    m_ += j - start;
+    return j;
+}
+#else
+int SpikeFilter::run_avx2(int j, int, const double *, std::ptrdiff_t, const double *,
+                          std::ptrdiff_t, std::ptrdiff_t, double) {
+    return j;
+}
+#endif
 
 int SpikeFilter::scan(int count, const double *dither, std::ptrdiff_t dither_stride,
                       const double *gyro, std::ptrdiff_t row_stride, std::ptrdiff_t channel_stride,
                       double limit, unsigned char *bad) {
-    int spikes = 0;
+    const bool fast = GYROCAL_HAVE_DISPATCH && dispatch_isa() >= Isa::avx2;
     const int ns = n_series_;
-    for (int j = 0; j < count; ++j) {
+    int spikes = 0;
+    int j = 0;
+    while (j < count) {
+        bool warm = fast;
+        for (int k = 0; k < ns && warm; ++k) warm = warm_[k] >= 2;
+        if (warm) {
+            // Up to the window's end: the threshold is constant inside a window.
+            const int end = static_cast<int>(std::min<int64_t>(count, j + (kWindow - m_ % kWindow)));
+            const int from = j;
+            j = run_avx2(j, end, dither, dither_stride, gyro, row_stride, channel_stride, limit);
+            if (j > from && m_ % kWindow == 0) close_window();
+            if (j == end) continue;
+            // else sample j needs the exact step
+        }
         const std::ptrdiff_t jj = j;
         double x[kMaxSeries];
         x[0] = dither[jj * dither_stride];
@@ -61,48 +193,11 @@ int SpikeFilter::scan(int count, const double *dither, std::ptrdiff_t dither_str
         // A non-finite (or saturated gyro) value makes the sample bad already: not a spike.
         bool sample_bad = !(std::fabs(x[0]) < kInf);
         for (int k = 1; k < ns; ++k) sample_bad |= !(std::fabs(x[k]) < limit);
-        const bool keep_entry = (m_ % kEntryStride) == 0;
-        bool flagged = false;
-        for (int k = 0; k < ns; ++k) {
-            Series &s = series_[k];
-            const double v = x[k];
-            if (!(std::fabs(v) < (k == 0 ? kInf : limit))) {
-                s.warm = 0;  // the history restarts after a bad value
-                s.run = 0;
-                continue;
-            }
-            if (s.warm < 2) {
-                s.h2 = s.h1;
-                s.h1 = v;
-                ++s.warm;
-                continue;
-            }
-            const double p = 2.0 * s.h1 - s.h2;
-            const double a = std::fabs(v - p);
-            if (keep_entry && a <= kMaxFinite) s.entries[s.n_entries++] = a;
-            if (!(a <= s.threshold)) {
-                flagged = true;
-                s.h2 = s.h1;
-                s.h1 = p;
-                if (++s.run >= kMaxRun) {
-                    s.warm = 0;  // not isolated: restart the history from the next values
-                    s.run = 0;
-                }
-            } else {
-                s.h2 = s.h1;
-                s.h1 = v;
-                s.run = 0;
-                // Quantum candidates: |r| above the rounding of x - (2 h1 - h2) itself (a
-                // quantised series' "zero" second differences are ~1e-16 |x|, not 0).
-                if (a > kRoundingFloor * std::fabs(v) && a < s.quantum) s.quantum = a;
-            }
-        }
-        if (flagged && !sample_bad) {
+        if (step(x, sample_bad, limit)) {
             ++spikes;
             if (bad != nullptr) bad[j] = 1;
         }
-        ++m_;
-        if (m_ % kWindow == 0) close_window();
+        ++j;
     }
     return spikes;
 }

@@ -92,7 +92,7 @@ static void test_issue_cells(void) {
     }
 }
 
-/* The same spiked record in chunks of 1, 7, 255, 256, 1000 and whole: bitwise the same. */
+/* The same spiked record in chunks of 1, 7, 511, 512, 1000 and whole: bitwise the same. */
 static void test_chunk_invariance(void) {
     signal_spec s;
     noisy_spec(&s);
@@ -101,7 +101,7 @@ static void test_chunk_invariance(void) {
     d.gyro[3 * 5001 + 0] = -1.0;   /* a two-cell spike */
     d.gyro[3 * 9000 + 1] += 0.05;
     d.dither[15000] += 0.02;
-    const size_t chunks[5] = {1, 7, 255, 256, 1000};
+    const size_t chunks[5] = {1, 7, 511, 512, 1000};
     const gyrocal_method methods[2] = {GYROCAL_METHOD_LS, GYROCAL_METHOD_PAPER};
     for (int k = 0; k < 2; ++k) {
         gyrocal_estimator_config cfg = signal_config(methods[k]);

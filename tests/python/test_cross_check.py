@@ -119,7 +119,7 @@ def test_c_equals_reference_with_spikes(session, method):
     gyro[start + 7000, 1] = np.nan
     gyro[start + 7001, 1] = 0.2                             # right after a NaN (untested)
     gyro[start + 7005, 1] = 0.2                             # history rebuilt: tested
-    gyro[start + 8 * 256 * 4 - 1, 2] += 5e-3                # last sample of a window
+    gyro[start + 8 * 512 - 1, 2] += 5e-3                    # last sample of a window
     dither[start + 9000] += 1e-3
     gyro[start + 20000:, 2] += 2e-3                         # a step: not isolated
     bad = sim.SimExperiment(**{**exp.__dict__, "gyro": gyro, "dither": dither})

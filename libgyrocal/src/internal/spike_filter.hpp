@@ -6,10 +6,10 @@
 // second difference against the cleaned history,
 //     r = x[m] - (2 h[m-1] - h[m-2]),
 // which removes the dither and the ship motion (smooth on the sample scale) up to their tiny
-// curvature, and flags |r| > T, with T from the previous window of 256 samples:
-//     T = max(15 * median |r| (every 8th sample of the window), 16 * q),
-// q the smallest |r| > 2^-36 |x| accepted so far (the output quantum of a quantised series;
-// smaller |r| are the rounding of the difference itself).
+// curvature, and flags |r| > T, with T from the previous window of 512 samples:
+//     T = max(6 * median over its 16 groups of 32 samples of max |r|, 16 * q),
+// q the smallest |r| > 2^-36 |x| accepted so far at the last sample of each group (the
+// output quantum of a quantised series; smaller |r| are the rounding of the difference).
 // A flagged sample is bad for the whole sample (skipped like a non-finite one); its history
 // entry is the prediction 2 h[m-1] - h[m-2], so the next sample is judged against the smooth
 // signal and not against the spike. Causal, per sample, so chunking never changes a decision.
@@ -24,11 +24,16 @@ namespace gyrocal {
 
 class SpikeFilter {
 public:
-    static constexpr int kWindow = 256;                  // samples per scale window
-    static constexpr int kEntryStride = 8;               // every 8th sample's |r| is kept
-    static constexpr int kEntries = kWindow / kEntryStride;
+    // The scale is the median of the 16 group maxima of a 512-sample window: a maximum
+    // measures the tail of |r| (so noise bursts or a coloured noise raise it), the median of
+    // 16 varies by ~10 % and ignores up to 7 groups with spikes, and 4 selections of 16 per
+    // 512 samples cost well under 1 ns per sample (a median of every 8th |r| cost ~5 ns and
+    // fell to 0.2 sigma in one window of a test signal).
+    static constexpr int kWindow = 512;                  // samples per scale window
+    static constexpr int kGroup = 32;                    // samples per group maximum
+    static constexpr int kEntries = kWindow / kGroup;
     static constexpr int kMinEntries = kEntries / 2;     // fewer: the threshold stays
-    static constexpr double kMedianFactor = 15.0;        // ~10 sigma for Gaussian noise
+    static constexpr double kMedianFactor = 6.0;         // ~14 sigma for Gaussian noise
     static constexpr double kQuantumFactor = 16.0;       // |r| of rounding alone is <= 2 q
     static constexpr int kMaxRun = 3;                    // a longer run is a level change
 
@@ -45,18 +50,27 @@ public:
              unsigned char *bad);
 
 private:
-    struct Series {
-        double h1, h2;        // cleaned history: value at m-1, m-2
-        double threshold;     // T for the current window (+inf: not yet known)
-        double quantum;       // smallest |r| > 2^-36 |x| accepted (+inf: none yet)
-        int warm;             // valid history entries, 0..2
-        int run;              // consecutive flagged samples
-        int n_entries;
-        double entries[kEntries];
-    };
+    // One sample through the exact rule (any state); advances m_ and closes windows.
+    bool step(const double *x, bool sample_bad, double limit);
+    // The common case, four series in one AVX2 vector: samples [j, end) of one window while
+    // every value is finite, every history warm and every |r| <= T; returns where it stopped.
+    int run_avx2(int j, int end, const double *dither, std::ptrdiff_t dither_stride,
+                 const double *gyro, std::ptrdiff_t row_stride, std::ptrdiff_t channel_stride,
+                 double limit);
+    void end_sample();  // advances m_, closes groups and windows
     void close_window();
 
-    Series series_[kMaxSeries];
+    // Per series, structure of arrays (lane k = series k), so the AVX2 path loads the state
+    // as vectors. Unused lanes stay 0 with an infinite threshold: they never flag.
+    alignas(32) double h1_[kMaxSeries];         // cleaned history: value at m-1
+    alignas(32) double h2_[kMaxSeries];         // value at m-2
+    alignas(32) double threshold_[kMaxSeries];  // T of the current window (+inf: not yet known)
+    alignas(32) double quantum_[kMaxSeries];    // smallest |r| > 2^-36 |x| accepted (+inf: none)
+    alignas(32) double group_max_[kMaxSeries];  // largest finite |r| of the group (-1: none)
+    int warm_[kMaxSeries];                      // valid history entries, 0..2
+    int run_[kMaxSeries];                       // consecutive flagged values
+    int n_entries_[kMaxSeries];
+    double entries_[kMaxSeries][kEntries];
     int n_series_ = 0;
     int64_t m_ = 0;  // samples scanned since reset
 };

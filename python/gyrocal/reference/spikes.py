@@ -2,8 +2,9 @@
 
 Per series (the dither angle, then each gyro channel) the second difference against the
 cleaned history ``r[m] = x[m] - (2 h[m-1] - h[m-2])`` is compared with a threshold fixed per
-window of 256 samples, ``T = max(15 * median|r| (every 8th sample of the previous window),
-16 * q)``, ``q`` the smallest ``|r| > 2**-36 |x|`` accepted so far. A flagged value's history
+window of 512 samples, ``T = max(6 * median of the previous window's 16 group maxima
+(max |r| over 32 samples), 16 * q)``, ``q`` the smallest ``|r| > 2**-36 |x|`` accepted so far at the last sample of a
+group. A flagged value's history
 entry is the prediction ``2 h[m-1] - h[m-2]``; three flagged values in a row, or a non-finite
 (saturated) value, restart the history, whose first two values are accepted untested.
 
@@ -17,10 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
-WINDOW = 256
-ENTRY_STRIDE = 8
-MIN_ENTRIES = WINDOW // ENTRY_STRIDE // 2
-MEDIAN_FACTOR = 15.0
+WINDOW = 512
+GROUP = 32
+MIN_ENTRIES = WINDOW // GROUP // 2
+MEDIAN_FACTOR = 6.0
 QUANTUM_FACTOR = 16.0
 MAX_RUN = 3
 ROUNDING_FLOOR = 2.0 ** -36
@@ -28,7 +29,7 @@ _MAX_FINITE = np.finfo(float).max
 
 
 class _Series:
-    __slots__ = ("h1", "h2", "threshold", "quantum", "warm", "run", "entries")
+    __slots__ = ("h1", "h2", "threshold", "quantum", "warm", "run", "gmax", "entries")
 
     def __init__(self) -> None:
         self.h1 = self.h2 = 0.0
@@ -36,7 +37,8 @@ class _Series:
         self.quantum = np.inf
         self.warm = 0
         self.run = 0
-        self.entries: list[float] = []
+        self.gmax = -1.0                  # largest finite |r| of the current group
+        self.entries: list[float] = []    # group maxima of the current window
 
     def close_window(self) -> None:
         if len(self.entries) >= MIN_ENTRIES:
@@ -46,48 +48,63 @@ class _Series:
         self.entries = []
 
 
+    def end_group(self) -> None:
+        if self.gmax >= 0.0:
+            self.entries.append(self.gmax)
+        self.gmax = -1.0
+
+
 def _walk(s: _Series, x: np.ndarray, ok: np.ndarray, m0: int, flagged: np.ndarray) -> None:
     """Sample by sample over one window of one series (x values, ok = finite/unsaturated)."""
     for j in range(x.shape[0]):
-        v = float(x[j])
-        if not ok[j]:
+        group_end = (m0 + j + 1) % GROUP == 0
+        _walk_one(s, float(x[j]), bool(ok[j]), flagged, j, group_end)
+        if group_end:
+            s.end_group()
+
+
+def _walk_one(s: _Series, v: float, ok: bool, flagged: np.ndarray, j: int,
+              group_end: bool) -> None:
+    if not ok:
+        s.warm = 0
+        s.run = 0
+        return
+    if s.warm < 2:
+        s.h2, s.h1 = s.h1, v
+        s.warm += 1
+        return
+    p = 2.0 * s.h1 - s.h2
+    a = abs(v - p)
+    if a <= _MAX_FINITE and a > s.gmax:
+        s.gmax = a
+    if not a <= s.threshold:
+        flagged[j] = True
+        s.h2, s.h1 = s.h1, p
+        s.run += 1
+        if s.run >= MAX_RUN:
             s.warm = 0
             s.run = 0
-            continue
-        if s.warm < 2:
-            s.h2, s.h1 = s.h1, v
-            s.warm += 1
-            continue
-        p = 2.0 * s.h1 - s.h2
-        a = abs(v - p)
-        if (m0 + j) % ENTRY_STRIDE == 0 and a <= _MAX_FINITE:
-            s.entries.append(a)
-        if not a <= s.threshold:
-            flagged[j] = True
-            s.h2, s.h1 = s.h1, p
-            s.run += 1
-            if s.run >= MAX_RUN:
-                s.warm = 0
-                s.run = 0
-        else:
-            s.h2, s.h1 = s.h1, v
-            s.run = 0
-            if a > ROUNDING_FLOOR * abs(v) and a < s.quantum:
-                s.quantum = a
+    else:
+        s.h2, s.h1 = s.h1, v
+        s.run = 0
+        if group_end and a > ROUNDING_FLOOR * abs(v) and a < s.quantum:
+            s.quantum = a
 
 
-def _fast(s: _Series, x: np.ndarray, m0: int) -> bool:
-    """Whole-array form of one window when no value is flagged; False (state untouched) if
-    some value would be."""
+def _fast(s: _Series, x: np.ndarray) -> bool:
+    """Whole-array form of one window (starting on a window edge) when no value is flagged;
+    False (state untouched) if some value would be."""
     full = np.concatenate(([s.h2, s.h1], x))
     with np.errstate(over="ignore", invalid="ignore"):
         a = np.abs(x - (2.0 * full[1:-1] - full[:-2]))
-    if not np.all(a <= s.threshold):
+    if not (np.all(a <= s.threshold) and np.all(a <= _MAX_FINITE)):
         return False
-    m = m0 + np.arange(x.shape[0])
-    keep = (m % ENTRY_STRIDE == 0) & (a <= _MAX_FINITE)
-    s.entries.extend(a[keep].tolist())
-    cand = a[(a > ROUNDING_FLOOR * np.abs(x))]
+    whole = (a.shape[0] // GROUP) * GROUP
+    s.entries.extend(a[:whole].reshape(-1, GROUP).max(axis=1).tolist())
+    if whole < a.shape[0]:                      # the record ends inside a group
+        s.gmax = max(s.gmax, float(a[whole:].max()))
+    last = np.arange(GROUP - 1, a.shape[0], GROUP)     # the last sample of each group
+    cand = a[last][a[last] > ROUNDING_FLOOR * np.abs(x[last])]
     if cand.size:
         s.quantum = min(s.quantum, float(cand.min()))
     s.h2, s.h1 = float(full[-2]), float(full[-1])
@@ -114,7 +131,7 @@ def spike_mask(dither: np.ndarray, gyro: np.ndarray, saturation_rad_s: float,
         m1 = min(m0 + WINDOW, n)
         for k, s in enumerate(state):
             x, okk = series[m0:m1, k], ok[m0:m1, k]
-            if not (s.warm >= 2 and okk.all() and _fast(s, x, m0)):
+            if not (s.warm >= 2 and okk.all() and _fast(s, x)):
                 _walk(s, x, okk, m0, flagged[m0:m1])
             if m1 - m0 == WINDOW:
                 s.close_window()
