@@ -27,7 +27,10 @@ class Compensator:
     -----
     ``apply`` works on float64 ``(n, 3)`` arrays without copying when each row is contiguous,
     releases the GIL, and may run in one thread while another calls ``update``: every call
-    uses one whole calibration, never a mix.
+    uses one whole calibration, never a mix. One thread applies at a time: ``apply``,
+    ``apply_increment`` or ``drift_equivalent`` called while another thread is applying with
+    the same compensator raises :class:`~gyrocal.ConcurrentUseError`. ``out`` may be the
+    input itself, but not a view that overlaps it otherwise (``ValueError``).
     """
 
     def __init__(self, correction: ArrayLike | object, bias: ArrayLike | None = None) -> None:

@@ -127,6 +127,11 @@ class DitherEstimator:
     -----
     ``push`` accepts float64 arrays of any layout without copying (other dtypes are converted)
     and releases the GIL while the C library works. Memory does not grow with the record.
+
+    One estimator serves one thread at a time: a call made while another thread is inside
+    ``push``, ``result``, ``reset`` or ``samples`` of the same estimator raises
+    :class:`~gyrocal.ConcurrentUseError` at once and does nothing. Separate estimators may
+    run on separate threads.
     """
 
     def __init__(self, sample_rate_hz: float, dither_period_s: float, dither_amplitude_rad: float,

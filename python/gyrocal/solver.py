@@ -70,6 +70,11 @@ class Solver:
     >>> for exp, (c, sd) in zip(plan_paper(), measured):  # doctest: +SKIP
     ...     s.add(exp["dither_axis"], exp["psi_rad"], c, sd)
     >>> sol = s.solve()  # doctest: +SKIP
+
+    Notes
+    -----
+    One solver serves one thread at a time; a call made while another thread is inside a
+    call of the same solver raises :class:`~gyrocal.ConcurrentUseError` and does nothing.
     """
 
     def __init__(self) -> None:

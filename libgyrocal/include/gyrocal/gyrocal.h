@@ -336,7 +336,10 @@ GYROCAL_API gyrocal_status gyrocal_compensator_update_model(gyrocal_compensator 
 /**
  * Rates: out = C (in - b) for n samples of 3 contiguous values (rad/s); sample i starts at
  * in[i * in_stride] and out[i * out_stride] (strides in doubles, |stride| >= 3). in == out is
- * allowed with equal strides. One applying thread per compensator.
+ * allowed with equal strides; blocks that overlap otherwise (their min/max byte extents
+ * intersect, e.g. out = in + 3) are refused with GYROCAL_E_INVALID_ARG, nothing written. One
+ * applying thread per compensator. The same rules hold for apply_increment and
+ * drift_equivalent.
  */
 GYROCAL_API gyrocal_status gyrocal_compensator_apply_rate(gyrocal_compensator *comp, size_t n,
                                                           const double *in, ptrdiff_t in_stride,
