@@ -7,6 +7,7 @@
  * quantised encoder, noise-free, large smooth motion) must never trip it, and the decisions
  * must not depend on the chunking. */
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "gyrocal/gyrocal.h"
@@ -164,7 +165,38 @@ static void test_step_is_not_a_cascade(void) {
     signal_free(&d);
 }
 
+/* One and two channels (the unused vector lanes must never flag): a spike in the last
+ * configured channel is found and skipped like a NaN cell, gyro rows of `channels` values. */
+static void test_fewer_channels(void) {
+    signal_spec s;
+    noisy_spec(&s);
+    signal_data d = signal_make(&s);
+    for (int nch = 1; nch <= 2; ++nch) {
+        double *rows = malloc(d.n * (size_t)nch * sizeof *rows);
+        for (size_t i = 0; i < d.n; ++i)
+            for (int c = 0; c < nch; ++c) rows[(size_t)nch * i + (size_t)c] = d.gyro[3 * i + (size_t)c];
+        gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_PAPER);
+        cfg.channels = nch;
+        gyrocal_dither_result r[2];
+        for (int k = 0; k < 2; ++k) {
+            rows[(size_t)nch * 25000 + (size_t)(nch - 1)] = k == 0 ? 0.7 : NAN;
+            gyrocal_estimator *e = NULL;
+            CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_OK);
+            CHECK_STATUS(gyrocal_estimator_push(e, d.n, d.t, 1, d.dither, 1, rows, nch, 1), GYROCAL_OK);
+            CHECK_STATUS(gyrocal_estimator_result(e, &r[k]), GYROCAL_OK);
+            gyrocal_estimator_destroy(e);
+        }
+        CHECK(r[0].n_spikes == 1 && r[1].n_spikes == 0 && r[1].n_nonfinite == 1, "one spike, one NaN");
+        CHECK(memcmp(r[0].coupling, r[1].coupling, sizeof r[0].coupling) == 0 &&
+                  memcmp(r[0].quadrature, r[1].quadrature, sizeof r[0].quadrature) == 0,
+              "fewer channels: the spike is skipped like a NaN cell");
+        free(rows);
+    }
+    signal_free(&d);
+}
+
 int main(void) {
+    test_fewer_channels();
     test_issue_cells();
     test_chunk_invariance();
     test_no_false_positives();
