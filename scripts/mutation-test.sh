@@ -52,7 +52,7 @@ stage() {
     find "$pkg/gyrocal" -name __pycache__ -prune -exec rm -rf {} +
     cp "$build"/bindings/_core*.so "$pkg/gyrocal/"
 }
-run_ctest() { ctest --test-dir "$build" -j "$jobs" --timeout 300 >"$logs/ctest.log" 2>&1 </dev/null; }
+run_ctest() { ctest --test-dir "$build" -j "$jobs" --timeout 300 --stop-on-failure >"$logs/ctest.log" 2>&1 </dev/null; }
 run_pytest() {  # $1: space-separated test paths relative to tests/python ("-" = none)
     [ "$1" = "-" ] && return 0
     # shellcheck disable=SC2086

@@ -77,9 +77,14 @@ def test_c_equals_reference_with_bad_samples(session):
         assert (c.n_nonfinite, c.n_saturated) == (r.n_nonfinite, r.n_saturated)
         assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with bad samples",
                      scale=np.maximum(np.abs(r.coupling), 1e-3))
-        # The held (bad) samples enter the quadrature too, on every channel and every ISA path.
+        # The held (bad) samples enter the quadrature too, on every channel and every ISA path
+        # (paper: relative to the channel's content, as in test_c_equals_reference).
+        qscale = np.maximum(np.hypot(r.coupling, r.quadrature), 1e-3)
+        if method == "paper":
+            theta0_w0 = np.deg2rad(exp.dither_amplitude_deg) * 2 * np.pi / exp.dither_period_s
+            qscale = np.maximum(qscale, np.sqrt(np.mean(exp.gyro ** 2, axis=0)) / theta0_w0)
         assert_close(c.quadrature, r.quadrature, 1e-10, f"{method} quadrature with bad samples",
-                     scale=np.maximum(np.hypot(r.coupling, r.quadrature), 1e-3))
+                     scale=qscale)
 
 
 @pytest.mark.parametrize("method", ["ls", "paper"])
@@ -125,11 +130,15 @@ def test_c_equals_reference_with_spikes(session, method):
     gyro[start + 20000:, 2] += 2e-3                         # a step: not isolated
     bad = sim.SimExperiment(**{**exp.__dict__, "gyro": gyro, "dither": dither})
     c, r = run_both(bad, method)
+    # As in test_c_equals_reference: paper's rounding is relative to the channel's content.
+    scale = np.maximum(np.abs(r.coupling), 1e-3)
+    if method == "paper":
+        theta0_w0 = np.deg2rad(exp.dither_amplitude_deg) * 2 * np.pi / exp.dither_period_s
+        scale = np.maximum(scale, np.sqrt(np.mean(exp.gyro ** 2, axis=0)) / theta0_w0)
     assert c.n_spikes == r.n_spikes >= 8
     assert c.n_nonfinite == r.n_nonfinite == 1
     assert c.flags == r.flags and c.flags & reference.FLAG_SPIKES
-    assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with spikes",
-                 scale=np.maximum(np.abs(r.coupling), 1e-3))
+    assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with spikes", scale=scale)
     assert_close(c.quadrature, r.quadrature, 1e-10, f"{method} quadrature with spikes",
-                 scale=np.maximum(np.hypot(r.coupling, r.quadrature), 1e-3))
+                 scale=np.maximum(scale, np.hypot(r.coupling, r.quadrature)))
     assert_close(c.coupling_std, r.coupling_std, 1e-6, f"{method} std with spikes")
