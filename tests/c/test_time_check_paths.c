@@ -65,6 +65,11 @@ int main(void) {
             }
             check_bad_time(methods[k], strided, 1500, 14.0, "during the settle time too",
                            "goes backwards or repeats");
+            /* just beyond time_tol (0.25 samples), in the settle time and after it */
+            check_bad_time(methods[k], strided, 1500, 15.0 + 0.3 / 100.0,
+                           "0.3 samples off the grid in the settle time", "off the sample grid");
+            check_bad_time(methods[k], strided, 3002, 30.02 - 0.3 / 100.0,
+                           "0.3 samples off the grid after the settle time", "off the sample grid");
         }
     }
     return gyrocal_test_finish("test_time_check_paths");

@@ -28,8 +28,10 @@ def test_scale_factors_match_the_simulator_truth(lab):
     for axis, truth_ppm in lab.truth.scale_factor_ppm.items():
         got, sigma = cal.scale_factor_ppm[axis], cal.scale_factor_sigma_ppm[axis]
         assert got is not None and sigma is not None, axis
-        # sigma is an uncertainty of a few ppm at most, never the value itself
-        assert 0.0 < sigma < 5.0, (axis, sigma)
+        # White-noise floor: the full-rate coupling's std is about sigma_g / (theta0 w0
+        # sqrt(N / 2)) = 1.45e-6 / (0.0274 * sqrt(20000)) ~ 0.37 ppm for this 400 s record,
+        # so sigma is a fraction of a ppm: never the value itself, nor a variance (1e-7 ppm).
+        assert 0.1 < sigma < 5.0, (axis, sigma)
         assert abs(got - truth_ppm) <= max(5.0 * sigma, 2.0), (axis, got, truth_ppm, sigma)
     # the truth is 60..120 ppm: a factor 1e3 (ppm written as 1e-3 units) cannot pass above
     assert min(abs(v) for v in lab.truth.scale_factor_ppm.values()) >= 50.0
