@@ -195,7 +195,32 @@ static void test_fewer_channels(void) {
     signal_free(&d);
 }
 
+/* A quantised channel that is flat most of the time (single-LSB flicker in 4 of 16 groups,
+ * so the median group maximum is 0 and the quantum floor 16 q is the threshold). Its second
+ * differences are exact multiples of the LSB, except where the rounding of a ramp leaves
+ * ~1e-18 instead of 0: taking that as the quantum made the threshold ~1e-17 and every
+ * flicker a spike. One real spike of 50 LSB is still found. */
+static void test_quantised_flat_channel(void) {
+    signal_spec s;
+    noisy_spec(&s);
+    signal_data d = signal_make(&s);
+    const double B = 0.0123, q = 1e-6;
+    for (size_t m = 0; 2000 + m < d.n; ++m) {
+        int k = m < 62 ? 0 : m == 62 ? 1 : 2;   /* a ramp ending at m = 63, a group end */
+        if (m >= 1024 && ((m + 1) % 32 == 0) && ((m / 32) % 4 == 0)) k = 3;  /* flicker */
+        d.gyro[3 * (2000 + m) + 2] = B + (double)k * q;
+    }
+    d.gyro[3 * (2000 + 30010) + 2] += 50.0 * q;
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+    gyrocal_dither_result r;
+    CHECK_STATUS(run_chunked(&cfg, &d, 700, &r), GYROCAL_OK);
+    CHECK(r.n_spikes == 1, "flicker of one LSB is not a spike; 50 LSB is");
+    if (r.n_spikes != 1) fprintf(stderr, "  %lld spikes\n", (long long)r.n_spikes);
+    signal_free(&d);
+}
+
 int main(void) {
+    test_quantised_flat_channel();
     test_fewer_channels();
     test_issue_cells();
     test_chunk_invariance();
