@@ -88,7 +88,10 @@ start=$(date +%s)
 build_all || { echo "baseline build failed, see $logs/build.log" >&2; exit 1; }
 stage
 run_ctest || { echo "baseline ctest failed, see $logs/ctest.log" >&2; exit 1; }
-baseline_py=$(awk -F'\t' '!/^#/ && NF >= 5 && $3 != "-" {print $3}' "$list" | tr ' ' '\n' | sort -u | tr '\n' ' ')
+# The pytest subsets of the mutations that will run (all, or those of --only).
+baseline_py=$(awk -F'\t' -v only=",$only," '!/^#/ && NF >= 5 && $3 != "-" &&
+    (only == ",," || index(only, "," $1 ",")) {print $3}' "$list" | tr ' ' '\n' | sort -u | tr '\n' ' ')
+[ -n "${baseline_py// /}" ] || baseline_py="-"
 run_pytest "$baseline_py" || { echo "baseline pytest failed, see $logs/pytest.log" >&2; exit 1; }
 echo "   baseline ok ($(( $(date +%s) - start )) s)"
 
