@@ -16,14 +16,11 @@ from ._errors import InsufficientDataError, NoDitherError
 
 __all__ = ["DitherEstimator", "DitherResult", "butter_sos", "FLAG_NAMES"]
 
-#: Result flag bits by name, as in docs/estimators.md.
-FLAG_NAMES: dict[int, str] = {
-    0x01: "NOT_SETTLED", 0x02: "FEW_PERIODS", 0x04: "AMPLITUDE_OFF", 0x08: "FREQUENCY_OFF",
-    0x10: "NONFINITE", 0x20: "SATURATED", 0x40: "NO_DITHER", 0x80: "SPIKES",
-}
+#: Result flag bits by name, as in docs/estimators.md (the header's GYROCAL_FLAG_* values).
+FLAG_NAMES: dict[int, str] = {bit: name for name, bit in _core.FLAGS.items()}
 
-_STATUS_INSUFFICIENT = 5
-_STATUS_NO_DITHER = 6
+#: gyrocal_estimator_config_init()'s defaults: the keyword defaults below are these values.
+_DEFAULTS: dict = _core.estimator_defaults()
 
 
 def butter_sos(order: int, cutoff_hz: float, sample_rate_hz: float) -> NDArray[np.float64]:
@@ -71,6 +68,8 @@ class DitherResult:
     n_nonfinite, n_saturated, n_spikes : int
         Samples skipped: non-finite, saturated, isolated spikes (finite values far off their
         neighbours' trend, docs/estimators.md "Spikes").
+    lines_hz : list of list of float
+        ``ls`` at sea: the narrow lines the search found in each channel (Hz).
     """
 
     coupling: NDArray[np.float64]
@@ -88,6 +87,7 @@ class DitherResult:
     n_nonfinite: int
     n_saturated: int
     n_spikes: int
+    lines_hz: list = field(default_factory=list)
     flag_names: list[str] = field(default_factory=list)
 
     @property
@@ -120,8 +120,15 @@ class DitherEstimator:
         ``paper``: cutoff (Hz); default a decade below the dither frequency.
     dither_start_s, lpf_settle_s, harmonics, drift_order, disturbance_hz, disturbance_sidebands,
     taper_periods, block_s, saturation_rad_s, amplitude_tol, frequency_tol, min_periods, time_tol
-        See docs/estimators.md; ``disturbance_hz`` lists up to four known disturbance lines
-        (Hz), e.g. the ship's yaw and pitch/roll frequencies.
+        See docs/estimators.md; ``disturbance_hz`` optionally lists up to four known
+        disturbance lines (Hz), e.g. the ship's yaw and pitch/roll frequencies (hints: the
+        ``ls`` method finds lines by itself).
+    kinematic_regressors, max_lines, line_false_alarm, max_record_s
+        ``ls`` at sea (docs/estimators.md): the other channels' rates and their products with
+        tan(dither angle) as regressors (default True), at most ``max_lines`` narrow lines found
+        per channel (default 16; 0 = no search), the search's false-alarm probability per step
+        (0.01), and the longest record (s) the sea stage holds (1800; longer records get the
+        plain ``ls`` fit and the ``SEA_OFF`` flag).
 
     Notes
     -----
@@ -135,14 +142,29 @@ class DitherEstimator:
     """
 
     def __init__(self, sample_rate_hz: float, dither_period_s: float, dither_amplitude_rad: float,
-                 method: str = "ls", channels: int = 3, settle_s: float = 20.0, lpf_order: int = 3,
-                 lpf_cutoff_hz: float | None = None, *, dither_start_s: float | None = None,
-                 lpf_settle_s: float | None = None, harmonics: int = 3, drift_order: int = 1,
-                 disturbance_hz: Sequence[float] = (), disturbance_sidebands: int = 3,
-                 taper_periods: int = 3, block_s: float = 0.1, saturation_rad_s: float = 0.0, amplitude_tol: float = 0.1,
-                 frequency_tol: float = 0.01, min_periods: int = 10, time_tol: float = 0.25) -> None:
+                 method: str = _DEFAULTS["method"], channels: int = _DEFAULTS["channels"],
+                 settle_s: float = _DEFAULTS["settle_s"], lpf_order: int = _DEFAULTS["lpf_order"],
+                 lpf_cutoff_hz: float | None = _DEFAULTS["lpf_cutoff_hz"], *,
+                 dither_start_s: float | None = _DEFAULTS["dither_start_s"],
+                 lpf_settle_s: float | None = _DEFAULTS["lpf_settle_s"],
+                 harmonics: int = _DEFAULTS["harmonics"], drift_order: int = _DEFAULTS["drift_order"],
+                 disturbance_hz: Sequence[float] = _DEFAULTS["disturbance_hz"],
+                 disturbance_sidebands: int = _DEFAULTS["disturbance_sidebands"],
+                 taper_periods: int = _DEFAULTS["taper_periods"], block_s: float = _DEFAULTS["block_s"],
+                 saturation_rad_s: float = _DEFAULTS["saturation_rad_s"],
+                 amplitude_tol: float = _DEFAULTS["amplitude_tol"],
+                 frequency_tol: float = _DEFAULTS["frequency_tol"],
+                 min_periods: int = _DEFAULTS["min_periods"],
+                 time_tol: float = _DEFAULTS["time_tol"],
+                 kinematic_regressors: bool = bool(_DEFAULTS["kinematic_regressors"]),
+                 max_lines: int = _DEFAULTS["max_lines"],
+                 line_false_alarm: float = _DEFAULTS["line_false_alarm"],
+                 max_record_s: float = _DEFAULTS["max_record_s"]) -> None:
         self.channels = int(channels)
         self.method = str(method)
+        self.sample_rate_hz = float(sample_rate_hz)
+        self.dither_period_s = float(dither_period_s)
+        self.dither_amplitude_rad = float(dither_amplitude_rad)
         self._core = _core.Estimator(dict(
             sample_rate_hz=float(sample_rate_hz), dither_period_s=float(dither_period_s),
             dither_amplitude_rad=float(dither_amplitude_rad), method=self.method,
@@ -154,7 +176,9 @@ class DitherEstimator:
             block_s=float(block_s),
             saturation_rad_s=float(saturation_rad_s), amplitude_tol=float(amplitude_tol),
             frequency_tol=float(frequency_tol), min_periods=int(min_periods),
-            time_tol=float(time_tol)))
+            time_tol=float(time_tol), kinematic_regressors=bool(kinematic_regressors),
+            max_lines=int(max_lines), line_false_alarm=float(line_false_alarm),
+            max_record_s=float(max_record_s)))
 
     def push(self, t: ArrayLike, dither: ArrayLike, gyro: ArrayLike) -> None:
         """Add samples: times ``t`` (s, shape (n,)), measured dither angle (rad, (n,)) and gyro
@@ -164,6 +188,8 @@ class DitherEstimator:
         ------
         TimeError
             A timestamp is off the sample grid; the samples before it are kept.
+            ``err.sample_index`` / ``err.chunk_index`` locate it (since creation / in this
+            call).
         InvalidInputError
             Shapes do not match.
         """
@@ -182,11 +208,18 @@ class DitherEstimator:
         status, message, fields = self._core.result()
         flags = int(fields["flags"])
         res = DitherResult(**fields, flag_names=[n for bit, n in FLAG_NAMES.items() if flags & bit])
-        if status == _STATUS_NO_DITHER:
+        if status == _core.E_NO_DITHER:
             raise NoDitherError(message, res)
-        if status == _STATUS_INSUFFICIENT:
+        if status == _core.E_INSUFFICIENT_DATA:
             raise InsufficientDataError(message, res)
         return res
+
+    def __reduce__(self):
+        # The C estimator's state (period rings, noise batches, solve workspace) has no
+        # export yet; see docs/estimators.md "Pickling".  Say so instead of pickle's
+        # "cannot pickle '_core.Estimator' object".
+        raise TypeError("a DitherEstimator cannot be pickled yet (its C state has no export); "
+                        "send the log or the manifest to the worker and estimate there")
 
     def reset(self) -> None:
         """Forget every sample; the configuration stays."""
@@ -196,3 +229,9 @@ class DitherEstimator:
     def samples(self) -> int:
         """Samples accepted since creation or the last reset."""
         return int(self._core.samples)
+
+    def __repr__(self) -> str:
+        return (f"DitherEstimator(sample_rate_hz={self.sample_rate_hz!r}, "
+                f"dither_period_s={self.dither_period_s!r}, "
+                f"dither_amplitude_rad={self.dither_amplitude_rad!r}, method={self.method!r}, "
+                f"channels={self.channels}, samples={self.samples})")

@@ -32,7 +32,7 @@ def test_clean_simulator_logs_have_no_spikes(scenario, seed):
         for method in ("ls", "paper"):
             r = estimate(exp, exp.gyro, method)
             assert r.n_spikes == 0, f"{scenario} seed {seed} {exp.name} {method}: {r.n_spikes}"
-            assert not r.flags & 0x80
+            assert "SPIKES" not in r.flag_names
 
 
 @pytest.fixture(scope="module")

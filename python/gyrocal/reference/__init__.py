@@ -17,10 +17,15 @@ from __future__ import annotations
 
 import numpy as np
 
+try:
+    import scipy  # noqa: F401 - optional dependency of the package, needed here
+except ImportError:
+    raise ImportError("the reference estimators need scipy: pip install 'gyrocal[sim]'") from None
+
 from .common import (
     FLAG_AMPLITUDE_OFF, FLAG_FEW_PERIODS, FLAG_FREQUENCY_OFF, FLAG_NO_DITHER, FLAG_NONFINITE,
-    FLAG_NOT_SETTLED, FLAG_SATURATED, FLAG_SPIKES, EstimatorConfig, EstimatorResult, InsufficientDataError,
-    NoDitherError, ReferenceError, TimeError, block_length, disturbance_lines, regressor_names,
+    FLAG_NOT_SETTLED, FLAG_SATURATED, FLAG_SPIKES, EstimatorConfig, EstimatorResult,
+    InsufficientDataError, NoDitherError, ReferenceError, TimeError, block_length, disturbance_lines, regressor_names,
 )
 from .least_squares import estimate_ls
 from .lockin import estimate_paper
