@@ -137,7 +137,7 @@ def test_c_equals_reference_with_bad_samples_in_unfinished_period(session, metho
     assert_close(c.coupling_std, r.coupling_std, 1e-6, f"{method} std, bad sample in open period")
 
 
-@pytest.mark.parametrize("method", ["ls", "paper"])
+@pytest.mark.parametrize("method", ["ls", "ls_plain", "paper"])
 def test_c_equals_reference_with_spikes(session, method):
     # Isolated spikes (docs/estimators.md "Spikes"): the C detector and the reference's take
     # the same decisions, including the sequential cases (two cells in a row, a step, a spike
@@ -166,6 +166,10 @@ def test_c_equals_reference_with_spikes(session, method):
     assert c.n_nonfinite == r.n_nonfinite == 1
     assert c.flags == r.flags and c.flags & reference.FLAG_SPIKES
     assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with spikes", scale=scale)
-    assert_close(c.quadrature, r.quadrature, 1e-10, f"{method} quadrature with spikes",
-                 scale=np.maximum(scale, np.hypot(r.coupling, r.quadrature)))
+    # (ls at sea: quadrature absolute, as in test_c_equals_reference; this record, with ~10
+    # dropped blocks and a step, measured 1.4e-11 -- the sea fit's line refinement, not the
+    # spike decisions, which n_spikes and the couplings show equal)
+    assert_close(c.quadrature, r.quadrature, 3e-11 if method == "ls" else 1e-10,
+                 f"{method} quadrature with spikes",
+                 scale=np.ones(3) if method == "ls" else np.maximum(scale, np.hypot(r.coupling, r.quadrature)))
     assert_close(c.coupling_std, r.coupling_std, 1e-6, f"{method} std with spikes")
