@@ -65,8 +65,9 @@ class DitherResult:
         Measured dither (rad, Hz, rad relative to the dither start).
     flags : int
         ``GYROCAL_FLAG_*`` bits; ``flag_names`` lists them.
-    n_nonfinite, n_saturated : int
-        Samples skipped.
+    n_nonfinite, n_saturated, n_spikes : int
+        Samples skipped: non-finite, saturated, isolated spikes (finite values far off their
+        neighbours' trend, docs/estimators.md "Spikes").
     lines_hz : list of list of float
         ``ls`` at sea: the narrow lines the search found in each channel (Hz).
     """
@@ -85,6 +86,7 @@ class DitherResult:
     flags: int
     n_nonfinite: int
     n_saturated: int
+    n_spikes: int
     lines_hz: list = field(default_factory=list)
     flag_names: list[str] = field(default_factory=list)
 
@@ -132,6 +134,11 @@ class DitherEstimator:
     -----
     ``push`` accepts float64 arrays of any layout without copying (other dtypes are converted)
     and releases the GIL while the C library works. Memory does not grow with the record.
+
+    One estimator serves one thread at a time: a call made while another thread is inside
+    ``push``, ``result``, ``reset`` or ``samples`` of the same estimator raises
+    :class:`~gyrocal.ConcurrentUseError` at once and does nothing. Separate estimators may
+    run on separate threads.
     """
 
     def __init__(self, sample_rate_hz: float, dither_period_s: float, dither_amplitude_rad: float,

@@ -104,6 +104,14 @@ def test_c_equals_reference_with_bad_samples(session):
         assert (c.n_nonfinite, c.n_saturated) == (r.n_nonfinite, r.n_saturated)
         assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with bad samples",
                      scale=np.maximum(np.abs(r.coupling), 1e-3))
+        # The held (bad) samples enter the quadrature too, on every channel and every ISA path
+        # (paper: relative to the channel's content, as in test_c_equals_reference).
+        qscale = np.maximum(np.hypot(r.coupling, r.quadrature), 1e-3)
+        if method == "paper":
+            theta0_w0 = np.deg2rad(exp.dither_amplitude_deg) * 2 * np.pi / exp.dither_period_s
+            qscale = np.maximum(qscale, np.sqrt(np.mean(exp.gyro ** 2, axis=0)) / theta0_w0)
+        assert_close(c.quadrature, r.quadrature, 1e-10, f"{method} quadrature with bad samples",
+                     scale=qscale)
 
 
 @pytest.mark.parametrize("method", ["ls", "ls_plain", "paper"])
@@ -127,3 +135,41 @@ def test_c_equals_reference_with_bad_samples_in_unfinished_period(session, metho
     assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling, bad sample in open period",
                  scale=np.maximum(np.abs(r.coupling), 1e-3))
     assert_close(c.coupling_std, r.coupling_std, 1e-6, f"{method} std, bad sample in open period")
+
+
+@pytest.mark.parametrize("method", ["ls", "ls_plain", "paper"])
+def test_c_equals_reference_with_spikes(session, method):
+    # Isolated spikes (docs/estimators.md "Spikes"): the C detector and the reference's take
+    # the same decisions, including the sequential cases (two cells in a row, a step, a spike
+    # right after a NaN, at a window edge, in the dither column).
+    exp = session.experiments[0]
+    start = int(round((exp.settle_s + 1.0) * 100.0))
+    gyro, dither = exp.gyro.copy(), exp.dither.copy()
+    gyro[start + 3000, 0] = 1e5
+    gyro[start + 4000, 1] = 1.0
+    gyro[start + 5000, 2] = 1e308
+    gyro[start + 6000:start + 6002, 0] = [0.3, -0.3]        # two cells in a row
+    gyro[start + 7000, 1] = np.nan
+    gyro[start + 7001, 1] = 0.2                             # right after a NaN (untested)
+    gyro[start + 7005, 1] = 0.2                             # history rebuilt: tested
+    gyro[start + 8 * 512 - 1, 2] += 5e-3                    # last sample of a window
+    dither[start + 9000] += 1e-3
+    gyro[start + 20000:, 2] += 2e-3                         # a step: not isolated
+    bad = sim.SimExperiment(**{**exp.__dict__, "gyro": gyro, "dither": dither})
+    c, r = run_both(bad, method)
+    # As in test_c_equals_reference: paper's rounding is relative to the channel's content.
+    scale = np.maximum(np.abs(r.coupling), 1e-3)
+    if method == "paper":
+        theta0_w0 = np.deg2rad(exp.dither_amplitude_deg) * 2 * np.pi / exp.dither_period_s
+        scale = np.maximum(scale, np.sqrt(np.mean(exp.gyro ** 2, axis=0)) / theta0_w0)
+    assert c.n_spikes == r.n_spikes >= 8
+    assert c.n_nonfinite == r.n_nonfinite == 1
+    assert c.flags == r.flags and c.flags & reference.FLAG_SPIKES
+    assert_close(c.coupling, r.coupling, 1e-10, f"{method} coupling with spikes", scale=scale)
+    # (ls at sea: quadrature absolute, as in test_c_equals_reference; this record, with ~10
+    # dropped blocks and a step, measured 1.4e-11 -- the sea fit's line refinement, not the
+    # spike decisions, which n_spikes and the couplings show equal)
+    assert_close(c.quadrature, r.quadrature, 3e-11 if method == "ls" else 1e-10,
+                 f"{method} quadrature with spikes",
+                 scale=np.ones(3) if method == "ls" else np.maximum(scale, np.hypot(r.coupling, r.quadrature)))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, f"{method} std with spikes")

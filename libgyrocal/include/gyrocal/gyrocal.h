@@ -158,6 +158,7 @@ typedef enum gyrocal_method {
 #define GYROCAL_FLAG_SEA_OFF 0x80u       /**< ls: the record outgrew max_record_s, so the result
                                               is the plain ls fit (no kinematic regressors, no
                                               line search; declared lines only) */
+#define GYROCAL_FLAG_SPIKES 0x100u       /**< isolated spikes were seen (and skipped) */
 
 /** Lines the ls line search finds at most per channel (gyrocal_estimator_config.max_lines). */
 #define GYROCAL_MAX_FOUND_LINES 16
@@ -224,6 +225,9 @@ typedef struct gyrocal_dither_result {
     int64_t n_saturated;                      /**< samples skipped as saturated */
     int n_lines[GYROCAL_MAX_CHANNELS];        /**< ls at sea: lines found per channel */
     double lines_hz[GYROCAL_MAX_CHANNELS][GYROCAL_MAX_FOUND_LINES]; /**< their frequencies, Hz */
+    int64_t n_spikes;                         /**< samples skipped as isolated spikes (finite,
+                                                   unsaturated, far off their neighbours'
+                                                   trend: docs/estimators.md, "Spikes") */
 } gyrocal_dither_result;
 
 typedef struct gyrocal_estimator gyrocal_estimator;
@@ -385,7 +389,10 @@ GYROCAL_API gyrocal_status gyrocal_compensator_update_model(gyrocal_compensator 
 /**
  * Rates: out = C (in - b) for n samples of 3 contiguous values (rad/s); sample i starts at
  * in[i * in_stride] and out[i * out_stride] (strides in doubles, |stride| >= 3). in == out is
- * allowed with equal strides. One applying thread per compensator.
+ * allowed with equal strides; blocks that overlap otherwise (their min/max byte extents
+ * intersect, e.g. out = in + 3) are refused with GYROCAL_E_INVALID_ARG, nothing written. One
+ * applying thread per compensator. The same rules hold for apply_increment and
+ * drift_equivalent.
  */
 GYROCAL_API gyrocal_status gyrocal_compensator_apply_rate(gyrocal_compensator *comp, size_t n,
                                                           const double *in, ptrdiff_t in_stride,
