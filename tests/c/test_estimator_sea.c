@@ -150,7 +150,33 @@ static void test_record_past_max_record_s_is_the_plain_fit(void) {
     signal_free(&d);
 }
 
+/* One channel: no kinematic columns to offer, the line search alone. */
+static void test_one_channel_line_search(void) {
+    signal_spec s;
+    signal_default(&s);
+    const double w0 = 2.0 * M_PI / 20.0;
+    s.coupling[0] = 62 * ARCSEC;
+    s.noise[0] = 1.45e-6;
+    s.dist_amp[0] = 3.0 * s.theta0 * w0;
+    s.dist_hz = 0.0731;
+    s.seed = 5;
+    signal_data d = signal_make(&s);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+    cfg.channels = 1;
+    gyrocal_estimator *e = NULL;
+    CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_OK);
+    CHECK_STATUS(gyrocal_estimator_push(e, d.n, d.t, 1, d.dither, 1, d.gyro, 3, 1), GYROCAL_OK);
+    gyrocal_dither_result r;
+    CHECK_STATUS(gyrocal_estimator_result(e, &r), GYROCAL_OK);
+    CHECK(r.n_lines[0] >= 1 && fabs(r.lines_hz[0][0] - s.dist_hz) < 1e-5, "the line found on one channel");
+    CHECK_CLOSE(r.coupling[0], s.coupling[0], 0.0, 4.0 * r.coupling_std[0], "one channel within 4 sigma");
+    CHECK(!(r.flags & GYROCAL_FLAG_SEA_OFF), "the sea stage ran");
+    gyrocal_estimator_destroy(e);
+    signal_free(&d);
+}
+
 int main(void) {
+    test_one_channel_line_search();
     test_undeclared_line_is_found_and_removed();
     test_kinematic_product_removes_the_tilted_vertical_rate();
     test_record_past_max_record_s_is_the_plain_fit();
