@@ -1,5 +1,6 @@
 #include "signals.h"
 
+#include <stdio.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -67,4 +68,19 @@ void signal_free(signal_data *d) {
     free(d->dither);
     free(d->gyro);
     memset(d, 0, sizeof *d);
+}
+
+gyrocal_status signal_run(const gyrocal_estimator_config *cfg, const signal_data *d,
+                          gyrocal_dither_result *r) {
+    gyrocal_estimator *e = NULL;
+    gyrocal_status st = gyrocal_estimator_create(cfg, &e);
+    if (st != GYROCAL_OK) {
+        fprintf(stderr, "create: %s\n", gyrocal_create_error());
+        return st;
+    }
+    st = gyrocal_estimator_push(e, d->n, d->t, 1, d->dither, 1, d->gyro, 3, 1);
+    if (st == GYROCAL_OK) st = gyrocal_estimator_result(e, r);
+    if (st != GYROCAL_OK) fprintf(stderr, "estimator: %s\n", gyrocal_estimator_last_error(e));
+    gyrocal_estimator_destroy(e);
+    return st;
 }

@@ -34,5 +34,9 @@ gyrocal_estimator_config signal_config(gyrocal_method method);
 signal_data signal_make(const signal_spec *spec);
 void signal_free(signal_data *data);
 double signal_gauss(unsigned *state);
+/* Creates an estimator from cfg, pushes the whole record, reads the result, destroys it;
+ * prints the library's message on failure. */
+gyrocal_status signal_run(const gyrocal_estimator_config *cfg, const signal_data *data,
+                          gyrocal_dither_result *result);
 
 #endif

@@ -10,20 +10,6 @@
 static const double ARCSEC = M_PI / 180.0 / 3600.0;
 
 
-static gyrocal_status run(const gyrocal_estimator_config *cfg, const signal_data *d,
-                          gyrocal_dither_result *r) {
-    gyrocal_estimator *e = NULL;
-    gyrocal_status st = gyrocal_estimator_create(cfg, &e);
-    if (st != GYROCAL_OK) {
-        fprintf(stderr, "create: %s\n", gyrocal_create_error());
-        return st;
-    }
-    st = gyrocal_estimator_push(e, d->n, d->t, 1, d->dither, 1, d->gyro, 3, 1);
-    if (st == GYROCAL_OK) st = gyrocal_estimator_result(e, r);
-    if (st != GYROCAL_OK) fprintf(stderr, "estimator: %s\n", gyrocal_estimator_last_error(e));
-    gyrocal_estimator_destroy(e);
-    return st;
-}
 
 /* The plain ls fit (no kinematic regressors, no line search): exact to rounding on
  * noise-free data. sea = 1: the default ls at sea, whose block-centre columns for u cos and
@@ -46,7 +32,7 @@ static void ls_recovers_coupling_quadrature_bias_drift(int sea) {
         cfg.max_lines = 0;
     }
     gyrocal_dither_result r;
-    CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &r), GYROCAL_OK);
     for (int k = 0; k < 3; ++k) {
         /* at sea: within 1e-8 of the full-rate signal (|c| ~ 1) */
         CHECK_CLOSE(r.coupling[k], c[k], sea ? 0.0 : 1e-9, sea ? 1e-8 : 0.0, "ls coupling");
@@ -77,7 +63,7 @@ static void test_paper_recovers_coupling(void) {
     signal_data d = signal_make(&s);
     gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_PAPER);
     gyrocal_dither_result r;
-    CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &r), GYROCAL_OK);
     /* Error budget of the lock-in read-out after lpf_settle_s = 5 / (2 pi fc sin(pi/2N)):
      * the transient decays as exp(-5) ~ 6.7e-3 of the step, and a bias b leaks through the
      * mixer to w0 where the filter passes 1/sqrt(1 + (f0/fc)^6) ~ 1e-3 of it, averaging out
@@ -107,7 +93,7 @@ static void test_ls_rejects_strong_disturbance(void) {
     cfg.n_disturbances = 1;
     cfg.disturbance_hz[0] = 1.0 / 7.0;
     gyrocal_dither_result r;
-    CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &r), GYROCAL_OK);
     for (int k = 0; k < 3; ++k) CHECK_CLOSE(r.coupling[k], s.coupling[k], 2e-3, 0.0, "7 s disturbance rejected");
     signal_free(&d);
 }
@@ -120,7 +106,7 @@ static void test_scale_factor_to_ppm_with_quantised_encoder(void) {
     signal_data d = signal_make(&s);
     gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     gyrocal_dither_result r;
-    CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &r), GYROCAL_OK);
     CHECK_CLOSE(r.coupling[1], s.coupling[1], 0.2e-6, 0.0, "scale factor to 0.2 ppm");
     signal_free(&d);
 }
@@ -134,12 +120,12 @@ static void test_dither_frequency_off_nominal(void) {
     signal_data d = signal_make(&s);
     gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     gyrocal_dither_result r;
-    CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &r), GYROCAL_OK);
     CHECK_CLOSE(r.dither_frequency_hz, 1.0 / s.period_s, 1e-5, 0.0, "measured frequency");
     CHECK_CLOSE(r.coupling[0], s.coupling[0], 1e-4, 0.0, "coupling with an off-nominal frequency");
     CHECK_CLOSE(r.coupling[1], s.coupling[1], 1e-4, 0.0, "full rate with an off-nominal frequency");
     cfg.frequency_tol = 1e-3;
-    CHECK_STATUS(run(&cfg, &d, &r), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &r), GYROCAL_OK);
     CHECK(r.flags & GYROCAL_FLAG_FREQUENCY_OFF, "flagged beyond frequency_tol");
     signal_free(&d);
 }
@@ -158,7 +144,7 @@ static void test_white_noise_std_is_honest(void) {
         signal_data d = signal_make(&s);
         gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
         gyrocal_dither_result r;
-        run(&cfg, &d, &r);
+        signal_run(&cfg, &d, &r);
         sum += r.coupling[0];
         sum2 += r.coupling[0] * r.coupling[0];
         std_mean += r.coupling_std[0] / TRIALS;

@@ -11,20 +11,6 @@
 
 #define ARCSEC (M_PI / 648000.0)
 
-static gyrocal_status run(const gyrocal_estimator_config *cfg, const signal_data *d,
-                          gyrocal_dither_result *r) {
-    gyrocal_estimator *e = NULL;
-    gyrocal_status st = gyrocal_estimator_create(cfg, &e);
-    if (st != GYROCAL_OK) {
-        fprintf(stderr, "create: %s\n", gyrocal_create_error());
-        return st;
-    }
-    st = gyrocal_estimator_push(e, d->n, d->t, 1, d->dither, 1, d->gyro, 3, 1);
-    if (st == GYROCAL_OK) st = gyrocal_estimator_result(e, r);
-    if (st != GYROCAL_OK) fprintf(stderr, "estimator: %s\n", gyrocal_estimator_last_error(e));
-    gyrocal_estimator_destroy(e);
-    return st;
-}
 
 static gyrocal_estimator_config plain_ls(void) {
     gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
@@ -54,9 +40,9 @@ static void test_undeclared_line_is_found_and_removed(void) {
     signal_data d = signal_make(&s);
     gyrocal_dither_result plain, sea;
     gyrocal_estimator_config cfg = plain_ls();
-    CHECK_STATUS(run(&cfg, &d, &plain), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &plain), GYROCAL_OK);
     cfg = signal_config(GYROCAL_METHOD_LS);
-    CHECK_STATUS(run(&cfg, &d, &sea), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &sea), GYROCAL_OK);
     const double bound = coupling_bound(1.45e-6, 100.0, 600.0, s.theta0, w0);
     for (int k = 0; k < 3; ++k) {
         /* the plain fit leaks the line: 3 full dither rates at 0.023 Hz from f0, through the
@@ -106,9 +92,9 @@ static void test_kinematic_product_removes_the_tilted_vertical_rate(void) {
     }
     gyrocal_dither_result plain, sea;
     gyrocal_estimator_config cfg = plain_ls();
-    CHECK_STATUS(run(&cfg, &d, &plain), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &plain), GYROCAL_OK);
     cfg = signal_config(GYROCAL_METHOD_LS);
-    CHECK_STATUS(run(&cfg, &d, &sea), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &sea), GYROCAL_OK);
     const double bound = coupling_bound(1.45e-6, 100.0, 600.0, s.theta0, w0);
     CHECK(fabs(plain.coupling[0] - c[0]) > 5.0 * bound, "the plain fit is hurt by the tilted vertical rate");
     CHECK_CLOSE(sea.coupling[0], c[0], 0.0, 4.0 * sea.coupling_std[0], "gyro 0 within 4 sigma at sea");
@@ -129,9 +115,9 @@ static void test_record_past_max_record_s_is_the_plain_fit(void) {
     gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     cfg.max_record_s = 300.0;  /* the record has 600 s of whole periods */
     gyrocal_dither_result capped, plain;
-    CHECK_STATUS(run(&cfg, &d, &capped), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &capped), GYROCAL_OK);
     gyrocal_estimator_config pcfg = plain_ls();
-    CHECK_STATUS(run(&pcfg, &d, &plain), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&pcfg, &d, &plain), GYROCAL_OK);
     CHECK(capped.flags & GYROCAL_FLAG_SEA_OFF, "SEA_OFF flagged");
     for (int k = 0; k < 3; ++k) {
         CHECK(capped.coupling[k] == plain.coupling[k], "bitwise the plain fit");
