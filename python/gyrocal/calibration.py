@@ -28,6 +28,7 @@ from .files import calibration_file as _cf
 from .files.errors import FileFormatError
 from .files.logs import DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, data_line, iter_log_chunks
 from .files.manifest import Manifest, ManifestExperiment, load_manifest
+from .plausibility import check_experiment, check_model
 
 __all__ = ["Calibration", "ExperimentResult", "calibrate", "compensator", "ARCSEC_PER_RAD",
            "PARAMETER_NAMES", "METHODS"]
@@ -94,6 +95,9 @@ class ExperimentResult:
 
     @classmethod
     def from_dict(cls, d: dict) -> "ExperimentResult":
+        """Decode one ``experiments`` entry; ``_FieldError`` names the field at fault."""
+        if not isinstance(d, dict):
+            raise _FieldError((), "must be an object")
         kw = {}
         for k in cls.__dataclass_fields__:
             if k not in d:
@@ -103,20 +107,56 @@ class ExperimentResult:
                 if k in ("file", "sha256"):
                     kw[k] = None
                     continue
-                raise KeyError(k)
+                raise _FieldError((), f"missing key {k!r}")
             v = d[k]
-            if k in cls._ARRAYS:
-                v = _cf.floats_from_json(v)
-            elif k in cls._FLOATS:
-                v = _cf.float_from_json(v)
-            elif k in cls._INTS:
-                v = int(v)
-            elif k == "disturbance_hz":
-                v = [_cf.float_from_json(x) for x in v]
-            elif k == "flag_names":
-                v = list(v)
+            try:
+                if k in cls._ARRAYS:
+                    v = _cf.floats_from_json(v)
+                    if v.shape != (3,):
+                        raise ValueError("must be a list of 3 numbers")
+                elif k in cls._FLOATS:
+                    v = _cf.float_from_json(v)
+                elif k in cls._INTS:
+                    v = _whole_number(v)
+                elif k == "disturbance_hz":
+                    if not isinstance(v, list):
+                        raise ValueError("must be a list of numbers")
+                    v = [_cf.float_from_json(x) for x in v]
+                elif k == "flag_names":
+                    if not (isinstance(v, list) and all(isinstance(x, str) for x in v)):
+                        raise ValueError("must be a list of strings")
+                    v = list(v)
+                elif k in ("name", "method") and not isinstance(v, str):
+                    raise ValueError("must be a string")
+            except (TypeError, ValueError) as err:
+                raise _FieldError((k,), str(err)) from None
             kw[k] = v
         return cls(**kw)
+
+
+class _FieldError(ValueError):
+    """A bad field of a calibration document: its key path (relative) and the problem."""
+
+    def __init__(self, keypath: tuple, problem: str) -> None:
+        super().__init__(problem)
+        self.keypath = tuple(keypath)
+        self.problem = problem
+
+
+def _whole_number(v) -> int:
+    """A count from JSON: an integer, or a float with an integral value; never truncated."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise TypeError(f"must be a whole number, got {_cf.to_json_value(v)!r:.40}")
+    if isinstance(v, float) and not (math.isfinite(v) and v == int(v)):
+        raise ValueError(f"must be a whole number, got {v!r}")
+    return int(v)
+
+
+def _field_name(keypath: tuple) -> str:
+    out = ""
+    for k in keypath:
+        out += f"[{k}]" if isinstance(k, int) else (("." if out else "") + str(k))
+    return out
 
 
 @dataclass
@@ -188,48 +228,103 @@ class Calibration:
         return _cf.write_calibration_file(path, self.to_dict(), force=force)
 
     @classmethod
-    def from_dict(cls, doc: dict, path: str | os.PathLike = "<calibration>") -> "Calibration":
-        def opt(v):
-            return None if v is None else _cf.float_from_json(v)
+    def from_dict(cls, doc: dict, path: str | os.PathLike = "<calibration>",
+                  lines: dict | None = None) -> "Calibration":
+        """Build from a decoded calibration document (as :func:`read_calibration_file` gives);
+        ``FileFormatError`` naming ``path``, the line (when ``lines`` maps key paths to
+        lines) and the field for anything malformed."""
+        lines = lines or {}
 
-        try:
-            solver = dict(doc.get("solver", {}))
-            for k in ("residuals", "row_covariance"):
-                if k in solver:
+        def fail(keypath, problem) -> FileFormatError:
+            kp = tuple(keypath)
+            while kp and kp not in lines:
+                kp = kp[:-1]
+            name = _field_name(keypath)
+            return FileFormatError(path, lines.get(kp), f"{name!r}: {problem}" if name else problem)
+
+        def number(v, keypath):
+            try:
+                return _cf.float_from_json(v)
+            except TypeError:
+                raise fail(keypath, "must be a number") from None
+
+        def table(key, names, nullable=False):
+            t = doc.get(key)
+            if not isinstance(t, dict):
+                raise fail((key,), "must be an object")
+            out = {}
+            for n in names:
+                if n not in t:
+                    raise fail((key,), f"missing key {n!r}")
+                out[n] = None if (nullable and t[n] is None) else number(t[n], (key, n))
+            return out
+
+        if not isinstance(doc, dict):
+            raise fail((), "a calibration file must hold a JSON object")
+        for key in ("M", "C", "misalignment_arcsec", "misalignment_sigma_arcsec",
+                    "scale_factor_ppm", "bias_rad_s"):
+            if key not in doc:
+                raise fail((), f"missing key {key!r}")
+        solver = doc.get("solver", {})
+        if not isinstance(solver, dict):
+            raise fail(("solver",), "must be an object")
+        solver = dict(solver)
+        for k in ("residuals", "row_covariance"):
+            if k in solver:
+                try:
                     solver[k] = _cf.floats_from_json(solver[k])
-            for k in ("misalignment_rad", "misalignment_std_rad", "scale_factor", "scale_factor_std"):
-                if k in solver:
-                    solver[k] = {n: _cf.float_from_json(v) for n, v in solver[k].items()}
-            if "chi2" in solver:
-                solver["chi2"] = _cf.float_from_json(solver["chi2"])
-            sf = doc["scale_factor_ppm"]
-            sfs = doc.get("scale_factor_sigma_ppm", {a: None for a in AXES})
-            observable = doc.get("observable")
-            if observable is None:  # derive from the sigmas (files written by other tools)
-                observable = {k: doc["misalignment_sigma_arcsec"][k] is not None for k in ANGLES}
-                observable.update({f"scale_{a}": sf[a] is not None for a in AXES})
-            return cls(
-                M=_cf.floats_from_json(doc["M"]), C=_cf.floats_from_json(doc["C"]),
-                misalignment_arcsec={k: _cf.float_from_json(doc["misalignment_arcsec"][k]) for k in ANGLES},
-                misalignment_sigma_arcsec={k: _cf.float_from_json(doc["misalignment_sigma_arcsec"][k])
-                                           for k in ANGLES},
-                scale_factor_ppm={a: opt(sf[a]) for a in AXES},
-                scale_factor_sigma_ppm={a: opt(sfs[a]) for a in AXES},
-                observable={k: bool(v) for k, v in observable.items()},
-                bias_rad_s=None if doc["bias_rad_s"] is None else _cf.floats_from_json(doc["bias_rad_s"]),
-                method=str(doc.get("method", "")),
-                experiments=[ExperimentResult.from_dict(e) for e in doc.get("experiments", [])],
-                provenance=dict(doc.get("provenance", {})),
-                solver=solver,
-            )
-        except (KeyError, TypeError, ValueError) as err:
-            raise FileFormatError(path, None, f"malformed calibration: {type(err).__name__}: {err}") from None
+                except (TypeError, ValueError):
+                    raise fail(("solver", k), "must be nested lists of numbers") from None
+        for k in ("misalignment_rad", "misalignment_std_rad", "scale_factor", "scale_factor_std"):
+            if k in solver:
+                if not isinstance(solver[k], dict):
+                    raise fail(("solver", k), "must be an object")
+                solver[k] = {n: number(v, ("solver", k, n)) for n, v in solver[k].items()}
+        if "chi2" in solver:
+            solver["chi2"] = number(solver["chi2"], ("solver", "chi2"))
+        sf = table("scale_factor_ppm", AXES, nullable=True)
+        sfs = (table("scale_factor_sigma_ppm", AXES, nullable=True)
+               if "scale_factor_sigma_ppm" in doc else {a: None for a in AXES})
+        sig = table("misalignment_sigma_arcsec", ANGLES, nullable=True)
+        observable = doc.get("observable")
+        if observable is None:  # derive from the sigmas (files written by other tools)
+            observable = {k: sig[k] is not None for k in ANGLES}
+            observable.update({f"scale_{a}": sf[a] is not None for a in AXES})
+        if not isinstance(observable, dict):
+            raise fail(("observable",), "must be an object")
+        exps_doc = doc.get("experiments", [])
+        if not isinstance(exps_doc, list):
+            raise fail(("experiments",), "must be a list")
+        exps = []
+        for i, e in enumerate(exps_doc):
+            try:
+                exps.append(ExperimentResult.from_dict(e))
+            except _FieldError as err:
+                raise fail(("experiments", i) + err.keypath, err.problem) from None
+        provenance = doc.get("provenance", {})
+        if not isinstance(provenance, dict):
+            raise fail(("provenance",), "must be an object")
+        try:
+            M, C = _cf.floats_from_json(doc["M"]), _cf.floats_from_json(doc["C"])
+            bias = None if doc["bias_rad_s"] is None else _cf.floats_from_json(doc["bias_rad_s"])
+        except (TypeError, ValueError):
+            raise fail((), "'M', 'C' and 'bias_rad_s' must be numbers") from None
+        if M.shape != (3, 3) or C.shape != (3, 3) or (bias is not None and bias.shape != (3,)):
+            raise fail((), "'M' and 'C' must be 3x3, 'bias_rad_s' null or 3 numbers")
+        return cls(
+            M=M, C=C, misalignment_arcsec=table("misalignment_arcsec", ANGLES),
+            misalignment_sigma_arcsec={k: math.nan if v is None else v for k, v in sig.items()},
+            scale_factor_ppm=sf, scale_factor_sigma_ppm=sfs,
+            observable={k: bool(v) for k, v in observable.items()},
+            bias_rad_s=bias, method=str(doc.get("method", "")), experiments=exps,
+            provenance=dict(provenance), solver=solver)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Calibration":
         """Read a calibration file (``FileFormatError`` naming file and line on bad input,
-        including an unknown ``schema``)."""
-        return cls.from_dict(_cf.read_calibration_file(path), path)
+        including an unknown ``schema`` and a model whose parts disagree, e.g. ``C M != I``)."""
+        doc, lines = _cf.read_calibration_document(path)
+        return cls.from_dict(doc, path, lines)
 
     # -- report ---------------------------------------------------------------------------
     def report(self) -> str:
@@ -254,8 +349,12 @@ class Calibration:
             out.append(f"  {e.name:<10s} axis {_axis_text(e.dither_axis)} psi {e.psi_used_deg:g} deg, "
                        f"{e.periods} periods, amplitude {math.degrees(e.dither_amplitude_rad):.4f} deg, "
                        f"f {e.dither_frequency_hz:.6g} Hz, flags {flags}")
-        if self.unobservable:
-            out.append("not observable with this plan: " + ", ".join(self.unobservable))
+        unmeasured = self.solver.get("unmeasured") or {}
+        by_plan = [n for n in self.unobservable if n not in unmeasured]
+        if by_plan:
+            out.append("not observable with this plan: " + ", ".join(by_plan))
+        for name, why in unmeasured.items():
+            out.append(f"{name} {why}")
         return "\n".join(out)
 
 
@@ -296,6 +395,10 @@ class _Spec:
     feed: Callable        # feed(estimator) pushes every sample
     file: str | None = None
     sha256: Callable | None = None
+    saturation_rad_s: float | None = None
+    decl: str | None = None          # where it is declared, "MANIFEST:LINE" (messages)
+    psi_key: str = "psi_deg"         # the key psi_used_deg came from (messages)
+    units_text: str | None = None    # declared log units (messages)
 
 
 def _is_session(obj) -> bool:
@@ -340,7 +443,10 @@ def _specs_from_manifest(man: Manifest, chunk_rows: int) -> list:
             amplitude_rad=e.dither_amplitude_rad, period_s=e.dither_period_s, settle_s=e.settle_s,
             sample_rate_hz=e.sample_rate_hz, disturbance_hz=tuple(e.disturbance_hz),
             dither_start_s=e.dither_start_s, feed=_feed_file(e, chunk_rows), file=str(e.file),
-            sha256=(lambda p=e.file: _sha256_file(p))))
+            sha256=(lambda p=e.file: _sha256_file(p)), saturation_rad_s=e.saturation_rad_s,
+            decl=f"{man.path}:{e.line}" if e.line else str(man.path),
+            psi_key="psi_measured_deg" if e.psi_measured_deg is not None else "psi_deg",
+            units_text=f"angle {e.units.angle}, rate {e.units.rate}"))
     return out
 
 
@@ -361,7 +467,8 @@ def _specs_from_session(session, chunk_rows: int) -> list:
             amplitude_rad=math.radians(e.dither_amplitude_deg), period_s=float(e.dither_period_s),
             settle_s=float(e.settle_s), sample_rate_hz=fs,
             disturbance_hz=tuple(float(f) for f in getattr(e, "disturbance_hz", ()) or ()),
-            dither_start_s=getattr(e, "dither_start_s", None), feed=feed))
+            dither_start_s=getattr(e, "dither_start_s", None), feed=feed,
+            psi_key="psi_measured_deg" if psi_meas is not None else "psi_deg"))
     return out
 
 
@@ -371,7 +478,8 @@ def _utc_now() -> str:
 
 def calibrate(source, method: str = "ls", require_all: bool = False, *,
               chunk_rows: int = DEFAULT_CHUNK_ROWS, estimator_options: dict | None = None,
-              progress: Callable[[str], None] | None = None) -> Calibration:
+              progress: Callable[[str], None] | None = None,
+              allow_implausible: bool = False) -> Calibration:
     """Calibrate from a session.
 
     Parameters
@@ -390,6 +498,9 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
         unless given here.
     progress : callable, optional
         Called with each experiment's name before it is processed.
+    allow_implausible : bool
+        Return a model no INS could have (see :mod:`gyrocal.plausibility`) instead of raising
+        :class:`gyrocal.plausibility.ImplausibleModelError`.
 
     Raises
     ------
@@ -399,7 +510,11 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
         An experiment's record is too short, gave no usable coupling, or has no dither; the
         message names the experiment (and file).
     UnobservableError
-        The plan observes none of the angles, or (``require_all``) not all parameters.
+        The plan observes none of the angles, or (``require_all``) not all parameters; a
+        parameter the plan observes but the data did not (bad samples) is named as such.
+    ImplausibleModelError
+        An experiment's coupling or the solved model is far outside what an INS can have
+        (a units or plan mistake; the message says which), unless ``allow_implausible``.
     """
     from . import DitherEstimator, Solver, __version__
 
@@ -431,6 +546,8 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
             progress(spec.name)
         kw = dict(method=method, channels=3, settle_s=spec.settle_s,
                   disturbance_hz=spec.disturbance_hz, dither_start_s=spec.dither_start_s)
+        if spec.saturation_rad_s is not None:
+            kw["saturation_rad_s"] = spec.saturation_rad_s
         kw.update(options)
         where = f"{spec.file}: experiment {spec.name!r}" if spec.file else f"experiment {spec.name!r}"
         try:
@@ -448,16 +565,31 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
                 f"{where}: no usable coupling (flags {', '.join(res.flag_names) or 'none'}); "
                 f"with method 'paper' the record must outlast the filter settling "
                 f"(lpf_settle_s) by whole dither periods", res)
+        if not allow_implausible:
+            check_experiment(spec.decl or "session", spec.name, res.coupling, res.coupling_std,
+                             spec.dither_axis if isinstance(spec.dither_axis, str)
+                             else spec.axis_vector, spec.psi_used_deg, spec.psi_key,
+                             spec.units_text)
         solver.add(np.asarray(spec.axis_vector), math.radians(spec.psi_used_deg),
                    res.coupling, res.coupling_std)
         measured.append((spec, res, est.samples))
 
-    sol = solver.solve()
+    src_name = src_info.get("path") or "session"
+    try:
+        sol = solver.solve()
+    except (InvalidInputError, InsufficientDataError, UnobservableError) as err:
+        raise type(err)(f"{src_name}: solving experiments {', '.join(s.name for s in specs)}: "
+                        f"{_strip_c_prefix(str(err))}{_same_log_hint(specs)}") from err
+    unmeasured = _unmeasured(specs, measured, sol)
     if require_all and sol.unobservable:
-        names = [PARAMETER_NAMES[k] for k in sol.unobservable]
-        raise UnobservableError(f"the plan of {len(specs)} experiment(s) "
-                                f"({', '.join(s.name for s in specs)}) cannot observe: "
-                                f"{', '.join(names)}")
+        by_plan = [PARAMETER_NAMES[k] for k in sol.unobservable if k not in unmeasured]
+        parts = []
+        if by_plan:
+            parts.append(f"the plan of {len(specs)} experiment(s) "
+                         f"({', '.join(s.name for s in specs)}) cannot observe: "
+                         f"{', '.join(by_plan)}")
+        parts += [f"{PARAMETER_NAMES[k]}: {why}" for k, why in unmeasured.items()]
+        raise UnobservableError(f"{src_name}: " + "; ".join(parts))
 
     exps = []
     for i, (spec, res, samples) in enumerate(measured):
@@ -481,9 +613,13 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
             sha256=spec.sha256() if spec.sha256 else None))
 
     obs = dict(sol.observable)
+    angles_arcsec = {k: float(sol.misalignment_rad[k]) * ARCSEC_PER_RAD for k in ANGLES}
+    if not allow_implausible:
+        check_model(src_name, {k: v for k, v in angles_arcsec.items() if obs[k]},
+                    {a: float(sol.scale_factor[a]) * 1e6 for a in AXES if obs[f"scale_{a}"]})
     cal = Calibration(
         M=np.array(sol.M, float), C=np.array(sol.C, float),
-        misalignment_arcsec={k: float(sol.misalignment_rad[k]) * ARCSEC_PER_RAD for k in ANGLES},
+        misalignment_arcsec=angles_arcsec,
         misalignment_sigma_arcsec={k: float(sol.misalignment_std_rad[k]) * ARCSEC_PER_RAD
                                    if obs[k] else math.nan for k in ANGLES},
         scale_factor_ppm={a: float(sol.scale_factor[a]) * 1e6 if obs[f"scale_{a}"] else None
@@ -506,6 +642,76 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
             "misalignment_std_rad": {k: float(v) for k, v in sol.misalignment_std_rad.items()},
             "scale_factor": {k: float(v) for k, v in sol.scale_factor.items()},
             "scale_factor_std": {k: float(v) for k, v in sol.scale_factor_std.items()},
+            "unmeasured": {PARAMETER_NAMES[k]: why for k, why in unmeasured.items()},
         },
     )
     return cal
+
+
+def _strip_c_prefix(msg: str) -> str:
+    """``"gyrocal_solver_solve: M is singular"`` -> ``"M is singular"``: the C function's
+    name tells a user of the command line nothing."""
+    head, sep, rest = msg.partition(": ")
+    return rest if sep and head.replace("_", "").isalnum() and "solve" in head else msg
+
+
+def _same_log_hint(specs) -> str:
+    seen: dict = {}
+    for s in specs:
+        if s.file:
+            seen.setdefault(s.file, []).append(s.name)
+    dups = [f"experiments {', '.join(repr(n) for n in names)} all read {f}"
+            for f, names in seen.items() if len(names) > 1]
+    return f" ({'; '.join(dups)}: one log per experiment?)" if dups else ""
+
+
+def _bad_samples(res) -> int:
+    return int(res.n_nonfinite) + int(res.n_saturated) + int(getattr(res, "n_spikes", 0) or 0)
+
+
+def _unmeasured(specs, measured, sol) -> dict:
+    """Parameters the plan observes but the data did not, with the reason.
+
+    The same plan is solved again with the nominal couplings and unit uncertainty on every
+    channel: whatever that observes and the real solve did not was lost to the data (bad
+    samples, a channel without a finite uncertainty), not to the plan -- and must not be
+    reported as "not observable with this plan" (issue 14)."""
+    from . import Solver
+    from .plausibility import dither_direction
+
+    if not sol.unobservable:
+        return {}
+    plan = Solver()
+    for spec in specs:
+        d = dither_direction(spec.axis_vector, spec.psi_used_deg)
+        plan.add(np.asarray(spec.axis_vector), math.radians(spec.psi_used_deg), d, np.ones(3))
+    try:
+        structural = plan.solve().observable
+    except Exception:   # noqa: BLE001 - a plan the solver rejects explains itself
+        return {}
+    out = {}
+    for key in sol.unobservable:
+        if not structural.get(key, False):
+            continue
+        row = "xyz".index(key[0] if not key.startswith("scale_") else key[-1])
+        why = []
+        for spec, res, samples in measured:
+            std = float(np.asarray(res.coupling_std, float)[row])
+            bad = _bad_samples(res)
+            if bad or not (math.isfinite(std) and std > 0):
+                what = f"experiment {spec.name!r}" + (f" ({spec.file})" if spec.file else "")
+                parts = []
+                if bad:
+                    parts.append(f"lost {bad} sample(s) to bad samples (non-finite "
+                                 f"{res.n_nonfinite}, saturated {res.n_saturated}"
+                                 + (f", spikes {res.n_spikes}" if getattr(res, "n_spikes", 0)
+                                    else "") + ")")
+                if not (math.isfinite(std) and std > 0):
+                    parts.append(f"its g{'xyz'[row]} coupling has no finite uncertainty "
+                                 f"(std {std:g})" + ("" if bad else
+                                                     ": a bad value in the log that no check "
+                                                     "flagged? set the manifest's saturation"))
+                why.append(f"{what} {' and '.join(parts)}")
+        out[key] = ("observable with this plan but not measured: " + "; ".join(why)) if why else (
+            "observable with this plan but not measured: the data do not determine it")
+    return out

@@ -129,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fail (exit 3) unless every angle and scale factor is observable")
     c.add_argument("--chunk-rows", type=_positive_int, default=65536, metavar="N",
                    help="rows per block when streaming the logs (default 65536)")
+    c.add_argument("--allow-implausible", action="store_true",
+                   help="write a solved model no INS could have (angles, scale factors or "
+                   "dither couplings far out of range) instead of exit 3; see docs/cli.md")
     c.add_argument("--quiet", action="store_true", help="do not print the report")
     c.add_argument("--force", action="store_true", help="overwrite an existing output")
     c.set_defaults(func="calibrate")

@@ -6,7 +6,6 @@ error at any line leaves no output behind.
 """
 from __future__ import annotations
 
-import os
 import pathlib
 import sys
 
@@ -32,49 +31,55 @@ def _units(kind: str, in_units: str | None, out_units: str | None):
 
 
 class _Steps:
-    """Checks that the t column is uniform and yields the sample interval (increments)."""
+    """Checks that the t column is uniform and yields the sample interval (increments).
+
+    The interval is the step between the first two rows of the log, wherever the chunk
+    borders fall (a chunk of one row carries its time into the next), and every later step,
+    the ones across chunk borders included, is checked against it.  So the result never
+    depends on ``--chunk-rows``.
+    """
 
     def __init__(self, path, time_factor: float) -> None:
         self.path = path
         self.factor = time_factor
-        self.dt = None
-        self.last = None
-        self.last_line = None
+        self.dt: float | None = None
+        self.last: float | None = None      # time of the last row seen, s
 
-    def feed(self, chunk) -> float:
+    def feed(self, chunk) -> float | None:
+        """Check ``chunk``'s times; return dt (s), or None while fewer than two rows were seen."""
         from ..files import FileFormatError
 
         t = chunk.numeric("t") * self.factor
+        if t.size == 0:
+            return self.dt
         lines0 = chunk.first_line
-        if self.last is not None:
-            t_all = np.concatenate([[self.last], t])
-            offset = -1
-        else:
-            t_all = t
-            offset = 0
+        t_all = t if self.last is None else np.concatenate([[self.last], t])
+        offset = 0 if self.last is None else -1
+        self.last = float(t[-1])
         d = np.diff(t_all)
+        if d.size == 0:
+            return self.dt
         if self.dt is None:
-            if d.size == 0:
-                return float("nan")
             self.dt = float(d[0])
-            if not self.dt > 0:
-                line = None if lines0 is None else lines0 + 1
-                raise FileFormatError(self.path, line, f"time does not increase (dt = {self.dt!r} s)")
+            if not self.dt > 0:   # NaN included
+                i = 1 + offset
+                line = None if lines0 is None else lines0 + i
+                raise FileFormatError(self.path, line, f"time does not increase "
+                                      f"(dt = {self.dt:.9g} s at row {chunk.start + i})")
         bad = np.flatnonzero(~(np.abs(d - self.dt) <= 1e-6 * self.dt))
         if bad.size:
             i = int(bad[0]) + 1 + offset    # row index in this chunk of the later sample
             line = None if lines0 is None else lines0 + i
-            row = chunk.start + i
-            raise FileFormatError(self.path, line, f"non-uniform time step at row {row} "
-                                  f"({d[bad[0]]!r} s, expected {self.dt!r} s); pass --dt")
-        self.last = float(t[-1]) if t.size else self.last
+            raise FileFormatError(self.path, line, f"non-uniform time step at row {chunk.start + i} "
+                                  f"({float(d[bad[0]]):.9g} s, expected {self.dt:.9g} s); pass --dt")
         return self.dt
 
 
 def run(args) -> int:
     from ..calibration import Calibration
-    from ..files import (GYRO_COLUMNS, STANDARD_COLUMNS, check_writable, iter_table, log_format,
-                         open_log_writer, unit_factor)
+    from ..files import (GYRO_COLUMNS, STANDARD_COLUMNS, FileFormatError, check_not_an_input,
+                         check_writable, describe_path, iter_table, log_format, open_log_writer,
+                         unit_factor)
 
     src = pathlib.Path(args.input)
     dst = pathlib.Path(args.output)
@@ -84,9 +89,10 @@ def run(args) -> int:
         raise UsageError(str(err)) from None
     u_in, u_out = _units(args.kind, args.in_units, args.units)
     if not src.is_file():
-        raise FileNotFoundError(f"input log {src} does not exist")
-    if dst.exists() and os.path.samefile(src, dst):
-        raise FileExistsError(f"{dst} is the input; inputs are never modified (choose another -o)")
+        raise FileNotFoundError(f"input log {src} {describe_path(src)}, not a regular file"
+                                if src.exists() else f"input log {src} does not exist")
+    check_not_an_input(dst, [src], "the input log")
+    check_not_an_input(dst, [args.cal], "the calibration file")
     check_writable(dst, args.force)
 
     cal = Calibration.load(args.cal)
@@ -98,48 +104,68 @@ def run(args) -> int:
     required = GYRO_COLUMNS + (("t",) if need_t else ())
     steps = _Steps(src, 1.0) if need_t else None   # t is in seconds (the only time unit)
 
-    writer = None
-    rows = 0
+    state = {"writer": None, "rows": 0}
+
+    def emit(ch, x, dt) -> None:
+        if args.kind == "rate":
+            y = comp.apply(x)
+        else:
+            y = comp.apply_increment(x, float(dt))
+        y = y / f_out
+        cols = {}
+        for name in ch.names:
+            if name in GYRO_COLUMNS:
+                continue
+            raw = ch.raw(name)
+            if out_fmt != "csv" and in_fmt == "csv":
+                if name in STANDARD_COLUMNS:
+                    raw = ch.numeric(name)
+                else:
+                    try:
+                        raw = np.array(raw, dtype=np.float64)
+                    except ValueError:
+                        raw = np.array(raw)
+            cols[name] = raw
+        for j, name in enumerate(GYRO_COLUMNS):
+            cols[name] = np.ascontiguousarray(y[:, j])
+        if state["writer"] is None:
+            state["writer"] = open_log_writer(dst, ch.names, args.force, out_fmt)
+        state["writer"].write(cols)
+        state["rows"] += ch.n
+
+    # Rows read before the sample interval is known (only a first chunk of one row): they are
+    # corrected once the second row gives dt, so no row ever uses a guessed interval.
+    pending = []
     try:
         for ch in iter_table(src, args.chunk_rows, required, in_fmt):
             x = np.empty((ch.n, 3))
             for j, name in enumerate(GYRO_COLUMNS):
                 x[:, j] = ch.numeric(name)
             x *= f_in
-            if args.kind == "rate":
-                y = comp.apply(x)
-            else:
-                dt = args.dt if args.dt is not None else (steps.feed(ch) if steps else 1.0)
-                if not np.isfinite(dt):   # a one-row log: no interval to read, no bias to remove
-                    dt = 1.0
-                y = comp.apply_increment(x, float(dt))
-            y = y / f_out
-            cols = {}
-            for name in ch.names:
-                if name in GYRO_COLUMNS:
+            if args.kind == "increment" and steps is not None:
+                dt = steps.feed(ch)
+                if dt is None:
+                    pending.append((ch, x))
                     continue
-                raw = ch.raw(name)
-                if out_fmt != "csv" and in_fmt == "csv":
-                    if name in STANDARD_COLUMNS:
-                        raw = ch.numeric(name)
-                    else:
-                        try:
-                            raw = np.array(raw, dtype=np.float64)
-                        except ValueError:
-                            raw = np.array(raw)
-                cols[name] = raw
-            for j, name in enumerate(GYRO_COLUMNS):
-                cols[name] = np.ascontiguousarray(y[:, j])
-            if writer is None:
-                writer = open_log_writer(dst, ch.names, args.force, out_fmt)
-            writer.write(cols)
-            rows += ch.n
-        if writer is not None:
-            writer.commit()
+                for pch, px in pending:
+                    emit(pch, px, dt)
+                pending.clear()
+            else:
+                # --dt, or no bias: the interval multiplies a zero bias and does not matter
+                dt = args.dt if args.dt is not None else 1.0
+            emit(ch, x, dt)
+        if pending:
+            ch = pending[0][0]
+            raise FileFormatError(src, ch.first_line, "one sample only: the sample interval "
+                                  "cannot be read from the t column to remove the bias from an "
+                                  "increment; pass --dt")
+        if state["writer"] is not None:
+            state["writer"].commit()
     except BaseException:
-        if writer is not None:
-            writer.abort()
+        if state["writer"] is not None:
+            state["writer"].abort()
         raise
+    rows = state["rows"]
     print(f"wrote {dst}: {rows} samples, {args.kind} in {u_in} -> {u_out}, "
           f"C from {args.cal}{'' if has_bias else ' (no bias)'}")
     sys.stdout.flush()

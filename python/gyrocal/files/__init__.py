@@ -4,7 +4,9 @@ Pure Python (numpy; h5py for HDF5 logs); importable without the compiled extensi
 bad input is a :class:`FileFormatError` (a :class:`gyrocal.InvalidInputError`) whose message
 is ``"FILE:LINE: problem"``.  Writes are atomic and never overwrite without ``force``.
 """
-from .atomic import AtomicFile, atomic_write_bytes, atomic_write_text, check_writable
+from ._inputs import describe_path, read_small_file
+from .atomic import (AtomicFile, atomic_write_bytes, atomic_write_text, check_not_an_input,
+                     check_writable)
 from .calibration_file import CALIBRATION_SCHEMA, read_calibration_file, write_calibration_file
 from .errors import FileFormatError
 from .logs import (DEFAULT_CHUNK_ROWS, GYRO_COLUMNS, REQUIRED_COLUMNS, STANDARD_COLUMNS,
@@ -22,4 +24,5 @@ __all__ = [
     "open_log_writer", "write_log", "CsvLogWriter", "NpzLogWriter", "Hdf5LogWriter",
     "CALIBRATION_SCHEMA", "read_calibration_file", "write_calibration_file",
     "AtomicFile", "atomic_write_text", "atomic_write_bytes", "check_writable",
+    "check_not_an_input", "describe_path", "read_small_file",
 ]

@@ -11,7 +11,7 @@ import json
 import json.decoder
 import json.scanner
 
-__all__ = ["loads_with_lines", "DuplicateKeyError"]
+__all__ = ["loads_with_lines", "DuplicateKeyError", "nesting_too_deep"]
 
 
 class DuplicateKeyError(ValueError):
@@ -108,3 +108,42 @@ def loads_with_lines(text: str):
 
     walk(value, ())
     return value, lines
+
+
+def nesting_too_deep(text: str, limit: int) -> int | None:
+    """Line where brackets/braces first nest deeper than ``limit`` (outside quoted
+    strings, JSON and TOML alike), else None.  Checked before parsing, because both
+    parsers recurse once per level and would fail with a RecursionError deep down."""
+    if text.count("[") + text.count("{") <= limit:
+        return None
+    depth = 0
+    quote = None
+    escaped = False
+    comment = False
+    line = 1
+    for ch in text:
+        if ch == "\n":
+            line += 1
+            comment = False
+            continue
+        if comment:
+            continue
+        if quote is not None:
+            if escaped:
+                escaped = False
+            elif ch == "\\" and quote == '"':
+                escaped = True
+            elif ch == quote:
+                quote = None
+            continue
+        if ch in "\"'":
+            quote = ch
+        elif ch == "#":    # a TOML comment (invalid JSON anyway)
+            comment = True
+        elif ch in "[{":
+            depth += 1
+            if depth > limit:
+                return line
+        elif ch in "]}":
+            depth = max(0, depth - 1)
+    return None

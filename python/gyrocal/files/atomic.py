@@ -10,7 +10,8 @@ import pathlib
 import tempfile
 from typing import IO
 
-__all__ = ["AtomicFile", "atomic_write_text", "atomic_write_bytes", "check_writable"]
+__all__ = ["AtomicFile", "atomic_write_text", "atomic_write_bytes", "check_writable",
+           "check_not_an_input"]
 
 
 def _default_mode() -> int:
@@ -32,6 +33,42 @@ def check_writable(path: str | os.PathLike, force: bool = False) -> pathlib.Path
     if not p.parent.is_dir():
         raise FileNotFoundError(f"directory {p.parent} of the output {p.name} does not exist")
     return p
+
+
+def check_not_an_input(output: str | os.PathLike, inputs, what: str = "an input") -> None:
+    """Raise ``FileExistsError`` if ``output`` is one of ``inputs`` (SPEC §6: inputs are never
+    modified, not even with ``--force``).
+
+    Two names are the same file if they resolve to the same path, or -- through symbolic or
+    hard links, bind mounts -- if ``os.stat`` gives the same ``(st_dev, st_ino)``.  An output
+    that does not exist yet can only clash by its resolved path.
+    """
+    out = pathlib.Path(output)
+    try:
+        out_res = out.resolve()
+    except (OSError, RuntimeError):   # a symlink loop: the write will fail on its own
+        return
+    try:
+        st = os.stat(out)
+        out_id = (st.st_dev, st.st_ino)
+    except OSError:
+        out_id = None
+    for src in inputs:
+        src = pathlib.Path(src)
+        same = False
+        try:
+            same = src.resolve() == out_res
+        except (OSError, RuntimeError):
+            pass
+        if not same and out_id is not None:
+            try:
+                s2 = os.stat(src)
+                same = (s2.st_dev, s2.st_ino) == out_id
+            except OSError:
+                pass
+        if same:
+            raise FileExistsError(f"{out} is {what} ({src}); inputs are never modified, not even "
+                                  f"with --force (choose another -o)")
 
 
 class AtomicFile:

@@ -15,18 +15,31 @@ from typing import Any
 
 import numpy as np
 
-from ._jsonlines import DuplicateKeyError, loads_with_lines
+from ._inputs import read_small_file
+from ._jsonlines import DuplicateKeyError, loads_with_lines, nesting_too_deep
 from .atomic import atomic_write_text
 from .errors import FileFormatError
 
 __all__ = ["CALIBRATION_SCHEMA", "read_calibration_file", "write_calibration_file",
            "to_json_value", "float_from_json", "floats_from_json", "dumps_calibration",
-           "MISALIGNMENT_KEYS", "AXIS_KEYS"]
+           "MISALIGNMENT_KEYS", "AXIS_KEYS", "CM_TOLERANCE", "ANGLE_TOLERANCE_ARCSEC",
+           "SCALE_TOLERANCE_PPM", "read_calibration_document"]
 
 CALIBRATION_SCHEMA = "gyrocal.calibration/1"
 _SCHEMA_FAMILY = "gyrocal.calibration/"
 MISALIGNMENT_KEYS = ("xy", "xz", "yx", "yz", "zx", "zy")
 AXIS_KEYS = ("x", "y", "z")
+#: Largest calibration file read (bytes); one with per-experiment diagnostics is ~10 kB.
+MAX_CALIBRATION_BYTES = 16 << 20
+_MAX_NESTING = 64
+#: Consistency checked on read (docs/file-formats.md): max |(C M - I)_ij|, and how far the
+#: stored angles (arcsec) and scale factors (ppm) may be from the ones M implies
+#: (m_ij = M_ij / |M_i|, k_i = |M_i| - 1).  Files gyrocal writes agree to ~1e-15; the
+#: tolerances leave room for other tools that round to 3 decimals.
+CM_TOLERANCE = 1e-9
+ANGLE_TOLERANCE_ARCSEC = 1e-2
+SCALE_TOLERANCE_PPM = 1e-2
+_ARCSEC_PER_RAD = 648000.0 / math.pi
 
 
 def to_json_value(obj: Any) -> Any:
@@ -162,19 +175,30 @@ def read_calibration_file(path: str | os.PathLike) -> dict:
     """Read and validate a calibration file; return the decoded JSON document.
 
     Raises ``FileFormatError`` (``FILE:LINE: problem``) for invalid JSON, an unknown schema
-    (naming it), or a missing/malformed minimum key; ``OSError`` if it cannot be read."""
+    (naming it), a missing/malformed minimum key, or an inconsistent model (``C M != I``,
+    angles or scale factors that contradict ``M``); ``OSError`` if it cannot be read."""
+    return read_calibration_document(path)[0]
+
+
+def read_calibration_document(path: str | os.PathLike) -> tuple:
+    """:func:`read_calibration_file`, also returning the key path -> line map."""
     path = pathlib.Path(path)
-    data = path.read_bytes()
+    data = read_small_file(path, MAX_CALIBRATION_BYTES, "calibration file")
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
         raise FileFormatError(path, data[:err.start].count(b"\n") + 1, "not UTF-8 text") from None
+    deep = nesting_too_deep(text, _MAX_NESTING)
+    if deep is not None:
+        raise FileFormatError(path, deep, f"arrays/objects nested deeper than {_MAX_NESTING} levels")
     try:
         doc, lines = loads_with_lines(text)
     except DuplicateKeyError as err:
         raise FileFormatError(path, err.line, str(err)) from None
     except json.JSONDecodeError as err:
         raise FileFormatError(path, err.lineno, f"invalid JSON: {err.msg} (column {err.colno})") from None
+    except (RecursionError, ValueError) as err:   # ValueError: an integer of > 4300 digits
+        raise FileFormatError(path, None, f"invalid JSON: {str(err)[:120]}") from None
     c = _Checker(path, lines)
     if not isinstance(doc, dict):
         raise c.fail((), "a calibration file must hold a JSON object")
@@ -209,4 +233,54 @@ def read_calibration_file(path: str | os.PathLike) -> dict:
     for key in ("provenance", "solver", "observable"):
         if key in doc and not isinstance(doc[key], dict):
             raise c.fail((key,), f"{key!r} must be an object")
-    return doc
+    _check_consistent(c, doc)
+    return doc, lines
+
+
+def _check_consistent(c: _Checker, doc: dict) -> None:
+    """C M = I, and the angles and scale factors are the ones M implies (SPEC §6).
+
+    ``apply`` uses only C and a report shows only the angles, so a file whose parts disagree
+    (an identity C, M and C swapped, a transposed C, edited angles) would otherwise be used
+    without a word."""
+    M = np.array(doc["M"], dtype=np.float64)
+    C = np.array(doc["C"], dtype=np.float64)
+    with np.errstate(all="ignore"):
+        err = np.abs(C @ M - np.eye(3))
+    worst = float(np.max(err)) if np.all(np.isfinite(err)) else math.inf
+    if not worst <= CM_TOLERANCE:
+        i, j = np.unravel_index(int(np.nanargmax(np.where(np.isfinite(err), err, np.inf))), (3, 3))
+        hint = ""
+        if np.max(np.abs(C.T @ M - np.eye(3))) <= CM_TOLERANCE:
+            hint = "; C is the transpose of M's inverse"
+        elif np.max(np.abs(C - np.eye(3))) == 0.0:
+            hint = "; C is the identity"
+        raise c.fail(("C",), f"'C' is not the inverse of 'M': (C M - I)[{i}][{j}] = "
+                             f"{float((C @ M - np.eye(3))[i, j]):.3g}, more than {CM_TOLERANCE:g}"
+                             f"{hint}")
+    norms = np.linalg.norm(M, axis=1)
+    for i, a in enumerate(AXIS_KEYS):
+        if not norms[i] > 0.0:
+            raise c.fail(("M", i), f"'M' row {i} is zero")
+        # An unobservable scale factor (null) means |M_i| was taken as 1 (docs/solver.md).
+        norm = norms[i] if doc["scale_factor_ppm"][a] is not None else 1.0
+        for j, b in enumerate(AXIS_KEYS):
+            if i == j:
+                continue
+            key = a + b
+            stored = float_from_json(doc["misalignment_arcsec"][key])
+            implied = M[i, j] / norm * _ARCSEC_PER_RAD
+            if not abs(stored - implied) <= ANGLE_TOLERANCE_ARCSEC:
+                hint = " (M and C swapped?)" if abs(stored + implied) <= max(
+                    ANGLE_TOLERANCE_ARCSEC, 1e-3 * abs(stored)) and stored != 0.0 else ""
+                raise c.fail(("misalignment_arcsec", key),
+                             f"'misalignment_arcsec.{key}' = {stored:.6g} contradicts 'M', which "
+                             f"gives {implied:.6g} arcsec{hint}")
+        k = doc["scale_factor_ppm"][a]
+        if k is not None:
+            stored = float_from_json(k)
+            implied = (norms[i] - 1.0) * 1e6
+            if not abs(stored - implied) <= SCALE_TOLERANCE_PPM:
+                raise c.fail(("scale_factor_ppm", a),
+                             f"'scale_factor_ppm.{a}' = {stored:.6g} contradicts 'M', which gives "
+                             f"{implied:.6g} ppm (|M row {i}| - 1)")

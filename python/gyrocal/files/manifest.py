@@ -20,8 +20,9 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
-from ._jsonlines import DuplicateKeyError, loads_with_lines
+from ._jsonlines import DuplicateKeyError, loads_with_lines, nesting_too_deep
 from ._tomllines import toml_key_lines
+from ._inputs import describe_path, read_small_file
 from .errors import FileFormatError
 from .units import ANGLE_UNITS, RATE_UNITS, TIME_UNITS, Units
 
@@ -41,10 +42,14 @@ _SCHEMA_FAMILY = "gyrocal.session/"
 #: The estimator accepts at most this many disturbance base frequencies.
 MAX_DISTURBANCES = 4
 
-_TOP_KEYS = {"schema", "sample_rate_hz", "units", "experiments", "metadata"}
+_TOP_KEYS = {"schema", "sample_rate_hz", "units", "experiments", "metadata", "saturation"}
 _EXP_KEYS = {"name", "file", "dither_axis", "psi_deg", "psi_measured_deg", "dither_amplitude_deg",
              "dither_period_s", "settle_s", "units", "disturbance_hz", "dither_start_s",
-             "sample_rate_hz", "metadata"}
+             "sample_rate_hz", "metadata", "saturation"}
+#: Largest manifest read (bytes): a session lists a few experiments; a bigger file is not one.
+MAX_MANIFEST_BYTES = 16 << 20
+#: Deepest nesting of arrays/objects accepted (the schema needs 4).
+MAX_NESTING = 64
 _UNIT_TABLES = {"time": TIME_UNITS, "angle": ANGLE_UNITS, "rate": RATE_UNITS}
 _LOG_FORMATS = {".csv": "csv", ".txt": "csv", ".npz": "npz", ".h5": "hdf5", ".hdf5": "hdf5",
                 ".hdf": "hdf5"}
@@ -82,6 +87,12 @@ class ManifestExperiment:
     metadata: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
     line: int | None = None         # manifest line where the experiment starts
+    saturation: float | None = None  # |gyro| at or above which a sample is skipped, in units.rate
+
+    @property
+    def saturation_rad_s(self) -> float | None:
+        """The saturation threshold in rad/s (None: no threshold)."""
+        return None if self.saturation is None else self.saturation * self.units.rate_factor
 
     @property
     def psi_used_deg(self) -> float:
@@ -154,8 +165,12 @@ def _number(doc: _Doc, obj: dict, key: str, where: tuple, *, required: bool = Tr
         return default
     v = obj[key]
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise doc.error(kp, f"key {_keyname(kp)!r} must be a number, got {v!r}")
-    v = float(v)
+        raise doc.error(kp, f"key {_keyname(kp)!r} must be a number, got {_short(v)}")
+    try:
+        v = float(v)
+    except OverflowError:   # an integer of hundreds of digits
+        raise doc.error(kp, f"key {_keyname(kp)!r} must be a finite number, got an integer of "
+                            f"{len(str(abs(v)))} digits") from None
     if not math.isfinite(v):
         raise doc.error(kp, f"key {_keyname(kp)!r} must be finite, got {v!r}")
     if positive and not v > 0.0:
@@ -163,6 +178,15 @@ def _number(doc: _Doc, obj: dict, key: str, where: tuple, *, required: bool = Tr
     if nonnegative and v < 0.0:
         raise doc.error(kp, f"key {_keyname(kp)!r} must be >= 0, got {v!r}")
     return v
+
+
+def _short(v: Any, limit: int = 60) -> str:
+    """``repr`` of a manifest value for a message, cut to ``limit`` characters."""
+    try:
+        text = repr(v)
+    except (ValueError, RecursionError):   # an int too long to print, a deep structure
+        text = f"<{type(v).__name__}>"
+    return text if len(text) <= limit else text[:limit - 5] + " ...>"
 
 
 def _table(doc: _Doc, obj: dict, key: str, where: tuple) -> dict:
@@ -221,6 +245,9 @@ def _parse(path: pathlib.Path, text: str):
     fmt = pathlib.Path(path).suffix.lower()
     if fmt not in (".json", ".toml"):
         fmt = ".json" if text.lstrip().startswith("{") else ".toml"
+    deep = nesting_too_deep(text, MAX_NESTING)
+    if deep is not None:
+        raise FileFormatError(path, deep, f"arrays/objects nested deeper than {MAX_NESTING} levels")
     if fmt == ".json":
         try:
             return loads_with_lines(text)
@@ -229,10 +256,14 @@ def _parse(path: pathlib.Path, text: str):
         except json.JSONDecodeError as err:
             raise FileFormatError(path, err.lineno, f"invalid JSON: {err.msg} "
                                                     f"(column {err.colno})") from None
+        except RecursionError:   # nesting the pre-check did not see (it cannot be fooled far)
+            raise FileFormatError(path, None, "arrays/objects nested too deeply") from None
     if tomllib is None:
         raise ImportError("TOML manifests need Python >= 3.11 or the 'tomli' package")
     try:
         value = tomllib.loads(text)
+    except RecursionError:
+        raise FileFormatError(path, None, "arrays/tables nested too deeply") from None
     except tomllib.TOMLDecodeError as err:
         msg = str(err)
         line = None
@@ -260,7 +291,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
         The manifest itself cannot be read.
     """
     path = pathlib.Path(path)
-    data = path.read_bytes()
+    data = read_small_file(path, MAX_MANIFEST_BYTES, "session manifest")
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as err:
@@ -283,6 +314,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
         raise doc.error(("schema",), problem)
 
     fs = _number(doc, value, "sample_rate_hz", (), positive=True)
+    saturation = _number(doc, value, "saturation", (), required=False, positive=True)
     units = _units(doc, value, (), Units())
     metadata = _table(doc, value, "metadata", ())
     extra = _warn_unknown(doc, value, _TOP_KEYS, ())
@@ -321,8 +353,10 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
             raise doc.error(where + ("file",), f"{_keyname(where + ('file',))}: {err}") from None
         resolved = (base_dir / file).resolve()
         if check_files and not resolved.is_file():
-            raise doc.error(where + ("file",), f"log file {file!r} of experiment {name!r} not "
-                                               f"found (looked for {resolved})")
+            what = describe_path(resolved)
+            what = "not found" if what == "does not exist" else what + ", not a regular file"
+            raise doc.error(where + ("file",), f"log file {file!r} of experiment {name!r} "
+                                               f"{what} (looked for {resolved})")
         axis = _dither_axis(doc, e, where)
         psi = _number(doc, e, "psi_deg", where)
         psi_meas = _number(doc, e, "psi_measured_deg", where, required=False)
@@ -332,6 +366,8 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
         efs = _number(doc, e, "sample_rate_hz", where, required=False, default=fs, positive=True)
         start = _number(doc, e, "dither_start_s", where, required=False)
         eunits = _units(doc, e, where, units)
+        esat = _number(doc, e, "saturation", where, required=False, default=saturation,
+                       positive=True)
         dist = e.get("disturbance_hz", [])
         kp = where + ("disturbance_hz",)
         if not isinstance(dist, list):
@@ -349,7 +385,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
             psi_deg=psi, psi_measured_deg=psi_meas, dither_amplitude_deg=amp,
             dither_period_s=period, settle_s=settle, sample_rate_hz=efs, units=eunits,
             disturbance_hz=tuple(float(f) for f in dist), dither_start_s=start,
-            metadata=dict(emeta), extra=eextra, line=doc.line(where)))
+            metadata=dict(emeta), extra=eextra, line=doc.line(where), saturation=esat))
 
     return Manifest(path=path.resolve(), schema=schema, sample_rate_hz=fs, units=units,
                     experiments=out, metadata=dict(metadata), extra=extra,
