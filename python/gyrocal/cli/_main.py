@@ -8,12 +8,16 @@ Exit codes (SPEC §7, docs/cli.md):
        -- the message on stderr is ``FILE:LINE: problem``; nothing is written
     1  anything else: an input file that does not exist or cannot be read, an output that
        exists (no --force), an I/O error, a missing optional dependency
+  130  interrupted by SIGINT (Ctrl-C), 143 by SIGTERM: 128 + the signal number, what a shell
+       reports for a process the signal killed; every output is then left as it was
 """
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import warnings
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_OTHER", "EXIT_USAGE",
            "EXIT_BAD_INPUT"]
@@ -197,8 +201,51 @@ def _handler(name: str):
     return run
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that every clean-up path that
+    handles an interrupt (temporary files removed, the old session kept) handles it too."""
+
+    signum = signal.SIGTERM
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """A warning as one line, ``gyrocal: warning: ...``: no Python file name, line number or
+    source line (the default format shows the library's source)."""
+    (file or sys.stderr).write(f"gyrocal: warning: {message}\n")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``gyrocal`` console script; returns the exit code."""
+    """Entry point of the ``gyrocal`` console script; returns the exit code.
+
+    SIGTERM is handled like SIGINT (Ctrl-C) for the duration of the call: exit code 143 (130
+    for SIGINT), no traceback, no output or temporary file left behind -- at any moment,
+    start-up (the imports in here) included."""
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:   # not the main thread: signals are not ours to handle
+        pass
+    try:
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return _main(argv)
+    except KeyboardInterrupt as e:
+        signum = int(getattr(e, "signum", signal.SIGINT))
+        try:
+            sys.stderr.write(f"\ngyrocal: interrupted ({signal.Signals(signum).name})\n")
+        except (OSError, ValueError):
+            pass
+        return 128 + signum
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: list[str] | None) -> int:
     from .._errors import GyrocalError, InsufficientDataError, InvalidInputError, UnobservableError
 
     parser = build_parser()
@@ -219,9 +266,6 @@ def main(argv: list[str] | None = None) -> int:
     except FileExistsError as e:
         sys.stderr.write(f"{prog}: error: {e}\n")
         return EXIT_OTHER
-    except KeyboardInterrupt:
-        sys.stderr.write(f"\n{prog}: interrupted\n")
-        return 130
     except (OSError, ImportError, GyrocalError) as e:
         sys.stderr.write(f"{prog}: error: {e}\n")
         if os.environ.get("GYROCAL_TRACEBACK"):

@@ -1,0 +1,279 @@
+"""Issue 14, command line: no input overwritten, a session folder replaced as a whole, SIGINT
+and SIGTERM handled alike, results independent of --chunk-rows.  The signal tests run the
+real command in a subprocess and interrupt it at random moments (seeded, bounded loops)."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from gyrocal.cli import main
+from gyrocal.files import read_log, write_log
+
+# the command as a user runs it, in a fresh interpreter; it prints one byte when main()
+# starts so that a delay can be measured from there (the package import before it is not
+# main()'s to guard)
+_LAUNCH = ("import os, sys; import gyrocal.cli as c; os.write(1, b'R'); "
+           "sys.exit(c.main(sys.argv[1:]))")
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def digest(folder):
+    """name -> sha256 of every entry of a folder (hidden ones included)."""
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
+
+
+def start(*argv, cwd=None):
+    proc = subprocess.Popen([sys.executable, "-c", _LAUNCH, *map(str, argv)], cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.read(1) == b"R"
+    return proc
+
+
+def interrupt_after(proc, delay, sig):
+    time.sleep(delay)
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    out, err = proc.communicate(timeout=120)
+    return proc.returncode, err.decode("utf-8", "replace")
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rel")
+    for seed in (1, 2):
+        assert main(["simulate", "--scenario", "lab", "-o", str(d / f"s{seed}"), "--duration", "40",
+                     "--seed", str(seed)]) == 0
+    assert main(["calibrate", str(d / "s1" / "session.json"), "-o", str(d / "cal.json"),
+                 "--quiet"]) == 0
+    return d
+
+
+# ------------------------------------------------------------------------------ item 1
+
+@pytest.mark.parametrize("how", ["manifest", "log", "symlink", "hardlink", "relative"])
+def test_calibrate_refuses_an_input_as_output(lab, tmp_path, capsys, how):
+    s = tmp_path / "s"
+    shutil.copytree(lab / "s1", s)
+    manifest = s / "session.json"
+    if how == "manifest":
+        out = manifest
+    elif how == "log":
+        out = s / "east.csv"
+    elif how == "symlink":
+        out = tmp_path / "link.json"
+        out.symlink_to(s / "north.csv")
+    elif how == "hardlink":
+        out = tmp_path / "hard.json"
+        os.link(s / "azimuth.csv", out)
+    else:   # the same file by another spelling
+        out = s / ".." / "s" / "east.csv"
+    before = digest(s)
+    code, _, err = run(capsys, "calibrate", manifest, "-o", out, "--force", "--quiet")
+    assert code == 1, err
+    assert "inputs are never modified" in err
+    assert digest(s) == before                      # nothing replaced, no temporary left
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_apply_refuses_its_calibration_or_input_through_a_hard_link(lab, tmp_path, capsys):
+    src = tmp_path / "in.csv"
+    shutil.copy(lab / "s1" / "east.csv", src)
+    alias = tmp_path / "alias.csv"
+    os.link(src, alias)
+    before = src.read_bytes()
+    code, _, err = run(capsys, "apply", "--cal", lab / "cal.json", src, "-o", alias, "--force")
+    assert code == 1 and "inputs are never modified" in err and src.read_bytes() == before
+
+
+# ------------------------------------------------------------------------------ item 2
+
+def test_simulate_checks_before_the_work_and_says_force(lab, tmp_path, capsys):
+    s = tmp_path / "s"
+    shutil.copytree(lab / "s1", s)
+    before = digest(s)
+    t0 = time.perf_counter()
+    code, _, err = run(capsys, "simulate", "--scenario", "lab", "-o", s, "--duration", "40",
+                       "--seed", "2")
+    assert code == 1 and "--force" in err and "overwrite=True" not in err
+    assert digest(s) == before
+    assert time.perf_counter() - t0 < 1.0           # refused before simulating (which takes ~1 s)
+    # a file simulate does not write would be lost by replacing the folder: refused
+    (s / "cal.json").write_text("mine")
+    code, _, err = run(capsys, "simulate", "--scenario", "lab", "-o", s, "--duration", "40",
+                       "--seed", "2", "--force")
+    assert code == 1 and "cal.json" in err and (s / "cal.json").read_text() == "mine"
+
+
+def test_simulate_force_replaces_the_folder_as_a_whole(lab, tmp_path, capsys):
+    s = tmp_path / "s"
+    shutil.copytree(lab / "s1", s)
+    code, _, err = run(capsys, "simulate", "--scenario", "lab", "-o", s, "--duration", "40",
+                       "--seed", "2", "--force")
+    assert code == 0, err
+    assert digest(s) == digest(lab / "s2")
+    assert [p.name for p in tmp_path.iterdir()] == ["s"]    # no sibling left
+
+
+def test_simulate_interrupted_leaves_the_old_or_the_new_session(lab, tmp_path):
+    """SIGINT at random moments of `simulate -o S --force` over an existing session: S is
+    then exactly the old session or exactly the new one, and nothing else is left."""
+    old, new = digest(lab / "s1"), digest(lab / "s2")
+    s = tmp_path / "s"
+    shutil.copytree(lab / "s1", s)
+    rng = random.Random(14)
+    argv = ["simulate", "--scenario", "lab", "-o", s, "--duration", "40", "--force"]
+    t0 = time.perf_counter()
+    proc = start(*argv, "--seed", "1")
+    assert proc.wait(timeout=120) == 0
+    full = time.perf_counter() - t0                  # the whole run, from main() on
+    seen = {0: 0, 130: 0}
+    state = "old"
+    for i in range(10):
+        target = "new" if state == "old" else "old"
+        seed = "2" if target == "new" else "1"
+        proc = start(*argv, "--seed", seed)
+        code, err = interrupt_after(proc, rng.uniform(0.0, 1.2 * full), signal.SIGINT)
+        assert code in seen, (code, err)
+        assert "Traceback" not in err, err
+        seen[code] += 1
+        now = digest(s)
+        assert now in (old, new), sorted(now)
+        state = "old" if now == old else "new"
+        assert state == (target if code == 0 else state)
+        assert [p.name for p in tmp_path.iterdir()] == ["s"], list(tmp_path.iterdir())
+    assert seen[130] >= 3, seen                      # the loop did interrupt
+
+
+# ------------------------------------------------------------------------------ item 3
+
+@pytest.fixture(scope="module")
+def big_log(lab):
+    """A 150000-row log: apply takes a few seconds, long enough to be interrupted."""
+    log = read_log(lab / "s1" / "east.csv")
+    reps = 25
+    n = log.t.size * reps
+    t = np.arange(n) * 0.01
+    gyro = np.tile(log.gyro, (reps, 1))
+    path = lab / "big.csv"
+    write_log(path, {"t": t, "dither": np.tile(log.dither, reps), "gyro": gyro})
+    ref = lab / "big_ref.csv"
+    assert main(["apply", "--cal", str(lab / "cal.json"), str(path), "-o", str(ref)]) == 0
+    return path, ref
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_apply_interrupted_leaves_no_temporary(big_log, lab, tmp_path, sig, code):
+    src, ref = big_log
+    rng = random.Random(int(sig))
+    expect = ref.read_bytes()
+    interrupted = 0
+    for i in range(5 if sig == signal.SIGTERM else 3):
+        out = tmp_path / f"out{i}.csv"
+        proc = start("apply", "--cal", lab / "cal.json", src, "-o", out)
+        rc, err = interrupt_after(proc, rng.uniform(0.0, 1.5), sig)
+        assert rc in (0, code), (rc, err)
+        assert "Traceback" not in err, err
+        leftovers = [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+        assert not leftovers, leftovers
+        if rc == code:
+            interrupted += 1
+            assert "interrupted" in err
+            # interrupted before the rename: no output; after it: the complete output
+            assert not out.exists() or out.read_bytes() == expect
+        else:
+            assert out.read_bytes() == expect
+    assert interrupted >= 1
+
+
+def test_interrupt_during_start_up_prints_no_traceback(lab, tmp_path):
+    """SIGINT and SIGTERM within main()'s start-up (argument parsing, the imports of the
+    simulator and of the command, reading the manifest) give the clean exit codes."""
+    rng = random.Random(3)
+    for i in range(8):
+        sig = signal.SIGINT if i % 2 == 0 else signal.SIGTERM
+        proc = start("calibrate", lab / "s1" / "session.json", "-o", tmp_path / f"c{i}.json",
+                     "--quiet")
+        rc, err = interrupt_after(proc, rng.uniform(0.0, 0.6), sig)
+        assert "Traceback" not in err, err
+        assert rc in (0, 128 + int(sig)), (rc, err)
+        assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+# ------------------------------------------------------------------------------ item 4
+
+@pytest.fixture(scope="module")
+def increments(lab):
+    cal = json.loads((lab / "cal.json").read_text())
+    cal["bias_rad_s"] = [1e-5, -2e-5, 3e-5]
+    calp = lab / "cal_bias.json"
+    calp.write_text(json.dumps(cal))
+    log = read_log(lab / "s1" / "north.csv")
+    n = 50
+    path = lab / "inc.csv"
+    write_log(path, {"t": log.t[:n], "gyro": log.gyro[:n] * 0.01})
+    return calp, path, cal, log.gyro[:n] * 0.01
+
+
+def test_increments_do_not_depend_on_chunk_rows(increments, tmp_path, capsys):
+    calp, src, cal, inc = increments
+    outs = {}
+    for rows in (None, 1, 7):
+        out = tmp_path / f"o{rows}.csv"
+        argv = ["apply", "--cal", calp, src, "-o", out, "--kind", "increment"]
+        if rows:
+            argv += ["--chunk-rows", rows]
+        code, _, err = run(capsys, *argv)
+        assert code == 0, err
+        outs[rows] = out.read_bytes()
+    assert outs[1] == outs[None] and outs[7] == outs[None]
+    # and the bias is removed with the true interval, 0.01 s, on every row (the first included)
+    got = read_log(tmp_path / "oNone.csv", required=("t", "gx", "gy", "gz")).gyro
+    expect = (inc - np.array(cal["bias_rad_s"]) * 0.01) @ np.array(cal["C"]).T
+    np.testing.assert_allclose(got, expect, rtol=1e-13, atol=1e-18)
+
+
+def test_time_check_spans_chunk_borders(increments, tmp_path, capsys):
+    calp, src, _, _ = increments
+    lines = src.read_text().splitlines()
+    row = 8                                          # data row 7: a border for chunks of 7 and 1
+    fields = lines[row].split(",")
+    fields[0] = repr(float(fields[0]) + 0.004)
+    lines[row] = ",".join(fields)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(lines) + "\n")
+    for rows in ("1", "7", "65536"):
+        code, _, err = run(capsys, "apply", "--cal", calp, bad, "-o", tmp_path / "o.csv",
+                           "--kind", "increment", "--chunk-rows", rows)
+        assert code == 3 and f"bad.csv:{row + 1}:" in err and "non-uniform" in err, (rows, err)
+        assert "np.float64" not in err
+        assert not (tmp_path / "o.csv").exists()
+
+
+def test_a_one_row_increment_log_needs_dt(increments, tmp_path, capsys):
+    calp, src, cal, inc = increments
+    one = tmp_path / "one.csv"
+    one.write_text("\n".join(src.read_text().splitlines()[:2]) + "\n")
+    code, _, err = run(capsys, "apply", "--cal", calp, one, "-o", tmp_path / "o.csv",
+                       "--kind", "increment")
+    assert code == 3 and "one.csv:2:" in err and "--dt" in err and not (tmp_path / "o.csv").exists()
+    code, _, err = run(capsys, "apply", "--cal", calp, one, "-o", tmp_path / "o.csv",
+                       "--kind", "increment", "--dt", "0.01")
+    assert code == 0, err
+    got = read_log(tmp_path / "o.csv", required=("t", "gx", "gy", "gz")).gyro
+    expect = (inc[:1] - np.array(cal["bias_rad_s"]) * 0.01) @ np.array(cal["C"]).T
+    np.testing.assert_allclose(got, expect, rtol=1e-13, atol=1e-18)
