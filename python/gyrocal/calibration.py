@@ -436,7 +436,20 @@ def _sha256_file(path) -> str:
 
 def _specs_from_manifest(man: Manifest, chunk_rows: int) -> list:
     out = []
+    seen: dict = {}
     for e in man.experiments:
+        # One record per experiment: two experiments reading one log both fit all of it, and
+        # the solver then sees one dither under two declarations (singular or implausible).
+        try:
+            st = os.stat(e.file)
+            ident = (st.st_dev, st.st_ino)
+        except OSError:
+            ident = str(e.file)
+        if ident in seen:
+            raise FileFormatError(man.path, e.line, f"experiments {seen[ident]!r} and {e.name!r} "
+                                  f"read the same log {e.file_as_written!r}: each experiment "
+                                  f"needs its own record")
+        seen[ident] = e.name
         out.append(_Spec(
             name=e.name, dither_axis=e.dither_axis if isinstance(e.dither_axis, str) else list(e.dither_axis),
             axis_vector=tuple(e.dither_axis_vector), psi_deg=e.psi_deg, psi_used_deg=e.psi_used_deg,
@@ -616,7 +629,9 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
     angles_arcsec = {k: float(sol.misalignment_rad[k]) * ARCSEC_PER_RAD for k in ANGLES}
     if not allow_implausible:
         check_model(src_name, {k: v for k, v in angles_arcsec.items() if obs[k]},
-                    {a: float(sol.scale_factor[a]) * 1e6 for a in AXES if obs[f"scale_{a}"]})
+                    {a: float(sol.scale_factor[a]) * 1e6 for a in AXES if obs[f"scale_{a}"]},
+                    {k: float(sol.misalignment_std_rad[k]) * ARCSEC_PER_RAD for k in ANGLES},
+                    {a: float(sol.scale_factor_std[a]) * 1e6 for a in AXES})
     cal = Calibration(
         M=np.array(sol.M, float), C=np.array(sol.C, float),
         misalignment_arcsec=angles_arcsec,
@@ -665,6 +680,10 @@ def _same_log_hint(specs) -> str:
     return f" ({'; '.join(dups)}: one log per experiment?)" if dups else ""
 
 
+#: A coupling 1-sigma above this (the coupling is ~1, the angles ~1e-4) measures nothing.
+_USELESS_STD = 1e-2
+
+
 def _bad_samples(res) -> int:
     return int(res.n_nonfinite) + int(res.n_saturated) + int(getattr(res, "n_spikes", 0) or 0)
 
@@ -698,20 +717,22 @@ def _unmeasured(specs, measured, sol) -> dict:
         for spec, res, samples in measured:
             std = float(np.asarray(res.coupling_std, float)[row])
             bad = _bad_samples(res)
-            if bad or not (math.isfinite(std) and std > 0):
-                what = f"experiment {spec.name!r}" + (f" ({spec.file})" if spec.file else "")
-                parts = []
-                if bad:
-                    parts.append(f"lost {bad} sample(s) to bad samples (non-finite "
-                                 f"{res.n_nonfinite}, saturated {res.n_saturated}"
-                                 + (f", spikes {res.n_spikes}" if getattr(res, "n_spikes", 0)
-                                    else "") + ")")
-                if not (math.isfinite(std) and std > 0):
-                    parts.append(f"its g{'xyz'[row]} coupling has no finite uncertainty "
-                                 f"(std {std:g})" + ("" if bad else
-                                                     ": a bad value in the log that no check "
-                                                     "flagged? set the manifest's saturation"))
-                why.append(f"{what} {' and '.join(parts)}")
+            useless = not (math.isfinite(std) and 0 < std <= _USELESS_STD)
+            if not (bad or useless):
+                continue
+            parts = []
+            if bad:
+                parts.append(f"lost {bad} sample(s) to bad samples (non-finite "
+                             f"{res.n_nonfinite}, saturated {res.n_saturated}"
+                             + (f", spikes {res.n_spikes}" if getattr(res, "n_spikes", 0)
+                                else "") + ")")
+            if useless:
+                parts.append(f"its g{'xyz'[row]} coupling has a 1-sigma of {std:.3g} (a coupling "
+                             f"is about 1): a bad value or a broken channel in the log"
+                             + ("" if bad else "; no sample was flagged (the manifest's "
+                                               "'saturation' key skips values beyond it)"))
+            what = f"experiment {spec.name!r}" + (f" ({spec.file})" if spec.file else "")
+            why.append(f"{what} {' and '.join(parts)}")
         out[key] = ("observable with this plan but not measured: " + "; ".join(why)) if why else (
             "observable with this plan but not measured: the data do not determine it")
     return out

@@ -10,6 +10,7 @@ gyro triad can show and name the likely mistake:
   from 1 means the rate and angle units disagree), and it must point within
   :data:`DIRECTION_LIMIT_DEG` of the direction the manifest's dither axis and psi give (else
   the axis or psi is wrong; radians for degrees are recognised);
+- (both beyond the limit by more than 5 times the coupling's own 1-sigma)
 - the solved angles must be within :data:`ANGLE_LIMIT_ARCSEC` and the scale-factor errors
   within :data:`SCALE_LIMIT_PPM`.
 
@@ -37,6 +38,7 @@ COUPLING_NORM_TOL = 0.05
 #: direction, deg (twice the angle limit: two angles of one row add up).
 DIRECTION_LIMIT_DEG = 2.0
 
+_SIGMAS = 5.0   # measured uncertainty allowed on top of each limit
 _OVERRIDE = "pass --allow-implausible (allow_implausible=True) to keep this model anyway"
 # (factor, what differs by it): unit pairs whose ratio a wrong declaration shows
 _FACTORS = ((648000.0 / math.pi, "rad/s and deg/h (or rad and arcsec)"),
@@ -106,8 +108,11 @@ def check_experiment(where: str, name: str, coupling, coupling_std, axis, psi_de
     if not (np.all(np.isfinite(c)) and np.all(np.isfinite(sd) & (sd > 0))):
         return
     norm = float(np.linalg.norm(c))
+    # A measurement is implausible only beyond the limits by more than its own uncertainty:
+    # a channel ruined by noise (std ~1) says nothing, and is reported as unmeasured instead.
+    slack = _SIGMAS * float(np.sqrt(np.sum(sd ** 2)))
     head = f"{where}: experiment {name!r}: implausible"
-    if not abs(norm - 1.0) <= COUPLING_NORM_TOL:
+    if not abs(norm - 1.0) <= COUPLING_NORM_TOL + slack:
         raise ImplausibleModelError(
             f"{head} dither coupling: the three gyros see {norm:.6g} times the dither rate "
             f"(a real triad sees 1 +- {COUPLING_NORM_TOL:g}); {_units_hint(norm, units)}; "
@@ -115,7 +120,7 @@ def check_experiment(where: str, name: str, coupling, coupling_std, axis, psi_de
     if axis is None:
         return
     off = _angle_deg(c, dither_direction(axis, psi_deg))
-    if off > DIRECTION_LIMIT_DEG:
+    if off > DIRECTION_LIMIT_DEG + math.degrees(slack / max(norm, 1e-300)):
         raise ImplausibleModelError(
             f"{head} dither direction: the gyros see the dither {off:.3g} deg away from where "
             f"dither_axis {axis!r} at {psi_key} = {psi_deg:g} puts it (a real installation: "
@@ -123,16 +128,26 @@ def check_experiment(where: str, name: str, coupling, coupling_std, axis, psi_de
             f"{_OVERRIDE}")
 
 
-def check_model(where: str, misalignment_arcsec: dict, scale_factor_ppm: dict) -> None:
+def check_model(where: str, misalignment_arcsec: dict, scale_factor_ppm: dict,
+                misalignment_sigma_arcsec: dict | None = None,
+                scale_factor_sigma_ppm: dict | None = None) -> None:
     """Raise :class:`ImplausibleModelError` naming every angle beyond
-    :data:`ANGLE_LIMIT_ARCSEC` and scale-factor error beyond :data:`SCALE_LIMIT_PPM`
-    (None or NaN entries, the unobservable ones, are skipped)."""
+    :data:`ANGLE_LIMIT_ARCSEC` and scale-factor error beyond :data:`SCALE_LIMIT_PPM` by more
+    than 5 of its 1-sigma (None or NaN entries, the unobservable ones, are skipped; a value
+    that uncertain is reported by its sigma, not as a confident number)."""
+    sa = misalignment_sigma_arcsec or {}
+    ss = scale_factor_sigma_ppm or {}
+
+    def beyond(v, limit, sigma):
+        sigma = sigma if sigma is not None and math.isfinite(sigma) else 0.0
+        return v is not None and math.isfinite(v) and abs(v) > limit + _SIGMAS * sigma
+
     bad = []
     for k, v in misalignment_arcsec.items():
-        if v is not None and math.isfinite(v) and abs(v) > ANGLE_LIMIT_ARCSEC:
+        if beyond(v, ANGLE_LIMIT_ARCSEC, sa.get(k)):
             bad.append(f"m_{k} = {v:.6g} arcsec (limit {ANGLE_LIMIT_ARCSEC:g})")
     for k, v in scale_factor_ppm.items():
-        if v is not None and math.isfinite(v) and abs(v) > SCALE_LIMIT_PPM:
+        if beyond(v, SCALE_LIMIT_PPM, ss.get(k)):
             bad.append(f"k_{k} = {v:.6g} ppm = {v / 1e4:.4g} % (limit {SCALE_LIMIT_PPM:g} ppm)")
     if bad:
         raise ImplausibleModelError(
