@@ -92,6 +92,70 @@ def test_manifest_reader_never_crashes(tmp_path, data):
     assert man.experiments and all(np.isfinite(e.psi_rad) for e in man.experiments)
 
 
+VALID_TOML = """schema = "gyrocal.session/1"
+sample_rate_hz = 100.0
+saturation = 7.0
+
+[units]
+time = "s"
+angle = "rad"
+rate = "rad/s"
+
+[metadata]
+unit = "INS-7"   # serial
+
+[[experiments]]
+name = "east"
+file = "east.csv"
+dither_axis = "x"
+psi_deg = 90.0
+dither_amplitude_deg = 5.0
+dither_period_s = 20.0
+settle_s = 20.0
+disturbance_hz = [0.142857, 0.125]
+units = { rate = "rad/s", angle = "rad" }
+
+[[experiments]]
+name = "azimuth"
+file = "east.csv"
+dither_axis = [0.0, 0.0, 1.0]
+psi_deg = 0.0
+psi_measured_deg = 0.01
+dither_amplitude_deg = 5.0
+dither_period_s = 20.0
+"""
+
+
+@SETTINGS
+@given(data=st.data())
+def test_toml_manifest_reader_never_crashes(tmp_path, data):
+    """TOML manifests: mutations of a valid one (tables, arrays of tables, inline tables,
+    comments) load or raise FileFormatError naming the file; whatever loads is finite."""
+    (tmp_path / "east.csv").write_text(VALID_CSV, encoding="utf-8")
+    path = tmp_path / "session.toml"
+    text = mutate(VALID_TOML, data) if data.draw(st.booleans()) else mutate(
+        mutate(VALID_TOML, data), data)
+    path.write_text(text, encoding="utf-8")
+    try:
+        man = load_manifest(path)
+    except gyrocal.FileFormatError as exc:
+        assert "session.toml" in str(exc) and len(str(exc)) < 1000
+        return
+    assert man.experiments
+    for e in man.experiments:
+        assert np.isfinite(e.psi_rad) and e.sample_rate_hz > 0 and e.dither_period_s > 0
+        assert e.saturation is None or (np.isfinite(e.saturation) and e.saturation > 0)
+
+
+def test_the_valid_toml_manifest_loads(tmp_path):
+    (tmp_path / "east.csv").write_text(VALID_CSV, encoding="utf-8")
+    (tmp_path / "session.toml").write_text(VALID_TOML, encoding="utf-8")
+    man = load_manifest(tmp_path / "session.toml")
+    assert [e.name for e in man.experiments] == ["east", "azimuth"]
+    assert man.experiments[0].saturation_rad_s == 7.0
+    assert man.experiments[1].psi_used_deg == 0.01
+
+
 @pytest.fixture(scope="module")
 def calibration_text(tmp_path_factory):
     cal = gyrocal.calibrate(sim.simulate("lab", seed=0, duration_s=200.0))
