@@ -135,11 +135,11 @@ class _Checker:
             float_from_json(v)
         except TypeError:
             raise self.fail(keypath, f"{_name(keypath)} must be a number"
-                                     f"{' or null' if nullable else ''}, got {v!r}") from None
+                                     f"{' or null' if nullable else ''}, got {_short(v)}") from None
 
     def finite(self, v, keypath) -> None:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise self.fail(keypath, f"{_name(keypath)} must be a finite number, got {v!r}")
+            raise self.fail(keypath, f"{_name(keypath)} must be a finite number, got {_short(v)}")
 
     def table(self, doc, key, names, nullable) -> None:
         if key not in doc:
@@ -162,6 +162,15 @@ class _Checker:
         for i, r in enumerate(m):
             for j, v in enumerate(r):
                 self.finite(v, (key, i, j))
+
+
+def _short(v: Any, limit: int = 60) -> str:
+    """``repr`` of a file value for a message, cut to ``limit`` characters."""
+    try:
+        text = repr(v)
+    except (ValueError, RecursionError):   # an int too long to print, a deep structure
+        text = f"<{type(v).__name__}>"
+    return text if len(text) <= limit else text[:limit - 5] + " ...>"
 
 
 def _name(keypath) -> str:

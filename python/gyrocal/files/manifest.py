@@ -205,7 +205,7 @@ def _units(doc: _Doc, obj: dict, where: tuple, base: Units) -> Units:
             raise doc.error(kp + (q,), f"unknown units key {_keyname(kp + (q,))!r} "
                                        f"(use time, angle, rate)")
         if not isinstance(name, str) or name not in _UNIT_TABLES[q]:
-            raise doc.error(kp + (q,), f"unknown {q} unit {name!r} in {_keyname(kp + (q,))!r} "
+            raise doc.error(kp + (q,), f"unknown {q} unit {_short(name)} in {_keyname(kp + (q,))!r} "
                                        f"(use {', '.join(_UNIT_TABLES[q])})")
         changes[q] = name
     return base.replace(**changes)
@@ -219,15 +219,15 @@ def _dither_axis(doc: _Doc, e: dict, where: tuple):
     if isinstance(a, str):
         if a.strip().lower() in _AXES:
             return a.strip().lower()
-        raise doc.error(kp, f"bad {_keyname(kp)!r}: {a!r} is not x, y, z or a unit 3-vector")
+        raise doc.error(kp, f"bad {_keyname(kp)!r}: {_short(a)} is not x, y, z or a unit 3-vector")
     if (isinstance(a, list) and len(a) == 3
             and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in a)
             and all(math.isfinite(c) for c in a)):
         norm = math.sqrt(sum(float(c) ** 2 for c in a))
         if abs(norm - 1.0) <= 1e-3:
             return tuple(float(c) / norm for c in a)
-        raise doc.error(kp, f"bad {_keyname(kp)!r}: {a!r} is not a unit vector (norm {norm:.6g})")
-    raise doc.error(kp, f"bad {_keyname(kp)!r}: {a!r} is not x, y, z or a unit 3-vector")
+        raise doc.error(kp, f"bad {_keyname(kp)!r}: {_short(a)} is not a unit vector (norm {norm:.6g})")
+    raise doc.error(kp, f"bad {_keyname(kp)!r}: {_short(a)} is not x, y, z or a unit 3-vector")
 
 
 def _warn_unknown(doc: _Doc, obj: dict, known: set, where: tuple) -> dict:
@@ -337,7 +337,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
         name = e["name"]
         if not isinstance(name, str) or not name.strip():
             raise doc.error(where + ("name",), f"key {_keyname(where + ('name',))!r} must be a "
-                                               f"non-empty string, got {name!r}")
+                                               f"non-empty string, got {_short(name)}")
         if name in names:
             raise doc.error(where + ("name",), f"duplicate experiment name {name!r}")
         names.add(name)
@@ -346,7 +346,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
         file = e["file"]
         if not isinstance(file, str) or not file.strip():
             raise doc.error(where + ("file",), f"key {_keyname(where + ('file',))!r} must be a "
-                                               f"non-empty string, got {file!r}")
+                                               f"non-empty string, got {_short(file)}")
         try:
             fmt = log_format(file)
         except ValueError as err:
@@ -374,7 +374,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
             raise doc.error(kp, f"key {_keyname(kp)!r} must be a list of frequencies in Hz")
         for j, f in enumerate(dist):
             if isinstance(f, bool) or not isinstance(f, (int, float)) or not (math.isfinite(f) and f > 0):
-                raise doc.error(kp + (j,), f"{_keyname(kp + (j,))} must be a frequency > 0 Hz, got {f!r}")
+                raise doc.error(kp + (j,), f"{_keyname(kp + (j,))} must be a frequency > 0 Hz, got {_short(f)}")
         if len(dist) > MAX_DISTURBANCES:
             raise doc.error(kp, f"key {_keyname(kp)!r} lists {len(dist)} frequencies; "
                                 f"at most {MAX_DISTURBANCES} are supported")
