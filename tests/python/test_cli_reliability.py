@@ -172,20 +172,22 @@ def big_log(lab):
     path = lab / "big.csv"
     write_log(path, {"t": t, "dither": np.tile(log.dither, reps), "gyro": gyro})
     ref = lab / "big_ref.csv"
-    assert main(["apply", "--cal", str(lab / "cal.json"), str(path), "-o", str(ref)]) == 0
-    return path, ref
+    t0 = time.perf_counter()
+    proc = start("apply", "--cal", lab / "cal.json", path, "-o", ref)
+    assert proc.wait(timeout=300) == 0
+    return path, ref, time.perf_counter() - t0       # the run's length, from main() on
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_apply_interrupted_leaves_no_temporary(big_log, lab, tmp_path, sig, code):
-    src, ref = big_log
+    src, ref, full = big_log
     rng = random.Random(int(sig))
     expect = ref.read_bytes()
     interrupted = 0
     for i in range(5 if sig == signal.SIGTERM else 3):
         out = tmp_path / f"out{i}.csv"
         proc = start("apply", "--cal", lab / "cal.json", src, "-o", out)
-        rc, err = interrupt_after(proc, rng.uniform(0.0, 1.5), sig)
+        rc, err = interrupt_after(proc, rng.uniform(0.0, 0.9 * full), sig)
         assert rc in (0, code), (rc, err)
         assert "Traceback" not in err, err
         leftovers = [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
@@ -197,7 +199,7 @@ def test_apply_interrupted_leaves_no_temporary(big_log, lab, tmp_path, sig, code
             assert not out.exists() or out.read_bytes() == expect
         else:
             assert out.read_bytes() == expect
-    assert interrupted >= 1
+    assert interrupted >= 2
 
 
 def test_interrupt_during_start_up_prints_no_traceback(lab, tmp_path):
