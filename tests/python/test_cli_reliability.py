@@ -45,11 +45,18 @@ def start(*argv, cwd=None):
 
 
 def interrupt_after(proc, delay, sig):
+    """Send ``sig`` after ``delay`` s; the exit code, with a death by the signal itself
+    (``-sig``: it came after main() had returned, while the interpreter was exiting and had
+    restored the default handlers) reported as 0 -- the work was complete then."""
     time.sleep(delay)
     if proc.poll() is None:
         proc.send_signal(sig)
     out, err = proc.communicate(timeout=120)
-    return proc.returncode, err.decode("utf-8", "replace")
+    code = proc.returncode
+    if code == -int(sig):
+        assert b"wrote" in out, (out, err)   # main() had finished its work and said so
+        code = 0
+    return code, err.decode("utf-8", "replace")
 
 
 @pytest.fixture(scope="module")
@@ -184,10 +191,13 @@ def test_apply_interrupted_leaves_no_temporary(big_log, lab, tmp_path, sig, code
     rng = random.Random(int(sig))
     expect = ref.read_bytes()
     interrupted = 0
-    for i in range(5 if sig == signal.SIGTERM else 3):
+    need = 3 if sig == signal.SIGTERM else 2
+    for i in range(10):                              # bounded: stop once enough were interrupted
+        if interrupted >= need:
+            break
         out = tmp_path / f"out{i}.csv"
         proc = start("apply", "--cal", lab / "cal.json", src, "-o", out)
-        rc, err = interrupt_after(proc, rng.uniform(0.0, 0.9 * full), sig)
+        rc, err = interrupt_after(proc, rng.uniform(0.0, 0.7 * full), sig)
         assert rc in (0, code), (rc, err)
         assert "Traceback" not in err, err
         leftovers = [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
@@ -199,7 +209,7 @@ def test_apply_interrupted_leaves_no_temporary(big_log, lab, tmp_path, sig, code
             assert not out.exists() or out.read_bytes() == expect
         else:
             assert out.read_bytes() == expect
-    assert interrupted >= 2
+    assert interrupted >= need
 
 
 def test_interrupt_during_start_up_prints_no_traceback(lab, tmp_path):

@@ -106,12 +106,9 @@ def run(args) -> int:
 
     state = {"writer": None, "rows": 0}
 
-    def emit(ch, x, dt) -> None:
-        if args.kind == "rate":
-            y = comp.apply(x)
-        else:
-            y = comp.apply_increment(x, float(dt))
-        y = y / f_out
+    def other_columns(ch) -> dict:
+        """The columns other than gx, gy, gz, as the output format stores them (copies: a
+        chunk may be held back while the next one is read)."""
         cols = {}
         for name in ch.names:
             if name in GYRO_COLUMNS:
@@ -125,13 +122,18 @@ def run(args) -> int:
                         raw = np.array(raw, dtype=np.float64)
                     except ValueError:
                         raw = np.array(raw)
-            cols[name] = raw
+            cols[name] = np.array(raw, copy=True) if isinstance(raw, np.ndarray) else list(raw)
+        return cols
+
+    def emit(names, cols, x, dt) -> None:
+        y = comp.apply(x) if args.kind == "rate" else comp.apply_increment(x, float(dt))
+        y = y / f_out
         for j, name in enumerate(GYRO_COLUMNS):
             cols[name] = np.ascontiguousarray(y[:, j])
         if state["writer"] is None:
-            state["writer"] = open_log_writer(dst, ch.names, args.force, out_fmt)
+            state["writer"] = open_log_writer(dst, names, args.force, out_fmt)
         state["writer"].write(cols)
-        state["rows"] += ch.n
+        state["rows"] += x.shape[0]
 
     # Rows read before the sample interval is known (only a first chunk of one row): they are
     # corrected once the second row gives dt, so no row ever uses a guessed interval.
@@ -145,18 +147,17 @@ def run(args) -> int:
             if args.kind == "increment" and steps is not None:
                 dt = steps.feed(ch)
                 if dt is None:
-                    pending.append((ch, x))
+                    pending.append((list(ch.names), other_columns(ch), x, ch.first_line))
                     continue
-                for pch, px in pending:
-                    emit(pch, px, dt)
+                for item in pending:
+                    emit(item[0], item[1], item[2], dt)
                 pending.clear()
             else:
                 # --dt, or no bias: the interval multiplies a zero bias and does not matter
                 dt = args.dt if args.dt is not None else 1.0
-            emit(ch, x, dt)
+            emit(list(ch.names), other_columns(ch), x, dt)
         if pending:
-            ch = pending[0][0]
-            raise FileFormatError(src, ch.first_line, "one sample only: the sample interval "
+            raise FileFormatError(src, pending[0][3], "one sample only: the sample interval "
                                   "cannot be read from the t column to remove the bias from an "
                                   "increment; pass --dt")
         if state["writer"] is not None:
