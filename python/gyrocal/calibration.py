@@ -76,6 +76,7 @@ class ExperimentResult:
     n_nonfinite: int
     n_saturated: int
     disturbance_hz: list = field(default_factory=list)
+    n_spikes: int = 0                # isolated spikes skipped (0 where the estimator has no detector)
     file: str | None = None          # log file (absolute path) or None for in-memory data
     sha256: str | None = None        # of the log file
 
@@ -84,7 +85,8 @@ class ExperimentResult:
     _FLOATS = ("psi_deg", "psi_used_deg", "dither_amplitude_rad", "dither_frequency_hz",
                "dither_phase_rad", "nominal_amplitude_rad", "nominal_period_s", "settle_s",
                "sample_rate_hz")
-    _INTS = ("periods", "samples_used", "samples", "flags", "n_nonfinite", "n_saturated")
+    _INTS = ("periods", "samples_used", "samples", "flags", "n_nonfinite", "n_saturated",
+             "n_spikes")
 
     def to_dict(self) -> dict:
         d = {}
@@ -103,6 +105,9 @@ class ExperimentResult:
             if k not in d:
                 if k in ("disturbance_hz",):
                     kw[k] = []
+                    continue
+                if k == "n_spikes":      # files written before the spike detector
+                    kw[k] = 0
                     continue
                 if k in ("file", "sha256"):
                     kw[k] = None
@@ -622,7 +627,7 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
             settle_s=float(spec.settle_s), sample_rate_hz=float(spec.sample_rate_hz),
             flags=int(res.flags), flag_names=list(res.flag_names),
             n_nonfinite=int(res.n_nonfinite), n_saturated=int(res.n_saturated),
-            disturbance_hz=list(spec.disturbance_hz), file=spec.file,
+            n_spikes=int(getattr(res, "n_spikes", 0) or 0), disturbance_hz=list(spec.disturbance_hz), file=spec.file,
             sha256=spec.sha256() if spec.sha256 else None))
 
     obs = dict(sol.observable)
