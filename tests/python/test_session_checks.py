@@ -175,6 +175,14 @@ def test_angles_beyond_the_limit_are_implausible_even_with_plausible_couplings(t
     assert abs(cal.misalignment_arcsec["xy"] - 5000.0) < 5.0
 
 
+@pytest.mark.parametrize("scenario", sim.scenario_names())
+def test_no_simulated_scenario_is_called_implausible(scenario):
+    """The checks must not fire on a real (simulated) installation, ship motion included: a
+    coupling or angle made uncertain by undeclared sea is reported with its sigma."""
+    cal = gyrocal.calibrate(sim.simulate(scenario, seed=0, duration_s=100.0))  # no raise
+    assert np.all(np.isfinite(cal.C))
+
+
 def test_the_thresholds_are_documented():
     from gyrocal import plausibility as p
     doc = (__import__("pathlib").Path(__file__).parents[2] / "docs" / "cli.md").read_text()
