@@ -103,70 +103,55 @@ def run(args) -> int:
     need_t = args.kind == "increment" and has_bias and args.dt is None
     required = GYRO_COLUMNS + (("t",) if need_t else ())
     steps = _Steps(src, 1.0) if need_t else None   # t is in seconds (the only time unit)
+    # Blocks of at least two rows when dt comes from t: the first block then holds the first
+    # interval, so no row waits for (or guesses) it, and the output is bitwise the same for
+    # every --chunk-rows (the compensator's result does not depend on the block).
+    chunk_rows = max(args.chunk_rows, 2) if steps is not None else args.chunk_rows
 
-    state = {"writer": None, "rows": 0}
-
-    def other_columns(ch) -> dict:
-        """The columns other than gx, gy, gz, as the output format stores them (copies: a
-        chunk may be held back while the next one is read)."""
-        cols = {}
-        for name in ch.names:
-            if name in GYRO_COLUMNS:
-                continue
-            raw = ch.raw(name)
-            if out_fmt != "csv" and in_fmt == "csv":
-                if name in STANDARD_COLUMNS:
-                    raw = ch.numeric(name)
-                else:
-                    try:
-                        raw = np.array(raw, dtype=np.float64)
-                    except ValueError:
-                        raw = np.array(raw)
-            cols[name] = np.array(raw, copy=True) if isinstance(raw, np.ndarray) else list(raw)
-        return cols
-
-    def emit(names, cols, x, dt) -> None:
-        y = comp.apply(x) if args.kind == "rate" else comp.apply_increment(x, float(dt))
-        y = y / f_out
-        for j, name in enumerate(GYRO_COLUMNS):
-            cols[name] = np.ascontiguousarray(y[:, j])
-        if state["writer"] is None:
-            state["writer"] = open_log_writer(dst, names, args.force, out_fmt)
-        state["writer"].write(cols)
-        state["rows"] += x.shape[0]
-
-    # Rows read before the sample interval is known (only a first chunk of one row): they are
-    # corrected once the second row gives dt, so no row ever uses a guessed interval.
-    pending = []
+    writer = None
+    rows = 0
     try:
-        for ch in iter_table(src, args.chunk_rows, required, in_fmt):
+        for ch in iter_table(src, chunk_rows, required, in_fmt):
             x = np.empty((ch.n, 3))
             for j, name in enumerate(GYRO_COLUMNS):
                 x[:, j] = ch.numeric(name)
             x *= f_in
-            if args.kind == "increment" and steps is not None:
-                dt = steps.feed(ch)
-                if dt is None:
-                    pending.append((list(ch.names), other_columns(ch), x, ch.first_line))
-                    continue
-                for item in pending:
-                    emit(item[0], item[1], item[2], dt)
-                pending.clear()
+            if args.kind == "rate":
+                y = comp.apply(x)
             else:
-                # --dt, or no bias: the interval multiplies a zero bias and does not matter
-                dt = args.dt if args.dt is not None else 1.0
-            emit(list(ch.names), other_columns(ch), x, dt)
-        if pending:
-            raise FileFormatError(src, pending[0][3], "one sample only: the sample interval "
-                                  "cannot be read from the t column to remove the bias from an "
-                                  "increment; pass --dt")
-        if state["writer"] is not None:
-            state["writer"].commit()
+                dt = args.dt if args.dt is not None else (steps.feed(ch) if steps else 1.0)
+                if dt is None:   # a one-row log: no interval to read the bias's share from
+                    raise FileFormatError(src, ch.first_line, "one sample only: the sample "
+                                          "interval cannot be read from the t column to remove "
+                                          "the bias from an increment; pass --dt")
+                y = comp.apply_increment(x, float(dt))
+            y = y / f_out
+            cols = {}
+            for name in ch.names:
+                if name in GYRO_COLUMNS:
+                    continue
+                raw = ch.raw(name)
+                if out_fmt != "csv" and in_fmt == "csv":
+                    if name in STANDARD_COLUMNS:
+                        raw = ch.numeric(name)
+                    else:
+                        try:
+                            raw = np.array(raw, dtype=np.float64)
+                        except ValueError:
+                            raw = np.array(raw)
+                cols[name] = raw
+            for j, name in enumerate(GYRO_COLUMNS):
+                cols[name] = np.ascontiguousarray(y[:, j])
+            if writer is None:
+                writer = open_log_writer(dst, ch.names, args.force, out_fmt)
+            writer.write(cols)
+            rows += ch.n
+        if writer is not None:
+            writer.commit()
     except BaseException:
-        if state["writer"] is not None:
-            state["writer"].abort()
+        if writer is not None:
+            writer.abort()
         raise
-    rows = state["rows"]
     print(f"wrote {dst}: {rows} samples, {args.kind} in {u_in} -> {u_out}, "
           f"C from {args.cal}{'' if has_bias else ' (no bias)'}")
     sys.stdout.flush()
