@@ -91,9 +91,11 @@ def _plan_hint(coupling: np.ndarray, axis, psi_deg: float, psi_key: str) -> str:
         if abs(p - psi_deg) > 1e-9:
             candidates.append((axis, p, f"psi {p:g} deg fits the measured coupling, not "
                                         f"{psi_deg:g}: wrong psi declared"))
-    best = min(candidates, key=lambda c: _angle_deg(coupling, dither_direction(c[0], c[1])))
-    if _angle_deg(coupling, dither_direction(best[0], best[1])) <= DIRECTION_LIMIT_DEG:
-        return best[2]
+    # the first that fits, in order of how common the mistake is (radians for degrees first:
+    # 1.5708 "deg" fits as well as 90 deg does)
+    for axis_c, psi_c, hint in candidates:
+        if _angle_deg(coupling, dither_direction(axis_c, psi_c)) <= DIRECTION_LIMIT_DEG:
+            return hint
     return "check dither_axis and psi (a wrong axis, psi in radians, or psi off by 90 deg?)"
 
 

@@ -125,7 +125,7 @@ def test_a_consistent_calibration_file_still_loads(lab):
 # ------------------------------------------------------------------------------ item 6
 
 def _psi_in_radians(doc):
-    doc["experiments"][0]["psi_measured_deg"] = math.pi / 2
+    doc["experiments"][0]["psi_measured_deg"] = 1.5708        # as an encoder log in rad shows it
 
 
 def _wrong_axis(doc):
