@@ -72,6 +72,28 @@ def test_from_solution_carries_the_solved_model(solution):
     assert cal.solver["dof"] == solution.dof
 
 
+def test_from_solution_solver_extras_are_merged_and_reported(tmp_path):
+    """calibrate() builds through from_solution and adds solver["unmeasured"]: the extras join
+    the diagnostics taken from the solution, survive save/load, and the report tells the
+    parameters lost to the data from the ones the plan cannot observe."""
+    M = true_model()
+    s = Solver()
+    for e in plan_paper()[:2]:     # east and north only: m_xz, m_yz and k_z are not observable
+        d = rz(e["psi_rad"]).T @ gyrocal.solver.gimbal_axis(e["dither_axis"])
+        s.add(e["dither_axis"], e["psi_rad"], M @ d, np.full(3, 1e-7))
+    sol = s.solve()
+    assert sorted(k for k, v in sol.observable.items() if not v) == ["scale_z", "xz", "yz"]
+    lost = {"k_z": "observable with this plan but not measured: test"}
+    cal = Calibration.from_solution(sol, solver={"unmeasured": lost})
+    assert cal.solver["dof"] == sol.dof and cal.solver["chi2"] == sol.chi2
+    assert cal.solver["unmeasured"] == lost
+    back = Calibration.load(cal.save(tmp_path / "cal.json"))
+    assert back.solver["unmeasured"] == lost
+    report = back.report()
+    assert "k_z observable with this plan but not measured: test" in report.splitlines()
+    assert "not observable with this plan: m_xz, m_yz" in report.splitlines()
+
+
 def test_from_solution_round_trips_through_save_load_and_compensates(solution, tmp_path):
     bias = np.array([1e-5, -2e-5, 3e-6])
     cal = Calibration.from_solution(solution, method="paper", bias_rad_s=bias,
