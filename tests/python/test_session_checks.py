@@ -177,10 +177,23 @@ def test_angles_beyond_the_limit_are_implausible_even_with_plausible_couplings(t
 
 @pytest.mark.parametrize("scenario", sim.scenario_names())
 def test_no_simulated_scenario_is_called_implausible(scenario):
-    """The checks must not fire on a real (simulated) installation, ship motion included: a
-    coupling or angle made uncertain by undeclared sea is reported with its sigma."""
-    cal = gyrocal.calibrate(sim.simulate(scenario, seed=0, duration_s=100.0))  # no raise
+    """The checks must not fire on a real (simulated) installation, ship motion included,
+    with nothing about the sea declared (the simulator no longer writes disturbance_hz).
+
+    Records of the SPEC's 600 s: on 100 s (5 dither periods, FEW_PERIODS) of undeclared
+    sea_lines the ls-at-sea estimate is itself wrong far beyond its sigma (m_zx -11331" +- 47"
+    for -27"), and calling that implausible is right, not a false alarm.  So the model that
+    passes must also be the simulator's truth within 5 sigma."""
+    session = sim.simulate(scenario, seed=0, duration_s=600.0)
+    cal = gyrocal.calibrate(session)  # no raise
     assert np.all(np.isfinite(cal.C))
+    truth = session.truth
+    for k, v in cal.misalignment_arcsec.items():
+        if cal.observable[k]:
+            assert abs(v - truth.misalignment_arcsec[k]) <= 5 * cal.misalignment_sigma_arcsec[k], k
+    for a, v in cal.scale_factor_ppm.items():
+        if v is not None:
+            assert abs(v - truth.scale_factor_ppm[a]) <= 5 * cal.scale_factor_sigma_ppm[a], a
 
 
 def test_the_thresholds_are_documented():
