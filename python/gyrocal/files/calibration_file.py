@@ -19,7 +19,7 @@ from .._names import ANGLE_NAMES, ARCSEC_PER_RAD, AXES
 from ._inputs import read_small_file
 from ._jsonlines import DuplicateKeyError, loads_with_lines, nesting_too_deep
 from .atomic import atomic_write_text
-from .errors import FileFormatError
+from .errors import MESSAGE_VALUE_CHARS, FileFormatError
 
 __all__ = ["CALIBRATION_SCHEMA", "read_calibration_file", "write_calibration_file",
            "to_json_value", "float_from_json", "floats_from_json", "dumps_calibration",
@@ -164,7 +164,7 @@ class _Checker:
                 self.finite(v, (key, i, j))
 
 
-def _short(v: Any, limit: int = 60) -> str:
+def _short(v: Any, limit: int = MESSAGE_VALUE_CHARS) -> str:
     """``repr`` of a file value for a message, cut to ``limit`` characters."""
     try:
         text = repr(v)

@@ -9,7 +9,12 @@ import os
 
 from .._errors import InvalidInputError
 
-__all__ = ["FileFormatError"]
+__all__ = ["FileFormatError", "MESSAGE_VALUE_CHARS"]
+
+#: Longest quotation of a file's value in a message (characters): a hostile file can hold a
+#: megabyte in one cell or key, and a message must stay one readable line. Shared by every
+#: reader (CSV cells, manifest and calibration-file values) so they cut alike.
+MESSAGE_VALUE_CHARS = 60
 
 
 class FileFormatError(InvalidInputError):

@@ -24,7 +24,7 @@ from .._names import GIMBAL_AXES
 from ._inputs import describe_path, read_small_file
 from ._jsonlines import DuplicateKeyError, loads_with_lines, nesting_too_deep
 from ._tomllines import toml_key_lines
-from .errors import FileFormatError
+from .errors import MESSAGE_VALUE_CHARS, FileFormatError
 from .units import ANGLE_UNITS, RATE_UNITS, TIME_UNITS, Units
 
 try:
@@ -43,28 +43,36 @@ _SCHEMA_FAMILY = "gyrocal.session/"
 #: The estimator accepts at most this many disturbance base frequencies.
 MAX_DISTURBANCES = 4
 
-_TOP_KEYS = {"schema", "sample_rate_hz", "units", "experiments", "metadata", "saturation"}
+_TOP_KEYS = {"schema", "sample_rate_hz", "units", "experiments", "metadata", "saturation",
+             "columns"}
 _EXP_KEYS = {"name", "file", "dither_axis", "psi_deg", "psi_measured_deg", "dither_amplitude_deg",
              "dither_period_s", "settle_s", "units", "disturbance_hz", "dither_start_s",
-             "sample_rate_hz", "metadata", "saturation"}
+             "sample_rate_hz", "metadata", "saturation", "columns"}
 #: Largest manifest read (bytes): a session lists a few experiments; a bigger file is not one.
 MAX_MANIFEST_BYTES = 16 << 20
 #: Deepest nesting of arrays/objects accepted (the schema needs 4).
 MAX_NESTING = 64
 _UNIT_TABLES = {"time": TIME_UNITS, "angle": ANGLE_UNITS, "rate": RATE_UNITS}
 _LOG_FORMATS = {".csv": "csv", ".txt": "csv", ".npz": "npz", ".h5": "hdf5", ".hdf5": "hdf5",
-                ".hdf": "hdf5"}
+                ".hdf": "hdf5", ".parquet": "parquet", ".pq": "parquet", ".arrow": "arrow",
+                ".feather": "arrow", ".ipc": "arrow", ".arrows": "arrow"}
+#: Log format names (``--format``, the ``fmt`` arguments).
+LOG_FORMATS = ("csv", "npz", "hdf5", "parquet", "arrow")
 _AXES = GIMBAL_AXES
 
 
 def log_format(path: str | os.PathLike) -> str:
-    """``"csv"``, ``"npz"`` or ``"hdf5"`` from the file name; ``ValueError`` otherwise."""
+    """``"csv"``, ``"npz"``, ``"hdf5"``, ``"parquet"`` or ``"arrow"`` from the file name;
+    ``ValueError`` otherwise (``-``, standard input/output, needs an explicit format)."""
+    if os.fspath(path) == "-":
+        raise ValueError("'-' (standard input/output) needs an explicit --format "
+                         f"({', '.join(LOG_FORMATS)})")
     ext = pathlib.Path(path).suffix.lower()
     try:
         return _LOG_FORMATS[ext]
     except KeyError:
         raise ValueError(f"unknown log format {ext or '(no extension)'!r} "
-                         f"(use .csv, .npz, .h5 or .hdf5)") from None
+                         f"(use .csv, .npz, .h5, .hdf5, .parquet or .arrow)") from None
 
 
 @dataclass(frozen=True)
@@ -94,6 +102,7 @@ class ManifestExperiment:
     def saturation_rad_s(self) -> float | None:
         """The saturation threshold in rad/s (None: no threshold)."""
         return None if self.saturation is None else self.saturation * self.units.rate_factor
+    columns: dict = field(default_factory=dict)   # standard name -> the log's column name
 
     @property
     def psi_used_deg(self) -> float:
@@ -181,7 +190,7 @@ def _number(doc: _Doc, obj: dict, key: str, where: tuple, *, required: bool = Tr
     return v
 
 
-def _short(v: Any, limit: int = 60) -> str:
+def _short(v: Any, limit: int = MESSAGE_VALUE_CHARS) -> str:
     """``repr`` of a manifest value for a message, cut to ``limit`` characters."""
     try:
         text = repr(v)
@@ -195,6 +204,20 @@ def _table(doc: _Doc, obj: dict, key: str, where: tuple) -> dict:
     if not isinstance(v, dict):
         raise doc.error(where + (key,), f"key {_keyname(where + (key,))!r} must be a table/object")
     return v
+
+
+def _columns(doc: _Doc, obj: dict, where: tuple, base: dict) -> dict:
+    """The ``columns`` mapping (standard name -> the log's column name), checked; an
+    experiment's own mapping replaces the session's."""
+    if "columns" not in obj:
+        return dict(base)
+    from ._table import ColumnMap
+
+    table = _table(doc, obj, "columns", where)
+    try:
+        return ColumnMap(table).as_dict()
+    except ValueError as err:
+        raise doc.error(where + ("columns",), f"{_keyname(where + ('columns',))}: {err}") from None
 
 
 def _units(doc: _Doc, obj: dict, where: tuple, base: Units) -> Units:
@@ -317,6 +340,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
     fs = _number(doc, value, "sample_rate_hz", (), positive=True)
     saturation = _number(doc, value, "saturation", (), required=False, positive=True)
     units = _units(doc, value, (), Units())
+    columns = _columns(doc, value, (), {})
     metadata = _table(doc, value, "metadata", ())
     extra = _warn_unknown(doc, value, _TOP_KEYS, ())
 
@@ -369,6 +393,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
         eunits = _units(doc, e, where, units)
         esat = _number(doc, e, "saturation", where, required=False, default=saturation,
                        positive=True)
+        ecolumns = _columns(doc, e, where, columns)
         dist = e.get("disturbance_hz", [])
         kp = where + ("disturbance_hz",)
         if not isinstance(dist, list):
@@ -386,7 +411,8 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
             psi_deg=psi, psi_measured_deg=psi_meas, dither_amplitude_deg=amp,
             dither_period_s=period, settle_s=settle, sample_rate_hz=efs, units=eunits,
             disturbance_hz=tuple(float(f) for f in dist), dither_start_s=start,
-            metadata=dict(emeta), extra=eextra, line=doc.line(where), saturation=esat))
+            metadata=dict(emeta), extra=eextra, line=doc.line(where), saturation=esat,
+            columns=ecolumns))
 
     return Manifest(path=path.resolve(), schema=schema, sample_rate_hz=fs, units=units,
                     experiments=out, metadata=dict(metadata), extra=extra,
