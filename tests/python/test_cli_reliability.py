@@ -289,3 +289,31 @@ def test_a_one_row_increment_log_needs_dt(increments, tmp_path, capsys):
     got = read_log(tmp_path / "o.csv", required=("t", "gx", "gy", "gz")).gyro
     expect = (inc[:1] - np.array(cal["bias_rad_s"]) * 0.01) @ np.array(cal["C"]).T
     np.testing.assert_allclose(got, expect, rtol=1e-13, atol=1e-18)
+
+
+@pytest.mark.parametrize("wrap", [ImportError, OSError, RuntimeError])
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupt_turned_into_another_error_is_still_an_interrupt(monkeypatch, capsys, wrap,
+                                                                      sig, code):
+    """A signal inside an extension's import (scipy's lazy `_highs` core: "ImportError:
+    initialization failed", seen under load in the simulate test above) or inside a clean-up
+    comes back as another exception whose cause or context is the KeyboardInterrupt: it is
+    the interrupt's exit code, not exit 1 with a misleading message."""
+    from gyrocal.cli import _main as cli_main
+    from gyrocal.cli import simulate as cli_simulate
+
+    def interrupted_run(args):
+        try:
+            if sig == signal.SIGTERM:
+                cli_main._on_sigterm(sig, None)
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as ki:
+            if wrap is ImportError:
+                raise wrap("initialization failed") from ki
+            raise wrap(9, "Bad file descriptor")     # implicit context, as in a finally
+
+    monkeypatch.setattr(cli_simulate, "run", interrupted_run)
+    code_seen = main(["simulate", "--scenario", "lab", "-o", "unused"])
+    err = capsys.readouterr().err
+    assert code_seen == code, err
+    assert f"interrupted ({signal.Signals(sig).name})" in err and "error" not in err, err

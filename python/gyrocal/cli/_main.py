@@ -254,6 +254,22 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt (SIGINT, or SIGTERM as :class:`_Terminated`) in ``exc``'s chain.
+
+    A signal inside an extension's import comes back as ``ImportError: initialization
+    failed`` raised from it (scipy's lazy ``_highs`` core), one inside a clean-up as an
+    ``OSError`` with it as context: the run was interrupted all the same."""
+    seen = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return e
+        seen.add(id(e))
+        e = e.__cause__ if e.__cause__ is not None else e.__context__
+    return None
+
+
 def _main(argv: list[str] | None) -> int:
     from .._errors import GyrocalError, InsufficientDataError, InvalidInputError, UnobservableError
 
@@ -264,7 +280,13 @@ def _main(argv: list[str] | None) -> int:
         return int(e.status)
     prog = f"gyrocal {args.command}"
     try:
-        return int(_handler(args.func)(args) or EXIT_OK)
+        try:
+            return int(_handler(args.func)(args) or EXIT_OK)
+        except Exception as e:
+            interrupt = _interrupt_behind(e)
+            if interrupt is not None:    # main() reports it: 130/143, not exit 1
+                raise interrupt from None
+            raise
     except UsageError as e:
         sys.stderr.write(f"{prog}: error: {e}\n")
         return EXIT_USAGE
