@@ -8,12 +8,16 @@ Exit codes (SPEC §7, docs/cli.md):
        -- the message on stderr is ``FILE:LINE: problem``; nothing is written
     1  anything else: an input file that does not exist or cannot be read, an output that
        exists (no --force), an I/O error, a missing optional dependency
+  130  interrupted by SIGINT (Ctrl-C), 143 by SIGTERM: 128 + the signal number, what a shell
+       reports for a process the signal killed; every output is then left as it was
 """
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import warnings
 
 from .._names import METHODS, SCENARIO_NAMES
 from ._usage import EXIT_BAD_INPUT, EXIT_OK, EXIT_OTHER, EXIT_USAGE, UsageError
@@ -121,6 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fail (exit 3) unless every angle and scale factor is observable")
     c.add_argument("--chunk-rows", type=_positive_int, default=65536, metavar="N",
                    help="rows per block when streaming the logs (default 65536)")
+    c.add_argument("--allow-implausible", action="store_true",
+                   help="write a solved model no INS could have (angles, scale factors or "
+                   "dither couplings far out of range) instead of exit 3; see docs/cli.md")
     c.add_argument("--columns", metavar="MAP", help="the logs' column names, e.g. "
                    "t=timestamp,gx=w_RS_S_x,... (a manifest 'columns' key overrides it)")
     c.add_argument("--quiet", action="store_true", help="do not print the report")
@@ -217,8 +224,67 @@ def _handler(name: str):
     return run
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that every clean-up path that
+    handles an interrupt (temporary files removed, the old session kept) handles it too."""
+
+    signum = signal.SIGTERM
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """A warning as one line, ``gyrocal: warning: ...``: no Python file name, line number or
+    source line (the default format shows the library's source)."""
+    (file or sys.stderr).write(f"gyrocal: warning: {message}\n")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``gyrocal`` console script; returns the exit code."""
+    """Entry point of the ``gyrocal`` console script; returns the exit code.
+
+    SIGTERM is handled like SIGINT (Ctrl-C) for the duration of the call: exit code 143 (130
+    for SIGINT), no traceback, no output or temporary file left behind -- at any moment,
+    start-up (the imports in here) included."""
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:   # not the main thread: signals are not ours to handle
+        pass
+    try:
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return _main(argv)
+    except KeyboardInterrupt as e:
+        signum = int(getattr(e, "signum", signal.SIGINT))
+        try:
+            sys.stderr.write(f"\ngyrocal: interrupted ({signal.Signals(signum).name})\n")
+        except (OSError, ValueError):
+            pass
+        return 128 + signum
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt (SIGINT, or SIGTERM as :class:`_Terminated`) in ``exc``'s chain.
+
+    A signal inside an extension's import comes back as ``ImportError: initialization
+    failed`` raised from it (scipy's lazy ``_highs`` core), one inside a clean-up as an
+    ``OSError`` with it as context: the run was interrupted all the same."""
+    seen = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return e
+        seen.add(id(e))
+        e = e.__cause__ if e.__cause__ is not None else e.__context__
+    return None
+
+
+def _main(argv: list[str] | None) -> int:
     from .._errors import GyrocalError, InsufficientDataError, InvalidInputError, UnobservableError
 
     parser = build_parser()
@@ -228,7 +294,13 @@ def main(argv: list[str] | None = None) -> int:
         return int(e.status)
     prog = f"gyrocal {args.command}"
     try:
-        return int(_handler(args.func)(args) or EXIT_OK)
+        try:
+            return int(_handler(args.func)(args) or EXIT_OK)
+        except Exception as e:
+            interrupt = _interrupt_behind(e)
+            if interrupt is not None:    # main() reports it: 130/143, not exit 1
+                raise interrupt from None
+            raise
     except UsageError as e:
         sys.stderr.write(f"{prog}: error: {e}\n")
         return EXIT_USAGE
@@ -239,9 +311,6 @@ def main(argv: list[str] | None = None) -> int:
     except FileExistsError as e:
         sys.stderr.write(f"{prog}: error: {e}\n")
         return EXIT_OTHER
-    except KeyboardInterrupt:
-        sys.stderr.write(f"\n{prog}: interrupted\n")
-        return 130
     except (OSError, ImportError, GyrocalError) as e:
         sys.stderr.write(f"{prog}: error: {e}\n")
         if os.environ.get("GYROCAL_TRACEBACK"):

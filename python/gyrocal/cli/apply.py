@@ -34,42 +34,47 @@ def _units(kind: str, in_units: str | None, out_units: str | None):
 
 
 class _Steps:
-    """Checks that the t column is uniform and yields the sample interval (increments)."""
+    """Checks that the t column is uniform and yields the sample interval (increments).
+
+    The interval is the step between the first two rows of the log, wherever the chunk
+    borders fall (a chunk of one row carries its time into the next), and every later step,
+    the ones across chunk borders included, is checked against it.  So the result never
+    depends on ``--chunk-rows``.
+    """
 
     def __init__(self, path, time_factor: float) -> None:
         self.path = path
         self.factor = time_factor
-        self.dt = None
-        self.last = None
-        self.last_line = None
+        self.dt: float | None = None
+        self.last: float | None = None      # time of the last row seen, s
 
-    def feed(self, chunk) -> float:
+    def feed(self, chunk) -> float | None:
+        """Check ``chunk``'s times; return dt (s), or None while fewer than two rows were seen."""
         from ..files import FileFormatError
 
         t = chunk.numeric("t") * self.factor
+        if t.size == 0:
+            return self.dt
         lines0 = chunk.first_line
-        if self.last is not None:
-            t_all = np.concatenate([[self.last], t])
-            offset = -1
-        else:
-            t_all = t
-            offset = 0
+        t_all = t if self.last is None else np.concatenate([[self.last], t])
+        offset = 0 if self.last is None else -1
+        self.last = float(t[-1])
         d = np.diff(t_all)
+        if d.size == 0:
+            return self.dt
         if self.dt is None:
-            if d.size == 0:
-                return float("nan")
             self.dt = float(d[0])
-            if not self.dt > 0:
-                line = None if lines0 is None else lines0 + 1
-                raise FileFormatError(self.path, line, f"time does not increase (dt = {self.dt!r} s)")
+            if not self.dt > 0:   # NaN included
+                i = 1 + offset
+                line = None if lines0 is None else lines0 + i
+                raise FileFormatError(self.path, line, f"time does not increase "
+                                      f"(dt = {self.dt:.9g} s at row {chunk.start + i})")
         bad = np.flatnonzero(~(np.abs(d - self.dt) <= 1e-6 * self.dt))
         if bad.size:
             i = int(bad[0]) + 1 + offset    # row index in this chunk of the later sample
             line = None if lines0 is None else lines0 + i
-            row = chunk.start + i
-            raise FileFormatError(self.path, line, f"non-uniform time step at row {row} "
-                                  f"({d[bad[0]]!r} s, expected {self.dt!r} s); pass --dt")
-        self.last = float(t[-1]) if t.size else self.last
+            raise FileFormatError(self.path, line, f"non-uniform time step at row {chunk.start + i} "
+                                  f"({float(d[bad[0]]):.9g} s, expected {self.dt:.9g} s); pass --dt")
         return self.dt
 
 
@@ -157,7 +162,7 @@ def _progress(src, in_fmt):
 
 def run(args) -> int:
     from ..calibration import Calibration
-    from ..files import check_writable
+    from ..files import check_not_an_input, check_writable, describe_path
 
     if getattr(args, "dask", None):
         from ..dask import apply_dataset_cli
@@ -167,11 +172,16 @@ def run(args) -> int:
     in_fmt, out_fmt = _formats(args, src, dst)
     u_in, u_out = _units(args.kind, args.in_units, args.units)
     cmap = _column_map(args)
-    if src != "-" and not src.is_file():
-        raise FileNotFoundError(f"input log {src} does not exist")
+    if src != "-":
+        if not src.is_file():
+            raise FileNotFoundError(f"input log {src} {describe_path(src)}, not a regular file"
+                                    if src.exists() else f"input log {src} does not exist")
     if dst != "-":
-        if src != "-" and dst.exists() and os.path.samefile(src, dst):
-            raise FileExistsError(f"{dst} is the input; inputs are never modified (choose another -o)")
+        # inputs are never modified, not even with --force: the log and the calibration file
+        # are compared by path and by (device, inode), so symbolic and hard links count too
+        if src != "-":
+            check_not_an_input(dst, [src], "the input log")
+        check_not_an_input(dst, [args.cal], "the calibration file")
         check_writable(dst, args.force)
 
     cal = Calibration.load(args.cal)
@@ -195,8 +205,8 @@ def apply_file(src, dst, cal, *, kind: str = "rate", in_units: str | None = None
     The work of ``gyrocal apply``, also run by ``gyrocal.dask`` on each file of a dataset.
     Returns ``(rows, has_bias)``.
     """
-    from ..files import (GYRO_COLUMNS, ColumnMap, iter_table, log_format, open_log_writer,
-                         unit_factor)
+    from ..files import (GYRO_COLUMNS, ColumnMap, FileFormatError, iter_table, log_format,
+                         open_log_writer, unit_factor)
 
     in_fmt = in_fmt or log_format(src)
     out_fmt = out_fmt or log_format(dst)
@@ -212,6 +222,10 @@ def apply_file(src, dst, cal, *, kind: str = "rate", in_units: str | None = None
     # CSV -> CSV keeps every other column as text (t included: read as a number only for
     # the step check); other outputs want numbers
     numeric = GYRO_COLUMNS if (in_fmt == "csv" and out_fmt == "csv") else None
+    # Blocks of at least two rows when dt comes from t: the first block then holds the first
+    # interval, so no row waits for (or guesses) it, and the output is bitwise the same for
+    # every chunk_rows (the compensator's result does not depend on the block).
+    chunk_rows = max(int(chunk_rows), 2) if steps is not None else int(chunk_rows)
 
     writer = None
     rows = 0
@@ -227,8 +241,10 @@ def apply_file(src, dst, cal, *, kind: str = "rate", in_units: str | None = None
                 y = comp.apply(x, out=x)
             else:
                 step = dt if dt is not None else (steps.feed(ch) if steps else 1.0)
-                if not np.isfinite(step):   # a one-row log: no interval to read, no bias to remove
-                    step = 1.0
+                if step is None:   # a one-row log: no interval to read the bias's share from
+                    raise FileFormatError(src, ch.first_line, "one sample only: the sample "
+                                          "interval cannot be read from the t column to remove "
+                                          "the bias from an increment; pass --dt")
                 y = comp.apply_increment(x, float(step), out=x)
             if f_out != 1.0:
                 y /= f_out

@@ -28,21 +28,17 @@ class _ExperimentBar:
 
 
 def _progress_bar(manifest):
-    try:
-        if not sys.stderr.isatty():
-            return None
-        from ..files import load_manifest
-        return _ExperimentBar(len(load_manifest(manifest).experiments))
-    except Exception:  # noqa: BLE001 - the real load below reports any problem
+    """A bar over the loaded manifest's experiments, or None off a terminal."""
+    if not sys.stderr.isatty():
         return None
+    return _ExperimentBar(len(manifest.experiments))
 
 
 def run(args) -> int:
     from ..calibration import calibrate
-    from ..files import check_writable
+    from ..files import check_not_an_input, check_writable, load_manifest
 
-    check_writable(args.output, args.force)          # fail before the work, not after
-    columns = None
+    columns = None                   # a usage mistake (exit 2) before any file is read
     if getattr(args, "columns", None):
         from ..files import parse_columns_option
         from ._usage import UsageError
@@ -50,11 +46,18 @@ def run(args) -> int:
             columns = parse_columns_option(args.columns)
         except ValueError as err:
             raise UsageError(str(err)) from None
-    bar = _progress_bar(args.manifest)
+    # Every check before the work: the output is none of the inputs (the manifest, any log,
+    # through symbolic and hard links too) and does not exist unless --force.
+    manifest = load_manifest(args.manifest)
+    check_not_an_input(args.output, [args.manifest], "the session manifest")
+    for e in manifest.experiments:
+        check_not_an_input(args.output, [e.file], f"the log of experiment {e.name!r}")
+    check_writable(args.output, args.force)
+    bar = _progress_bar(manifest)
     try:
-        cal = calibrate(args.manifest, method=args.method, require_all=args.require_all,
-                        chunk_rows=args.chunk_rows, columns=columns,
-                        progress=None if bar is None else bar.step)
+        cal = calibrate(manifest, method=args.method, require_all=args.require_all,
+                        chunk_rows=args.chunk_rows, allow_implausible=args.allow_implausible,
+                        columns=columns, progress=None if bar is None else bar.step)
     finally:
         if bar is not None:
             bar.close()

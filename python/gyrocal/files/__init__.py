@@ -5,7 +5,9 @@ Pure Python (numpy; pyarrow for fast CSV, Parquet and Arrow IPC; h5py for HDF5 l
 bad input is a :class:`FileFormatError` (a :class:`gyrocal.InvalidInputError`) whose message
 is ``"FILE:LINE: problem"``.  Writes are atomic and never overwrite without ``force``.
 """
-from .atomic import AtomicFile, atomic_write_bytes, atomic_write_text, check_writable
+from ._inputs import describe_path, read_small_file
+from .atomic import (AtomicFile, atomic_write_bytes, atomic_write_text, check_not_an_input,
+                     check_writable)
 from .calibration_file import CALIBRATION_SCHEMA, read_calibration_file, write_calibration_file
 from .calibration_image import (CalibrationImage, CalibrationImageError, document_from_image,
                                 image_from_document, pack_image, unpack_image)
@@ -33,4 +35,5 @@ __all__ = [
     "CalibrationImage", "CalibrationImageError", "pack_image", "unpack_image",
     "image_from_document", "document_from_image",
     "AtomicFile", "atomic_write_text", "atomic_write_bytes", "check_writable",
+    "check_not_an_input", "describe_path", "read_small_file",
 ]

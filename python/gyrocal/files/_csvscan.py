@@ -21,7 +21,7 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
-from .errors import FileFormatError
+from .errors import MESSAGE_VALUE_CHARS, FileFormatError
 
 __all__ = ["MAX_LINE_BYTES", "MAX_COLUMNS", "NUMBER", "show", "read_header", "scan_rows", "cell_problem",
            "parse_numbers"]
@@ -35,7 +35,6 @@ MAX_LINE_BYTES = 1 << 20
 NUMBER = re.compile(r"[ \t]*[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
                     r"|(?i:inf(?:inity)?|nan))[ \t]*", re.ASCII)
 
-_SHOW_CHARS = 40
 
 #: Most columns accepted in a header: a log needs six; pyarrow keeps per-column state, so a
 #: 1 MiB header of 300 000 short names would take gigabytes.
@@ -43,10 +42,10 @@ MAX_COLUMNS = 10000
 
 
 def show(text: str) -> str:
-    """``repr`` of a value for a message, at most ~40 characters (a hostile file can hold a
-    megabyte in one cell)."""
-    if len(text) > _SHOW_CHARS:
-        return repr(text[:_SHOW_CHARS]) + f"... ({len(text)} characters)"
+    """``repr`` of a value for a message, cut at :data:`errors.MESSAGE_VALUE_CHARS` (a hostile
+    file can hold a megabyte in one cell)."""
+    if len(text) > MESSAGE_VALUE_CHARS:
+        return repr(text[:MESSAGE_VALUE_CHARS]) + f"... ({len(text)} characters)"
     return repr(text)
 
 

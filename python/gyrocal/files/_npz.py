@@ -22,7 +22,7 @@ from numpy.lib import format as npformat
 
 from ._arrays import check_arrays
 from ._table import ColumnMap, TableChunk
-from .errors import FileFormatError
+from .errors import MESSAGE_VALUE_CHARS, FileFormatError
 
 __all__ = ["iter_npz", "NpzLogWriter"]
 
@@ -45,7 +45,7 @@ def _header(path, name, fh) -> tuple:
                                           f"which is never loaded)")
     if dtype.itemsize > _MAX_ITEM_BYTES:
         raise FileFormatError(path, None, f"member {name!r} has {dtype.itemsize}-byte items "
-                                          f"(dtype {str(dtype)[:40]}); a log column has at most "
+                                          f"(dtype {str(dtype)[:MESSAGE_VALUE_CHARS]}); a log column has at most "
                                           f"{_MAX_ITEM_BYTES}")
     if fortran and len(shape) > 1:
         raise FileFormatError(path, None, f"member {name!r} is in Fortran order; save it "
