@@ -275,7 +275,9 @@ def test_export_bad_input_exits_3_and_writes_nothing(full_cal, tmp_path, capsys)
     bad.write_text(json.dumps(doc))
     capsys.readouterr()
     assert main(["export", str(bad), "-o", str(tmp_path / "out.bin")]) == 3
-    assert "M and C are not inverses" in capsys.readouterr().err
+    # the calibration file's own read check (issue 14) names it before the image writer could
+    err = capsys.readouterr().err
+    assert "'C' is not the inverse of 'M'" in err and "notinv.json" in err
     assert not (tmp_path / "out.bin").exists()
 
 

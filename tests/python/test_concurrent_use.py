@@ -21,6 +21,12 @@ FS, T0, THETA0 = 100.0, 20.0, 0.087
 TIME_LIMIT_S = 60.0  # per test; collisions come within milliseconds on an idle machine
 
 
+
+#: The guard is the subject here, not the estimate: the plain ls keeps result() at a
+#: millisecond, so that a reader calling it back to back does not starve the pusher (the ls at
+#: sea's result() takes a few hundred ms, docs/performance.md).
+PLAIN = dict(kinematic_regressors=False, max_lines=0)
+
 def record(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = np.arange(n) / FS
     w = 2 * np.pi / T0
@@ -48,11 +54,11 @@ def test_concurrent_use_error_is_a_runtime_error():
 def test_estimator_push_and_result_from_two_threads():
     n, chunk = 60_000, 3_000
     t, theta, gyro = record(n)
-    single = gyrocal.DitherEstimator(FS, T0, THETA0, settle_s=0.0)
+    single = gyrocal.DitherEstimator(FS, T0, THETA0, settle_s=0.0, **PLAIN)
     single.push(t, theta, gyro)
     expected = single.result()
 
-    est = gyrocal.DitherEstimator(FS, T0, THETA0, settle_s=0.0)
+    est = gyrocal.DitherEstimator(FS, T0, THETA0, settle_s=0.0, **PLAIN)
     barrier = threading.Barrier(2)
     done = threading.Event()
     refused = {"push": 0, "other": 0}
