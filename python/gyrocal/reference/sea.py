@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .common import EstimatorConfig, InsufficientDataError, block_length, disturbance_lines
+from .common import EstimatorConfig, InsufficientDataError, block_length
 
 __all__ = ["SeaFit", "fit_sea", "block_table", "MAX_SEA_REGRESSORS",
            "GOLDEN_STEPS", "ZERO_PAD"]
@@ -28,7 +28,6 @@ ZERO_PAD = 4
 REFINE_PASSES = 3
 RCOND_MIN = 1e-12
 _LN2 = math.log(2.0)
-_DEBUG: dict = {}
 _GOLD = (math.sqrt(5.0) - 1.0) / 2.0
 
 
@@ -383,7 +382,6 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                 break
             just_added = True
         found = lines[n_declared:]
-        _DEBUG[i] = (tau, e, v)
 
         # sigma: batch projections of the residual on the Hann-windowed dither line, against
         # their exact expectation for white noise (docs)
@@ -392,7 +390,6 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         cov_unit = G @ (X.T @ (X * (v * v / np.where(Lg > 0, Lg, 1.0))[:, None])) @ G
         Z = 0.0
         E = 0.0
-        XtQ_all = X.T @ q                                     # not per batch: columns split below
         for kb in range(nb):
             sel = batch == kb
             Qk = np.zeros((len(v), 2))
@@ -401,7 +398,6 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             Z += float(z @ z)
             MQ = Qk - Vx @ (G @ (X.T @ Qk))
             E += float(np.sum(MQ[bt.good] ** 2 / Lg[bt.good, None]))
-        del XtQ_all
         sigma2 = Z / E if E > 0 else float("nan")
         W = np.zeros((2, X.shape[1]))
         W[0, 0], W[0, 2], W[1, 1], W[1, 3] = 1.0, ubar, 1.0, ubar
@@ -413,7 +409,5 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         channels.append(ChannelFit(beta=beta, phasor=complex(pc - 1j * ps), cov_pc_ps=cov,
                                    sigma2=sigma2, bias=bias, lines_hz=found, n_regressors=X.shape[1]))
     used = int(bt.L[bt.good].sum())
-    global LAST
-    LAST = SeaFit(K=K, ubar=ubar, theta_phasor=complex(Theta), theta_slope=complex(X1),
+    return SeaFit(K=K, ubar=ubar, theta_phasor=complex(Theta), theta_slope=complex(X1),
                   channels=channels, samples_used=used)
-    return LAST
