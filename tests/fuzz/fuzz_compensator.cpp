@@ -13,6 +13,7 @@
 // long-double reference.
 #include <cmath>
 #include <cstring>
+#include <utility>
 #include <vector>
 
 #include "fuzz_input.hpp"
@@ -215,7 +216,15 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
             saved = buf;
             const double *ip = buf.data() + ioff;
             double *opp = buf.data() + ooff;
-            const bool valid = stride_ok(is) && stride_ok(os) && !(ip == opp && is != os) &&
+            // Partial overlap of the input and output blocks (their element extents meet, not
+            // the exact in-place case) is refused since issue 14, as gyrocal.h documents.
+            auto extent = [](int off, ptrdiff_t s, size_t rows) {
+                const ptrdiff_t last = rows > 0 ? static_cast<ptrdiff_t>(rows - 1) * s : 0;
+                return std::pair<ptrdiff_t, ptrdiff_t>(off + (last < 0 ? last : 0), off + (last > 0 ? last : 0) + 3);
+            };
+            const auto ei = extent(ioff, is, n), eo = extent(ooff, os, n);
+            const bool partial = n > 0 && !(ip == opp && is == os) && ei.first < eo.second && eo.first < ei.second;
+            const bool valid = stride_ok(is) && stride_ok(os) && !(ip == opp && is != os) && !partial &&
                                (which != 1 || (std::isfinite(dt) && dt > 0.0));
             const Calibration cal = get(comp);
             gyrocal_status st;

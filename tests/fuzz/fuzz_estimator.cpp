@@ -32,7 +32,8 @@ using fuzz::Reader;
 constexpr size_t kMaxSamples = 1u << 15;
 constexpr int kMaxOps = 256;
 constexpr int kMaxResults = 12;
-constexpr uint32_t kKnownFlags = 0x7Fu;
+// GYROCAL_FLAG_* up to SPIKES (0x100), SEA_OFF (0x80) included.
+constexpr uint32_t kKnownFlags = 0x1FFu;
 
 static_assert(sizeof(gyrocal_method) == sizeof(int32_t), "the harness writes method as an int");
 
