@@ -90,6 +90,9 @@ def test_estimator_push_and_result_from_two_threads():
                         refused["other"] += 1
                     except gyrocal.InsufficientDataError:
                         pass
+                # a breath between rounds: back to back, the reader could hold the handle so
+                # much of the time that the pusher starved past the join timeout
+                time.sleep(0.0005)
         except BaseException as e:  # noqa: BLE001
             errors.append(e)
 
