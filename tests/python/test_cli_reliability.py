@@ -37,9 +37,17 @@ def digest(folder):
     return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
 
 
+def _default_signals():
+    # A job started in the background of a non-interactive shell (nohup, `cmd &`, some CI
+    # runners) inherits SIGINT as ignored, and Python then installs no KeyboardInterrupt: give
+    # the child the terminal user's default, which is what these tests are about.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*argv, cwd=None):
     proc = subprocess.Popen([sys.executable, "-c", _LAUNCH, *map(str, argv)], cwd=cwd,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=_default_signals)
     assert proc.stdout.read(1) == b"R"
     return proc
 
