@@ -12,7 +12,7 @@ from typing import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from ._table import ColumnMap, TableChunk, check_names, f64_to_arrow
+from ._table import CommitOnExit, ColumnMap, TableChunk, check_names, f64_to_arrow
 from .errors import FileFormatError
 
 __all__ = ["pyarrow_module", "iter_parquet", "iter_arrow_ipc", "rechunk", "ParquetLogWriter",
@@ -140,7 +140,7 @@ def _to_arrow(c):
     return f64_to_arrow(a)
 
 
-class _ArrowWriterBase:
+class _ArrowWriterBase(CommitOnExit):
     def __init__(self, path, names: Sequence[str], force: bool) -> None:
         from .logs import _LogWriterBase
 
@@ -191,14 +191,6 @@ class _ArrowWriterBase:
         finally:
             self._base.atomic.abort()
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.commit()
-        else:
-            self.abort()
 
 
 class ParquetLogWriter(_ArrowWriterBase):

@@ -17,7 +17,7 @@ from typing import Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from ._csvscan import MAX_LINE_BYTES, read_header, scan_rows
-from ._table import ColumnMap, TableChunk, check_names, f64_to_arrow
+from ._table import CommitOnExit, ColumnMap, TableChunk, check_names, f64_to_arrow
 from .errors import FileFormatError
 
 __all__ = ["arrow_csv_available", "iter_csv", "CsvLogWriter"]
@@ -179,7 +179,7 @@ def _csv_name(name: str) -> str:
     return name
 
 
-class CsvLogWriter:
+class CsvLogWriter(CommitOnExit):
     """Streaming atomic CSV writer (pyarrow when installed): ``write`` takes a mapping
     name -> float array (written in the shortest text that reads back to the same double) or
     text (a list of str, a str array or a pyarrow string array, written as it is, quoted only
@@ -250,11 +250,3 @@ class CsvLogWriter:
     def abort(self) -> None:
         self._base.atomic.abort()
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.commit()
-        else:
-            self.abort()

@@ -14,7 +14,7 @@ from typing import Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from ._arrays import check_arrays
-from ._table import ColumnMap, TableChunk
+from ._table import CommitOnExit, ColumnMap, TableChunk
 from .errors import FileFormatError
 
 __all__ = ["iter_hdf5", "Hdf5LogWriter", "h5py_module"]
@@ -60,7 +60,7 @@ def iter_hdf5(path, chunk_rows: int, required: Iterable[str], cmap: ColumnMap) -
             yield TableChunk(path, names, start, None, cols, min(chunk_rows, n - start), cmap)
 
 
-class Hdf5LogWriter:
+class Hdf5LogWriter(CommitOnExit):
     """Streaming atomic HDF5 writer: one resizable dataset per column."""
 
     def __init__(self, path, names: Sequence[str], force: bool = False) -> None:
@@ -113,11 +113,3 @@ class Hdf5LogWriter:
         finally:
             self._base.atomic.abort()
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.commit()
-        else:
-            self.abort()

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.lib import format as npformat
 
 from ._arrays import check_arrays
-from ._table import ColumnMap, TableChunk
+from ._table import CommitOnExit, ColumnMap, TableChunk
 from .errors import MESSAGE_VALUE_CHARS, FileFormatError
 
 __all__ = ["iter_npz", "NpzLogWriter"]
@@ -106,7 +106,7 @@ def iter_npz(path, chunk_rows: int, required: Iterable[str], cmap: ColumnMap) ->
                 fh.close()
 
 
-class NpzLogWriter:
+class NpzLogWriter(CommitOnExit):
     """Atomic NPZ writer in constant memory: each block is appended to a per-column spool
     file beside the target; ``commit`` writes the archive (stored, zip64) and renames it."""
 
@@ -181,11 +181,3 @@ class NpzLogWriter:
         self._close_spools()
         self._base.atomic.abort()
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.commit()
-        else:
-            self.abort()

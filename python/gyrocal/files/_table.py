@@ -267,3 +267,17 @@ class TableChunk:
             except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
                 return np.array(a.to_pylist())
         return a.to_numpy(zero_copy_only=False)
+
+
+class CommitOnExit:
+    """Context-manager protocol of the log writers: ``commit()`` when the block ends normally,
+    ``abort()`` when it raises (the writer class defines both)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.abort()
