@@ -58,52 +58,60 @@ def test_estimator_push_and_result_from_two_threads():
     single.push(t, theta, gyro)
     expected = single.result()
 
-    est = gyrocal.DitherEstimator(FS, T0, THETA0, settle_s=0.0, **PLAIN)
-    barrier = threading.Barrier(2)
-    done = threading.Event()
-    refused = {"push": 0, "other": 0}
-    errors: list[BaseException] = []
+    # A collision needs one thread inside the library while the other arrives, and a push of
+    # one chunk is tens of microseconds: one round can pass without one on a loaded machine (it
+    # did, in CI). So repeat whole rounds, each on a fresh handle and each checked bitwise,
+    # until the threads have collided or the time limit is reached.
+    deadline = time.monotonic() + TIME_LIMIT_S / 2
+    collisions = 0
+    while collisions == 0 and time.monotonic() < deadline:
+        est = gyrocal.DitherEstimator(FS, T0, THETA0, settle_s=0.0, **PLAIN)
+        barrier = threading.Barrier(2)
+        done = threading.Event()
+        refused = {"push": 0, "other": 0}
+        errors: list[BaseException] = []
 
-    def pusher() -> None:
-        try:
-            barrier.wait()
-            i = 0
-            while i < n:
-                try:
-                    est.push(t[i:i + chunk], theta[i:i + chunk], gyro[i:i + chunk])
-                    i += chunk
-                except gyrocal.ConcurrentUseError:
-                    refused["push"] += 1  # refused before touching the handle: push it again
-        except BaseException as e:  # noqa: BLE001 - reported by the main thread
-            errors.append(e)
-        finally:
-            done.set()
-
-    def reader() -> None:
-        try:
-            barrier.wait()
-            while not done.is_set():
-                for call in (est.result, lambda: est.samples, est.result):
+        def pusher() -> None:
+            try:
+                barrier.wait()
+                i = 0
+                while i < n:
                     try:
-                        call()
+                        est.push(t[i:i + chunk], theta[i:i + chunk], gyro[i:i + chunk])
+                        i += chunk
                     except gyrocal.ConcurrentUseError:
-                        refused["other"] += 1
-                    except gyrocal.InsufficientDataError:
-                        pass
-                # a breath between rounds: back to back, the reader could hold the handle so
-                # much of the time that the pusher starved past the join timeout
-                time.sleep(0.0005)
-        except BaseException as e:  # noqa: BLE001
-            errors.append(e)
+                        refused["push"] += 1  # refused before touching the handle: push again
+            except BaseException as e:  # noqa: BLE001 - reported by the main thread
+                errors.append(e)
+            finally:
+                done.set()
 
-    run_threads(pusher, reader)
-    assert not errors, errors
-    assert refused["push"] + refused["other"] > 0, "the threads never collided"
-    got = est.result()
-    assert est.samples == n
-    np.testing.assert_array_equal(got.coupling, expected.coupling)
-    np.testing.assert_array_equal(got.quadrature, expected.quadrature)
-    np.testing.assert_array_equal(got.coupling_std, expected.coupling_std)
+        def reader() -> None:
+            try:
+                barrier.wait()
+                while not done.is_set():
+                    for call in (est.result, lambda: est.samples, est.result):
+                        try:
+                            call()
+                        except gyrocal.ConcurrentUseError:
+                            refused["other"] += 1
+                        except gyrocal.InsufficientDataError:
+                            pass
+                    # a breath between rounds: back to back, the reader could hold the handle
+                    # so much of the time that the pusher starved past the join timeout
+                    time.sleep(0.0005)
+            except BaseException as e:  # noqa: BLE001
+                errors.append(e)
+
+        run_threads(pusher, reader)
+        assert not errors, errors
+        collisions += refused["push"] + refused["other"]
+        got = est.result()
+        assert est.samples == n
+        np.testing.assert_array_equal(got.coupling, expected.coupling)
+        np.testing.assert_array_equal(got.quadrature, expected.quadrature)
+        np.testing.assert_array_equal(got.coupling_std, expected.coupling_std)
+    assert collisions > 0, "the threads never collided"
 
 
 def test_estimator_two_pushers_one_refused_each_time():
