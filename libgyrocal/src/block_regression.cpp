@@ -281,6 +281,12 @@ const BlockRegression::LocalNormal &BlockRegression::local_normal(int64_t length
     if (const LocalNormal *hit = find_local(length)) return *hit;
     LocalNormal &c = local_[local_next_];
     local_next_ = (local_next_ + 1) % static_cast<int>(sizeof local_ / sizeof local_[0]);
+    fill_local(c, length);
+    return c;
+}
+
+// The table of one length into slot c (also what load() rebuilds each saved slot with).
+void BlockRegression::fill_local(LocalNormal &c, int64_t length) {
     c.length = length;
     for (int f = 0; f < n_freq_; ++f) {
         const cplx z = std::polar(1.0, omega_[f] * (static_cast<double>(length) * setup_->dt));
@@ -321,7 +327,6 @@ const BlockRegression::LocalNormal &BlockRegression::local_normal(int64_t length
         for (; i < S; ++i) cj[i] = 0.0;
     }
     c.n_blocks = j;
-    return c;
 }
 
 // The block's regressor sums from the phasors at its first sample, its start in periods (ub)
@@ -826,6 +831,212 @@ gyrocal_status BlockRegression::solve(RegressionSolution &out, ErrorSlot &slot) 
     }
     for (int k = 0; k < n_series_; ++k) out.sigma2[k] = expected_unit > 0.0 ? z[k] / expected_unit : NAN;
     return GYROCAL_OK;
+}
+
+// ---- saved state (docs/estimators.md "Pickling") ------------------------------------------
+// Written in this order, read back in the same order. Only the used parts of the fixed
+// arrays are written (P regressors, n_series series, n_freq frequencies, the blocks a period
+// store holds, the batches a noise level keeps); what configure() derives (the layout, the
+// frequencies, the workspace, setup_) is the fresh regression's own.
+
+void BlockRegression::save(StateWriter &w) const {
+    const int P = P_;
+    for (const Kernel &k : kernels_) w.put(k.length);
+    for (const LocalNormal &c : local_) w.put(c.length);
+    w.put(local_next_);
+    w.put(static_cast<int>(local_cur_ - local_));
+    w.put(map_cur_.uk);
+    w.put_array(map_cur_.c, static_cast<size_t>(n_freq_));
+    w.put_array(map_cur_.s, static_cast<size_t>(n_freq_));
+    w.put_array(step_c_, static_cast<size_t>(n_freq_));
+    w.put_array(step_s_, static_cast<size_t>(n_freq_));
+    w.put(period_start_);
+    w.put(period_length_);
+    w.put(m_);
+    w.put(period_index_);
+    w.put(period_end_);
+    w.put(block_start_);
+    w.put(block_end_);
+    w.put(block_index_);
+    w.put_array(block_sum_, kMaxSeries);
+    w.put(block_count_);
+    w.put_bool(block_bad_);
+    for (int f = 0; f < 2; ++f) w.put_array(ah_period_[f], static_cast<size_t>(P));
+    w.put_array(&ah2_period_[0][0], 4);
+    w.put(period_samples_);
+    w.put(period_dropped_);
+    w.put(periods_);
+    w.put(samples_committed_);
+    w.put_array(a_, static_cast<size_t>(P) * static_cast<size_t>(P));
+    for (int k = 0; k < n_series_; ++k) w.put_array(b_[k], static_cast<size_t>(P));
+    for (const NoiseLevel &level : levels_) {
+        w.put(level.periods_in_part);
+        w.put(level.batches);
+        // An empty part is all zeros (reset() and every completed batch clear it).
+        if (level.periods_in_part > 0) {
+            for (int f = 0; f < 2; ++f) w.put_array(level.a_part[f], static_cast<size_t>(P));
+            w.put_array(&level.a2_part[0][0], 4);
+            for (int k = 0; k < n_series_; ++k) w.put_array(level.b_part[k], 2);
+        }
+        if (!need_noise_) continue;
+        const size_t nb = static_cast<size_t>(std::min<int64_t>(level.batches, kBatchesKept));
+        w.put_vector(level.a_kept, nb * static_cast<size_t>(2 * P));
+        w.put_vector(level.a2_kept, nb * 4);
+        w.put_vector(level.b_kept, nb * static_cast<size_t>(2 * n_series_));
+    }
+    auto store = [&](const PeriodStore &p) {
+        w.put(p.n_blocks);
+        w.put(p.start);
+        w.put(p.length);
+        w.put_vector(p.y, static_cast<size_t>(p.n_blocks) * static_cast<size_t>(n_series_));
+        w.put_vector(p.bad, static_cast<size_t>(p.n_blocks));
+    };
+    store(current_);
+    for (const PeriodStore &p : first_) store(p);
+    for (const PeriodStore &p : ring_) store(p);
+}
+
+bool BlockRegression::load_store(StateReader &r, PeriodStore &p) {
+    r.get(p.n_blocks);
+    r.get(p.start);
+    r.get(p.length);
+    if (!r.ok()) return false;
+    const size_t max_blocks = p.bad.size();
+    if (p.n_blocks < 0 || static_cast<size_t>(p.n_blocks) > max_blocks)
+        return r.fail("regression: a period store's block count is out of range");
+    size_t n = 0;
+    const size_t nb = static_cast<size_t>(p.n_blocks);
+    if (!r.get_vector(p.y, nb * static_cast<size_t>(n_series_), n, "regression: period store data too long"))
+        return false;
+    if (n != nb * static_cast<size_t>(n_series_)) return r.fail("regression: period store data length");
+    if (!r.get_vector(p.bad, nb, n, "regression: period store flags too long")) return false;
+    if (n != nb) return r.fail("regression: period store flags length");
+    return true;
+}
+
+bool BlockRegression::load(StateReader &r) {
+    const int P = P_;
+    const double n0 = setup_->samples_per_period;
+    const int64_t D = setup_->block_length;
+    const int64_t max_period = static_cast<int64_t>(std::ceil(n0)) + 1;
+    int kernel_length[3], local_cur = -1;
+    int64_t local_length[2];
+    for (int &l : kernel_length) r.get(l);
+    for (int64_t &l : local_length) r.get(l);
+    r.get(local_next_);
+    r.get(local_cur);
+    r.get(map_cur_.uk);
+    r.get_array(map_cur_.c, static_cast<size_t>(n_freq_));
+    r.get_array(map_cur_.s, static_cast<size_t>(n_freq_));
+    r.get_array(step_c_, static_cast<size_t>(n_freq_));
+    r.get_array(step_s_, static_cast<size_t>(n_freq_));
+    r.get(period_start_);
+    r.get(period_length_);
+    r.get(m_);
+    r.get(period_index_);
+    r.get(period_end_);
+    r.get(block_start_);
+    r.get(block_end_);
+    r.get(block_index_);
+    r.get_array(block_sum_, kMaxSeries);
+    r.get(block_count_);
+    r.get_bool(block_bad_);
+    for (int f = 0; f < 2; ++f) r.get_array(ah_period_[f], static_cast<size_t>(P));
+    r.get_array(&ah2_period_[0][0], 4);
+    r.get(period_samples_);
+    r.get(period_dropped_);
+    r.get(periods_);
+    r.get(samples_committed_);
+    r.get_array(a_, static_cast<size_t>(P) * static_cast<size_t>(P));
+    for (int k = 0; k < n_series_; ++k) r.get_array(b_[k], static_cast<size_t>(P));
+    if (!r.ok()) return false;
+
+    // The clock: every index follows from the period number and the samples of the current
+    // block (start_period / close_block), so a state off that layout is refused before any
+    // of it can index an array. The period number is bounded so no product overflows.
+    if (periods_ < 0 || period_index_ != periods_ || !((static_cast<double>(periods_) + 1.0) * n0 < 0x1p61))
+        return r.fail("regression: period count out of range");
+    const int64_t k = period_index_;
+    const int64_t start = k == 0 ? 0 : round_half_away(static_cast<double>(k) * n0);
+    if (period_start_ != start || period_end_ != round_half_away(static_cast<double>(k + 1) * n0) ||
+        period_length_ != period_end_ - period_start_ || period_length_ < 1 || period_length_ > max_period)
+        return r.fail("regression: the current period is off the period grid");
+    const int64_t max_blocks = static_cast<int64_t>(current_.bad.size());
+    if (block_index_ < 0 || block_index_ >= max_blocks ||
+        block_start_ != period_start_ + static_cast<int64_t>(block_index_) * D || block_start_ >= period_end_ ||
+        block_end_ != std::min<int64_t>(block_start_ + D, period_end_))
+        return r.fail("regression: the current block is off the block grid");
+    if (block_count_ < 0 || block_count_ >= block_end_ - block_start_ || m_ != block_start_ + block_count_)
+        return r.fail("regression: sample count of the current block out of range");
+    if (period_dropped_ < 0 || period_dropped_ > block_index_ || period_samples_ < 0 ||
+        period_samples_ > block_start_ - period_start_ || samples_committed_ < 0 ||
+        samples_committed_ > period_start_)
+        return r.fail("regression: period sample counts out of range");
+    if (local_next_ < 0 || local_next_ > 1 || local_cur < 0 || local_cur > 1 ||
+        local_length[local_cur] != period_length_)
+        return r.fail("regression: local normal table index out of range");
+    for (int64_t l : local_length)
+        if (l != -1 && (l < 1 || l > max_period)) return r.fail("regression: local normal length out of range");
+    for (int l : kernel_length)
+        if (l != -1 && (l < 1 || l > D)) return r.fail("regression: kernel length out of range");
+
+    for (int l = 0; l < kNoiseLevels; ++l) {
+        NoiseLevel &level = levels_[l];
+        r.get(level.periods_in_part);
+        r.get(level.batches);
+        if (!r.ok()) return false;
+        // Level l holds the periods since its last complete batch of 2^l (close_period).
+        const int64_t in_part = need_noise_ && l > 0 ? ((periods_ >> (l - 1)) & 1) << (l - 1) : 0;
+        const int64_t batches = need_noise_ ? periods_ >> l : 0;
+        if (level.periods_in_part != in_part || level.batches != batches)
+            return r.fail("regression: noise batch counts disagree with the period count");
+        if (level.periods_in_part > 0) {
+            for (int f = 0; f < 2; ++f) r.get_array(level.a_part[f], static_cast<size_t>(P));
+            r.get_array(&level.a2_part[0][0], 4);
+            for (int s = 0; s < n_series_; ++s) r.get_array(level.b_part[s], 2);
+        }
+        if (!need_noise_) continue;
+        const size_t nb = static_cast<size_t>(std::min<int64_t>(level.batches, kBatchesKept));
+        size_t n = 0;
+        const size_t na = nb * static_cast<size_t>(2 * P), na2 = nb * 4, nbk = nb * static_cast<size_t>(2 * n_series_);
+        if (!r.get_vector(level.a_kept, na, n, "regression: noise batch rows too long") || n != na ||
+            !r.get_vector(level.a2_kept, na2, n, "regression: noise batch rows too long") || n != na2 ||
+            !r.get_vector(level.b_kept, nbk, n, "regression: noise batch rows too long") || n != nbk)
+            return r.fail("regression: noise batch rows length");
+    }
+
+    if (!load_store(r, current_)) return false;
+    if (current_.n_blocks != block_index_ || current_.start != period_start_ || current_.length != period_length_)
+        return r.fail("regression: the current period's store disagrees with its clock");
+    for (PeriodStore &p : first_)
+        if (!load_store(r, p)) return false;
+    for (PeriodStore &p : ring_)
+        if (!load_store(r, p)) return false;
+    // The stores solve() reads (the first and the last taper_ complete periods) hold exactly
+    // their period's blocks.
+    auto exact = [&](const PeriodStore &p, int64_t period) {
+        const int64_t s0 = period == 0 ? 0 : round_half_away(static_cast<double>(period) * n0);
+        const int64_t len = round_half_away(static_cast<double>(period + 1) * n0) - s0;
+        return p.start == s0 && p.length == len && p.n_blocks == (len + D - 1) / D;
+    };
+    for (int64_t q = 0; q < std::min<int64_t>(periods_, taper_); ++q)
+        if (!exact(first_[static_cast<size_t>(q)], q)) return r.fail("regression: a stored first period is off the period grid");
+    for (int64_t q = std::max<int64_t>(0, periods_ - taper_); q < periods_; ++q)
+        if (!exact(ring_[static_cast<size_t>(q % taper_)], q)) return r.fail("regression: a stored last period is off the period grid");
+
+    // The caches, rebuilt from their lengths: the tables first (filling them goes through
+    // kernel()), then the kernel slots as they were.
+    for (int i = 0; i < 2; ++i) {
+        local_[i].length = -1;
+        local_[i].n_blocks = 0;
+        if (local_length[i] != -1) fill_local(local_[i], local_length[i]);
+    }
+    local_cur_ = &local_[local_cur];
+    for (int i = 0; i < 3; ++i) {
+        kernels_[i].length = -1;
+        if (kernel_length[i] != -1) kernel_sums(kernel_length[i], kernels_[i]);
+    }
+    return r.ok();
 }
 
 }  // namespace gyrocal

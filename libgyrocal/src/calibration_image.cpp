@@ -20,19 +20,6 @@ namespace {
 
 constexpr std::uint32_t kObservableMask = 0x1FFu;  // 6 angles + 3 scale factors
 
-// CRC-32 of IEEE 802.3 / zlib: reflected polynomial 0xEDB88320, init and final xor ~0.
-struct CrcTable {
-    std::uint32_t v[256];
-    constexpr CrcTable() : v() {
-        for (std::uint32_t i = 0; i < 256; ++i) {
-            std::uint32_t c = i;
-            for (int k = 0; k < 8; ++k) c = (c & 1u) ? (0xEDB88320u ^ (c >> 1)) : (c >> 1);
-            v[i] = c;
-        }
-    }
-};
-constexpr CrcTable kCrcTable;
-
 void put_u16(unsigned char *p, std::uint16_t v) {
     p[0] = static_cast<unsigned char>(v & 0xFFu);
     p[1] = static_cast<unsigned char>(v >> 8);
@@ -96,12 +83,6 @@ const int kAngleRow[6] = {0, 0, 1, 1, 2, 2};
 const int kAngleCol[6] = {1, 2, 0, 2, 0, 1};
 
 }  // namespace
-
-std::uint32_t crc32(const unsigned char *data, std::size_t n) {
-    std::uint32_t c = 0xFFFFFFFFu;
-    for (std::size_t i = 0; i < n; ++i) c = kCrcTable.v[(c ^ data[i]) & 0xFFu] ^ (c >> 8);
-    return c ^ 0xFFFFFFFFu;
-}
 
 gyrocal_status check_content(const gyrocal_calibration &cal, ErrorSlot &err, const char *fn) {
     const double *M = cal.forward_model_M;
@@ -238,7 +219,7 @@ gyrocal_status gyrocal_calibration_image_read(const void *buf, size_t len,
                        GYROCAL_CALIBRATION_IMAGE_VERSION, GYROCAL_CALIBRATION_IMAGE_SIZE);
     }
     const std::uint32_t stored = get_u32(p + kOffCrc);
-    const std::uint32_t actual = crc32(p, kOffCrc);
+    const std::uint32_t actual = gyrocal::crc32(p, kOffCrc);
     if (stored != actual) {
         return err.set(GYROCAL_E_IMAGE_CRC, "%s: CRC-32 mismatch: image says 0x%08lx, bytes give "
                        "0x%08lx (corrupted or truncated)", fn, static_cast<unsigned long>(stored),
@@ -318,7 +299,7 @@ gyrocal_status gyrocal_calibration_image_write(const gyrocal_calibration *cal, v
     // Text up to the NUL, zeros after it (bytes past the NUL in cal->source are not copied).
     const std::size_t used = std::strlen(cal->source);  // check_content found the NUL
     std::memcpy(img + kOffSource, cal->source, used);
-    put_u32(img + kOffCrc, crc32(img, kOffCrc));
+    put_u32(img + kOffCrc, gyrocal::crc32(img, kOffCrc));
     std::memcpy(buf, img, sizeof img);
     if (written != nullptr) *written = sizeof img;
     return GYROCAL_OK;

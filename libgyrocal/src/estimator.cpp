@@ -10,6 +10,7 @@
 #include "internal/cpu_dispatch.hpp"
 #include "internal/error.hpp"
 #include "internal/estimator_setup.hpp"
+#include "internal/estimator_state.hpp"
 #include "internal/lockin.hpp"
 #include "internal/spike_filter.hpp"
 #include "internal/sea_record.hpp"
@@ -545,3 +546,16 @@ const char *gyrocal_estimator_last_error(const gyrocal_estimator *e) {
 }
 
 }  // extern "C"
+
+// The fields of the handle for the saved state (estimator_state.cpp). A field added to
+// gyrocal_estimator must be added to EstimatorParts and to the blob there too, or a restored
+// estimator would not resume bitwise; the size check below is the reminder (x86-64 Linux).
+gyrocal::EstimatorParts gyrocal::estimator_parts(gyrocal_estimator &e) {
+#if defined(__x86_64__) && defined(__linux__)
+    static_assert(sizeof(gyrocal_estimator) == gyrocal::kSavedHandleSize,
+                  "gyrocal_estimator changed: save/load the new field (estimator_state.cpp), then "
+                  "update kSavedHandleSize");
+#endif
+    return {&e.error, &e.setup,   &e.regression, &e.lockin,      &e.spikes,      &e.sea_record, e.tan_sums,
+            &e.n_total, &e.t_first,    &e.t_start,     &e.n_nonfinite, &e.n_saturated, &e.n_spikes};
+}

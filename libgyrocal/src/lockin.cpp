@@ -436,4 +436,59 @@ void LockIn::read(Reading &out) const {
     }
 }
 
+// ---- saved state (docs/estimators.md "Pickling") ------------------------------------------
+
+void LockIn::save(StateWriter &w) const {
+    const size_t lanes = kLockInPadded;
+    for (int s = 0; s < sections_; ++s) {
+        w.put_array(y_[s], lanes);
+        w.put_array(p_[s], lanes);
+        w.put_array(z2_[s], lanes);
+    }
+    w.put(phase_offset_);
+    w.put(current_start_m_);
+    w.put(ref_cos_);
+    w.put(ref_sin_);
+    w.put_array(held_, lanes);
+    w.put_array(last_, lanes);
+    w.put_bool(window_active_);
+    w.put(period_count_);
+    w.put_array(shift_, lanes);
+    w.put_array(sum_, lanes);
+    w.put_array(sum2_, lanes);
+    w.put(window_count_);
+    w.put_array(window_mean_, kLockInLanes);
+    w.put_array(window_m2_, kLockInLanes);
+}
+
+bool LockIn::load(StateReader &r, int64_t period_index, int64_t period_start_m, int64_t used) {
+    const size_t lanes = kLockInPadded;
+    for (int s = 0; s < sections_; ++s) {
+        r.get_array(y_[s], lanes);
+        r.get_array(p_[s], lanes);
+        r.get_array(z2_[s], lanes);
+    }
+    r.get(phase_offset_);
+    r.get(current_start_m_);
+    r.get(ref_cos_);
+    r.get(ref_sin_);
+    r.get_array(held_, lanes);
+    r.get_array(last_, lanes);
+    r.get_bool(window_active_);
+    r.get(period_count_);
+    r.get_array(shift_, lanes);
+    r.get_array(sum_, lanes);
+    r.get_array(sum2_, lanes);
+    r.get(window_count_);
+    r.get_array(window_mean_, kLockInLanes);
+    r.get_array(window_m2_, kLockInLanes);
+    if (!r.ok()) return false;
+    // The lock-in runs on the regression's clock (the push loop feeds both the same samples).
+    if (current_start_m_ != period_start_m || period_count_ != used - period_start_m ||
+        window_active_ != (period_index >= window_first_period_) || window_count_ < 0 ||
+        window_count_ > period_start_m)
+        return r.fail("lock-in: state disagrees with the regression's period clock");
+    return true;
+}
+
 }  // namespace gyrocal

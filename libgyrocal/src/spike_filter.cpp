@@ -202,4 +202,45 @@ int SpikeFilter::scan(int count, const double *dither, std::ptrdiff_t dither_str
     return spikes;
 }
 
+// ---- saved state (docs/estimators.md "Pickling") ------------------------------------------
+// All kMaxSeries lanes: the AVX2 path also moves the unused ones (their group maxima).
+
+void SpikeFilter::save(StateWriter &w) const {
+    w.put_array(h1_, kMaxSeries);
+    w.put_array(h2_, kMaxSeries);
+    w.put_array(threshold_, kMaxSeries);
+    w.put_array(quantum_, kMaxSeries);
+    w.put_array(group_max_, kMaxSeries);
+    w.put_array(warm_, kMaxSeries);
+    w.put_array(run_, kMaxSeries);
+    w.put_array(n_entries_, kMaxSeries);
+    for (int k = 0; k < kMaxSeries; ++k) w.put_array(entries_[k], static_cast<size_t>(n_entries_[k]));
+    w.put(m_);
+}
+
+bool SpikeFilter::load(StateReader &r, int64_t used) {
+    r.get_array(h1_, kMaxSeries);
+    r.get_array(h2_, kMaxSeries);
+    r.get_array(threshold_, kMaxSeries);
+    r.get_array(quantum_, kMaxSeries);
+    r.get_array(group_max_, kMaxSeries);
+    r.get_array(warm_, kMaxSeries);
+    r.get_array(run_, kMaxSeries);
+    r.get_array(n_entries_, kMaxSeries);
+    if (!r.ok()) return false;
+    // Entries are added at group ends (of every series in use) and cleared at window ends:
+    // more than the groups closed in this window would overrun entries_ at the next one.
+    for (int k = 0; k < kMaxSeries; ++k) {
+        if (warm_[k] < 0 || warm_[k] > 2 || run_[k] < 0 || run_[k] >= kMaxRun)
+            return r.fail("spike filter: history counters out of range");
+        if (n_entries_[k] < 0 || n_entries_[k] > (k < n_series_ ? static_cast<int>(used % kWindow) / kGroup : 0))
+            return r.fail("spike filter: more window entries than closed groups");
+        r.get_array(entries_[k], static_cast<size_t>(n_entries_[k]));
+    }
+    r.get(m_);
+    if (!r.ok()) return false;
+    if (m_ != used) return r.fail("spike filter: scanned samples disagree with the used samples");
+    return true;
+}
+
 }  // namespace gyrocal

@@ -269,6 +269,51 @@ GYROCAL_API void gyrocal_estimator_reset(gyrocal_estimator *est);
 GYROCAL_API void gyrocal_estimator_destroy(gyrocal_estimator *est);
 GYROCAL_API const char *gyrocal_estimator_last_error(const gyrocal_estimator *est);
 
+/**
+ * The configuration an estimator runs with, defaults resolved (lpf_cutoff_hz and lpf_settle_s
+ * as computed, never 0 / NaN). Creating an estimator from it gives the same estimator.
+ */
+GYROCAL_API gyrocal_status gyrocal_estimator_get_config(const gyrocal_estimator *est,
+                                                        gyrocal_estimator_config *cfg);
+
+/*
+ * Saved state (docs/estimators.md, "Pickling"): the whole state of an estimator at any point
+ * of a record (configuration, counters, block sums, period stores, noise batches, filter
+ * states, the sea record) as one byte string, from which _load makes a new estimator that
+ * continues exactly where the saved one was: the same pushes then give bitwise the same
+ * results. For sending an estimator to another process or keeping it across a restart of the
+ * same program.
+ *
+ * NOT a file format: a state is read back only by the same build of libgyrocal (same
+ * version, compiler, target and layout; the blob's header checks all of them) and in the
+ * host's byte order. Keep logs, not states, for the long term. Bitwise resumption also needs
+ * the same CPU dispatch (GYROCAL_MAX_ISA, docs/performance.md) in the loading process: on
+ * another instruction set the rest of the record is computed as that machine computes it.
+ *
+ * The size is fixed by the configuration up to the ls at sea record, which grows with the
+ * record up to max_record_s (about 80 bytes per block), so it is bounded.
+ */
+
+/** Bytes that gyrocal_estimator_state_save() writes now (0 for est NULL). */
+GYROCAL_API size_t gyrocal_estimator_state_size(const gyrocal_estimator *est);
+
+/**
+ * Writes the state into buf[0 .. cap) (any alignment). GYROCAL_E_CAPACITY, with nothing
+ * written, if cap < gyrocal_estimator_state_size(est). The estimator is not changed.
+ */
+GYROCAL_API gyrocal_status gyrocal_estimator_state_save(const gyrocal_estimator *est, void *buf,
+                                                        size_t cap);
+
+/**
+ * A new estimator (*out, destroy it as any other) from the size bytes at buf (any alignment),
+ * written by gyrocal_estimator_state_save() of this build. Any other byte string -- empty,
+ * truncated, extended, corrupted (CRC-32), from another version or build, or a well-formed
+ * one whose state this configuration cannot reach -- gives GYROCAL_E_INVALID_ARG and *out =
+ * NULL, with the reason in gyrocal_create_error() (as for *_create()); never a crash.
+ */
+GYROCAL_API gyrocal_status gyrocal_estimator_state_load(const void *buf, size_t size,
+                                                        gyrocal_estimator **out);
+
 /* ---------------------------------------------------------------------------------------- */
 /* Calibration solver                                                                        */
 /* ---------------------------------------------------------------------------------------- */

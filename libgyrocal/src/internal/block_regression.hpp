@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "internal/estimator_setup.hpp"
+#include "internal/state_io.hpp"
 
 namespace gyrocal {
 
@@ -111,6 +112,15 @@ public:
     // when K < 2 or the equations are not separable.
     gyrocal_status solve(RegressionSolution &out, ErrorSlot &slot) const;
 
+    // Saved state (estimator_state.cpp, docs/estimators.md "Pickling"): save() writes every
+    // mutable field below; load() reads them into a regression configured from the same
+    // configuration, re-derives its caches (kernels, local normals, local_cur_) from their
+    // saved lengths and refuses (false, message in r) a state this configuration cannot reach.
+    void save(StateWriter &w) const;
+    bool load(StateReader &r);
+    int64_t period_index() const { return period_index_; }
+    int64_t period_start() const { return period_start_; }
+
 private:
     // The blocks of one period: only the data side (the regressors follow from the period's
     // start and length, see LocalNormal). Kept for the taper (first and last taper_periods
@@ -148,6 +158,8 @@ private:
     void block_regressors(const cplx *phase, double ub, int length, double *r);
     void block_regressors(const cplx *phase, double ub, int length, const Kernel &k, double *r) const;
     const LocalNormal &local_normal(int64_t length);
+    void fill_local(LocalNormal &c, int64_t length);
+    bool load_store(StateReader &r, PeriodStore &p);
     const LocalNormal *find_local(int64_t length) const;
     PeriodMap period_map(int64_t start) const;
     template <bool Accumulate, bool Upper = false>

@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "gyrocal/gyrocal.h"
+#include "internal/crc32.hpp"  // the image's CRC-32 (gyrocal::crc32)
 #include "internal/error.hpp"
 
 namespace gyrocal {
@@ -39,9 +40,6 @@ static_assert(kOffCrc + 4 == GYROCAL_CALIBRATION_IMAGE_SIZE, "layout");
 
 // Angles and scale factors must agree with M to this (rad, -): M is the source of truth.
 constexpr double kAgreementTol = 1e-9;
-
-// CRC-32 (IEEE 802.3, as zlib.crc32) of n bytes.
-std::uint32_t crc32(const unsigned char *data, std::size_t n);
 
 // The checks of an image's content that read and write share; message into err.
 gyrocal_status check_content(const gyrocal_calibration &cal, ErrorSlot &err, const char *fn);

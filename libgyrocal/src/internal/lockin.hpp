@@ -5,6 +5,7 @@
 #include <cstdint>
 
 #include "internal/estimator_setup.hpp"
+#include "internal/state_io.hpp"
 
 #include "internal/cpu_dispatch.hpp"
 
@@ -46,6 +47,13 @@ public:
         double stdev[kLockInLanes];   // sample standard deviation of the output in the window
     };
     void read(Reading &out) const;
+
+    // Saved state (estimator_state.cpp): every mutable field below; the filter coefficients,
+    // window start and reference step come from configure() on load. load() also checks the
+    // state against the regression's clock (period number, its first used sample, used
+    // samples so far) and refuses (false, message in r) one that disagrees.
+    void save(StateWriter &w) const;
+    bool load(StateReader &r, int64_t period_index, int64_t period_start_m, int64_t used);
 
 private:
     template <int Sections>

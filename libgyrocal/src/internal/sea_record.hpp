@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "gyrocal/gyrocal.h"
+#include "internal/state_io.hpp"
 
 namespace gyrocal {
 
@@ -76,6 +77,41 @@ struct SeaRecord {
             g[c][b] = bad ? 0.0 : sums[1 + c] / L;
             gt[c][b] = bad ? 0.0 : tsums[c] / L;
         }
+    }
+
+    // Saved state (estimator_state.cpp): the count, the overflow flag and the n blocks held.
+    // load() checks the counts only; the estimator checks the blocks' layout against the
+    // regression's block grid.
+    void save(StateWriter &w) const {
+        const size_t nb = static_cast<size_t>(n);
+        w.put(n);
+        w.put_bool(overflow);
+        w.put_vector(m, nb);
+        w.put_vector(length, nb);
+        w.put_vector(good, nb);
+        w.put_vector(theta, nb);
+        w.put_vector(tan_theta, nb);
+        for (int c = 0; c < channels; ++c) {
+            w.put_vector(g[c], nb);
+            w.put_vector(gt[c], nb);
+        }
+    }
+    bool load(StateReader &r) {
+        r.get(n);
+        r.get_bool(overflow);
+        if (!r.ok()) return false;
+        if (n < 0 || n > capacity || (overflow && n != capacity))
+            return r.fail("sea record: block count out of range");
+        const size_t nb = static_cast<size_t>(n);
+        size_t got = 0;
+        auto vec = [&](auto &v) {
+            return r.get_vector(v, nb, got, "sea record: too many blocks") &&
+                   (got == nb || r.fail("sea record: a column's length differs from the block count"));
+        };
+        if (!vec(m) || !vec(length) || !vec(good) || !vec(theta) || !vec(tan_theta)) return false;
+        for (int c = 0; c < channels; ++c)
+            if (!vec(g[c]) || !vec(gt[c])) return false;
+        return true;
     }
 };
 

@@ -19,6 +19,7 @@
 #include <cstdint>
 
 #include "internal/estimator_setup.hpp"
+#include "internal/state_io.hpp"
 
 namespace gyrocal {
 
@@ -48,6 +49,12 @@ public:
     int scan(int count, const double *dither, std::ptrdiff_t dither_stride, const double *gyro,
              std::ptrdiff_t row_stride, std::ptrdiff_t channel_stride, double limit,
              unsigned char *bad);
+
+    // Saved state (estimator_state.cpp): every field below but n_series_ (configure's).
+    // load() refuses (false, message in r) a state that has not scanned exactly `used`
+    // samples or whose counters are out of range.
+    void save(StateWriter &w) const;
+    bool load(StateReader &r, int64_t used);
 
 private:
     // One sample through the exact rule (any state); advances m_ and closes windows.

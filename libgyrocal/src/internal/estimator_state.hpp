@@ -1,0 +1,47 @@
+// The estimator handle's fields for the saved state (estimator_state.cpp): gyrocal_estimator
+// is defined in estimator.cpp, which hands them out through estimator_parts() so the blob
+// code lives apart from the push path.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#include "gyrocal/gyrocal.h"
+#include "internal/block_regression.hpp"
+#include "internal/error.hpp"
+#include "internal/estimator_setup.hpp"
+#include "internal/lockin.hpp"
+#include "internal/sea_record.hpp"
+#include "internal/spike_filter.hpp"
+
+namespace gyrocal {
+
+// Every mutable field of a gyrocal_estimator, and the configuration it was made from. The
+// sea solver's workspace and the solution of the last result() are not state: result()
+// recomputes both from the record before reading them.
+struct EstimatorParts {
+    ErrorSlot *error;        // the handle's message (not state)
+    const EstimatorSetup *setup;
+    BlockRegression *regression;
+    LockIn *lockin;          // used with the paper method only
+    SpikeFilter *spikes;
+    SeaRecord *sea_record;   // used when setup->sea only
+    double *tan_sums;        // GYROCAL_MAX_CHANNELS + 1 values
+    int64_t *n_total;
+    double *t_first, *t_start;  // s
+    int64_t *n_nonfinite, *n_saturated, *n_spikes;
+};
+
+EstimatorParts estimator_parts(gyrocal_estimator &e);
+
+// Sizes (bytes, x86-64 Linux) of the structures as their save()/load() know them: static
+// asserts compare them, so adding a field without saving it fails the build (a missed field
+// would break bitwise resumption silently).
+constexpr size_t kSavedHandleSize = 120128;
+constexpr size_t kSavedRegressionSize = 115040;
+constexpr size_t kSavedLockInSize = 1536;
+constexpr size_t kSavedSpikeFilterSize = 736;
+constexpr size_t kSavedSeaRecordSize = 296;
+constexpr size_t kSavedSetupSize = 512;
+
+}  // namespace gyrocal
