@@ -9,7 +9,9 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <string>
+#include <string_view>
 
 #include "gyrocal/gyrocal.h"
 
@@ -201,6 +203,22 @@ public:
         channels_ = cfg.channels;
         check_create(gyrocal_estimator_create(&cfg, &handle_));
     }
+    // From a saved state (Estimator.state()): gyrocal_estimator_state_load, GIL released (it
+    // allocates the estimator and checks the whole blob). A bad blob: InvalidInputError.
+    static std::unique_ptr<Estimator> from_state(const py::bytes &state) {
+        std::unique_ptr<Estimator> out(new Estimator());
+        const std::string_view view = state;  // the bytes object stays alive for the call
+        gyrocal_status st;
+        {
+            py::gil_scoped_release release;
+            st = gyrocal_estimator_state_load(view.data(), view.size(), &out->handle_);
+        }
+        check_create(st);
+        gyrocal_estimator_config cfg;
+        gyrocal_estimator_get_config(out->handle_, &cfg);
+        out->channels_ = cfg.channels;
+        return out;
+    }
     ~Estimator() { gyrocal_estimator_destroy(handle_); }
     Estimator(const Estimator &) = delete;
     Estimator &operator=(const Estimator &) = delete;
@@ -293,6 +311,24 @@ public:
         return py::make_tuple(static_cast<int>(st), message, d);
     }
 
+    // The whole state as bytes (gyrocal_estimator_state_save), GIL released while it is written.
+    py::bytes state() {
+        BusyFlag::Claim claim(busy_, "DitherEstimator.state");
+        const size_t size = gyrocal_estimator_state_size(handle_);
+        // Written in place into a new bytes object (no one else can see it yet).
+        PyObject *raw = PyBytes_FromStringAndSize(nullptr, static_cast<Py_ssize_t>(size));
+        if (!raw) throw py::error_already_set();
+        auto out = py::reinterpret_steal<py::bytes>(raw);
+        char *buf = PyBytes_AS_STRING(raw);
+        gyrocal_status st;
+        {
+            py::gil_scoped_release release;
+            st = gyrocal_estimator_state_save(handle_, buf, size);
+        }
+        if (st != GYROCAL_OK) raise_status(st, gyrocal_estimator_last_error(handle_));
+        return out;
+    }
+
     void reset() {
         BusyFlag::Claim claim(busy_, "DitherEstimator.reset");
         gyrocal_estimator_reset(handle_);
@@ -303,6 +339,7 @@ public:
     }
 
 private:
+    Estimator() = default;  // from_state() only
     gyrocal_estimator *handle_ = nullptr;
     int channels_ = 3;
     BusyFlag busy_;
@@ -617,6 +654,8 @@ PYBIND11_MODULE(_core, m) {
         .def("push", &Estimator::push)
         .def("result", &Estimator::result)
         .def("reset", &Estimator::reset)
+        .def("state", &Estimator::state)
+        .def_static("from_state", &Estimator::from_state, py::arg("state"))
         .def_property_readonly("samples", &Estimator::samples);
 
     py::class_<Solver>(m, "Solver")

@@ -5,7 +5,8 @@
   process-based workers get it whole; every row is corrected by the same C kernel as in one
   process, so the result is bitwise that of ``Compensator.apply`` on the whole array.
 * :func:`calibrate_sessions`: many sessions calibrated in parallel, one task per manifest
-  (each estimator lives in its worker: estimators are not sent between processes).
+  (each session's estimators live in its worker; a ``DitherEstimator`` also pickles with its
+  mid-record state, so a task may hand one on and it resumes bitwise).
 * :func:`apply_dataset`: a Parquet dataset (a folder of files) corrected file by file, each
   task the streaming ``gyrocal apply`` of one file; the output folder is built aside and
   renamed into place, so it appears whole or not at all.  ``gyrocal apply --dask [SCHEDULER]``.

@@ -135,6 +135,12 @@ class DitherEstimator:
     ``push`` accepts float64 arrays of any layout without copying (other dtypes are converted)
     and releases the GIL while the C library works. Memory does not grow with the record.
 
+    An estimator pickles at any point of a record (``pickle``, ``copy.deepcopy``,
+    multiprocessing, Dask): the copy continues exactly where the original was, so the same
+    pushes give bitwise the same results. The pickle holds the C state (a few KB to a few MB,
+    bounded by ``max_record_s``) and is read back by the same gyrocal build only: it is not a
+    storage format (docs/estimators.md "Pickling").
+
     One estimator serves one thread at a time: a call made while another thread is inside
     ``push``, ``result``, ``reset`` or ``samples`` of the same estimator raises
     :class:`~gyrocal.ConcurrentUseError` at once and does nothing. Separate estimators may
@@ -215,11 +221,12 @@ class DitherEstimator:
         return res
 
     def __reduce__(self):
-        # The C estimator's state (period rings, noise batches, solve workspace) has no
-        # export yet; see docs/estimators.md "Pickling".  Say so instead of pickle's
-        # "cannot pickle '_core.Estimator' object".
-        raise TypeError("a DitherEstimator cannot be pickled yet (its C state has no export); "
-                        "send the log or the manifest to the worker and estimate there")
+        # The C state (gyrocal_estimator_state_save: configuration, counters, block sums,
+        # period stores, noise batches, filter states, sea record) as bytes, plus this
+        # object's own attributes: the copy continues the record bitwise like the original
+        # (docs/estimators.md "Pickling"). Same gyrocal build only, like the bytes themselves.
+        attributes = {k: v for k, v in self.__dict__.items() if k != "_core"}
+        return (_restore, (type(self), self._core.state(), attributes))
 
     def reset(self) -> None:
         """Forget every sample; the configuration stays."""
@@ -235,3 +242,18 @@ class DitherEstimator:
                 f"dither_period_s={self.dither_period_s!r}, "
                 f"dither_amplitude_rad={self.dither_amplitude_rad!r}, method={self.method!r}, "
                 f"channels={self.channels}, samples={self.samples})")
+
+
+def _restore(cls: type, state: bytes, attributes: dict) -> DitherEstimator:
+    """Unpickle a :class:`DitherEstimator` (module level, so pickle finds it by name).
+
+    Raises
+    ------
+    InvalidInputError
+        ``state`` is not a state written by this gyrocal build (truncated, corrupted, another
+        version or build).
+    """
+    est = cls.__new__(cls)
+    est.__dict__.update(attributes)
+    est._core = _core.Estimator.from_state(bytes(state))
+    return est

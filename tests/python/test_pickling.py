@@ -1,6 +1,7 @@
-"""Pickling for process-based engines (multiprocessing, Dask, Spark): a Compensator and a
-Calibration travel whole and give bit-identical results; a DitherEstimator says clearly that it
-cannot yet (its C state has no export: see docs/estimators.md)."""
+"""Pickling for process-based engines (multiprocessing, Dask, Spark): a Compensator, a
+Calibration and a DitherEstimator travel whole and give bit-identical results; an estimator
+pickled mid-record resumes bitwise, in this process or another one (docs/estimators.md
+"Pickling"), and a damaged pickle is refused with InvalidInputError."""
 from __future__ import annotations
 
 import multiprocessing
@@ -88,14 +89,15 @@ def _record(n=8000):
     return t, dither, gyro
 
 
-def test_dither_estimator_refuses_pickling_with_a_clear_message():
-    with pytest.raises(TypeError, match="cannot be pickled yet"):
-        pickle.dumps(_estimator())
+def _same_result(a, b):
+    for name in ("coupling", "quadrature", "coupling_std", "quadrature_std", "noise_rad_s",
+                 "bias_rad_s"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for name in ("periods", "samples_used", "dither_amplitude_rad", "dither_frequency_hz",
+                 "dither_phase_rad", "flags", "n_nonfinite", "n_saturated", "n_spikes", "lines_hz"):
+        assert getattr(a, name) == getattr(b, name), name
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError,
-                   reason="needs gyrocal_estimator_state_save/load in the C API (design in "
-                          "docs/estimators.md, 'Pickling'); remove this mark when it lands")
 def test_dither_estimator_pickled_mid_record_resumes_bitwise():
     t, dither, gyro = _record()
     whole = _estimator()
@@ -108,3 +110,83 @@ def test_dither_estimator_pickled_mid_record_resumes_bitwise():
     np.testing.assert_array_equal(a.coupling, b.coupling)
     np.testing.assert_array_equal(a.coupling_std, b.coupling_std)
     assert resumed.samples == whole.samples
+    _same_result(a, b)
+    # ... and it is the signal's truth (couplings 1, 2e-4, -1e-4 up to np.gradient's error and
+    # the noise), not two equal NaNs.
+    np.testing.assert_allclose(b.coupling, [1.0, 2e-4, -1e-4], atol=1e-5)
+
+
+@pytest.mark.parametrize("options", [
+    dict(method="ls"),
+    dict(method="ls", kinematic_regressors=False, max_lines=0),
+    dict(method="paper", lpf_settle_s=40.0),
+    dict(method="ls", channels=1),
+], ids=["ls", "ls-plain", "paper", "ls-1-channel"])
+def test_every_method_resumes_bitwise_and_keeps_its_attributes(options):
+    t, dither, gyro = _record()
+    if options.get("channels") == 1:
+        gyro = gyro[:, 0].copy()
+    gyro[2500] = np.nan  # a skipped sample before the cut
+    make = lambda: DitherEstimator(100.0, 20.0, np.radians(5.0), settle_s=1.0, min_periods=2, **options)
+    whole = make()
+    whole.push(t, dither, gyro)
+    first = make()
+    first.push(t[:5437], dither[:5437], gyro[:5437])
+    first.note = "kept"  # an attribute of the object itself travels too
+    copy = pickle.loads(pickle.dumps(first))
+    assert type(copy) is DitherEstimator and copy.note == "kept"
+    assert (copy.method, copy.channels, copy.sample_rate_hz, copy.dither_period_s,
+            copy.dither_amplitude_rad) == (first.method, first.channels, 100.0, 20.0, np.radians(5.0))
+    assert repr(copy) == repr(first) and copy.samples == 5437
+    for est in (first, copy):
+        est.push(t[5437:], dither[5437:], gyro[5437:])
+    _same_result(first.result(), copy.result())
+    _same_result(whole.result(), copy.result())
+    assert copy.result().n_nonfinite == 1
+
+
+def test_deepcopy_is_independent_of_the_original():
+    import copy
+    t, dither, gyro = _record()
+    est = _estimator()
+    est.push(t[:4000], dither[:4000], gyro[:4000])
+    twin = copy.deepcopy(est)
+    est.reset()
+    twin.push(t[4000:], dither[4000:], gyro[4000:])
+    assert est.samples == 0 and twin.samples == len(t)
+    whole = _estimator()
+    whole.push(t, dither, gyro)
+    _same_result(whole.result(), twin.result())
+
+
+def _resume_in_child(blob, t, dither, gyro):
+    est = pickle.loads(blob)
+    est.push(t, dither, gyro)
+    return pickle.dumps(est.result())
+
+
+def test_pickled_estimator_resumes_bitwise_in_another_process():
+    t, dither, gyro = _record()
+    whole = _estimator()
+    whole.push(t, dither, gyro)
+    first = _estimator()
+    first.push(t[:3001], dither[:3001], gyro[:3001])
+    blob = pickle.dumps(first)
+    # spawn: a fresh interpreter that imports gyrocal itself and rebuilds the estimator
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        got = pickle.loads(pool.apply(_resume_in_child, (blob, t[3001:], dither[3001:], gyro[3001:])))
+    _same_result(whole.result(), got)
+
+
+def test_a_damaged_pickle_is_refused_with_a_message():
+    first = _estimator()
+    t, dither, gyro = _record()
+    first.push(t[:3001], dither[:3001], gyro[:3001])
+    state = first._core.state()
+    assert state[:4] == b"GCES"
+    from gyrocal.estimator import _restore
+    for bad, match in [(state[:-1], "truncated"), (state + b"\0", "truncated"),
+                       (state[:100] + bytes([state[100] ^ 1]) + state[101:], "CRC"),
+                       (b"XXXX" + state[4:], "magic"), (b"", "shorter")]:
+        with pytest.raises(gyrocal.InvalidInputError, match=match):
+            _restore(DitherEstimator, bad, {})
