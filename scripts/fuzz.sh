@@ -7,7 +7,8 @@
 #
 # Usage: bash scripts/fuzz.sh [SECONDS_PER_HARNESS] [HARNESS ...]
 #   SECONDS_PER_HARNESS  default 60; CI uses 20; 0 = build and replay the reproducers only
-#   HARNESS              estimator, solver, compensator, calibration_image (default: all four)
+#   HARNESS              estimator, solver, compensator, calibration_image, estimator_state
+#                        (default: all five)
 # Findings: build/fuzz/artifacts/<name>-crash-<sha1>; reproduce with
 #   build/fuzz/tests/fuzz/fuzz_<name> build/fuzz/artifacts/<name>-crash-<sha1>
 set -euo pipefail
@@ -16,7 +17,7 @@ root=$(pwd)
 seconds="${1:-60}"
 shift || true
 harnesses=("$@")
-[ ${#harnesses[@]} -gt 0 ] || harnesses=(estimator solver compensator calibration_image)
+[ ${#harnesses[@]} -gt 0 ] || harnesses=(estimator solver compensator calibration_image estimator_state)
 case "$seconds" in
     ''|*[!0-9]*) echo "fuzz.sh: SECONDS_PER_HARNESS must be a whole number, got '$seconds'" >&2; exit 2 ;;
 esac
@@ -89,6 +90,12 @@ for h in "${harnesses[@]}"; do
     # 2. Fuzz for a bounded time from the committed corpus.
     [ "$seconds" -gt 0 ] || continue
     work=$(mktemp -d)
+    if [ "$h" = estimator_state ]; then
+        # Saved states are valid for the build that wrote them only: this build writes its
+        # own seed blobs next to the committed ones (which another compiler would refuse early).
+        GYROCAL_FUZZ_WRITE_SEEDS="$work" "$bin" >"$logs/$h-seeds.log" 2>&1 ||
+            { echo "FAILED: fuzz_$h could not write its seeds:" >&2; tail -5 "$logs/$h-seeds.log" >&2; failed+=("$h:seeds"); }
+    fi
     echo "== fuzz.sh: $h: fuzzing for ${seconds} s"
     set +e
     "$bin" "$work" "$corpus" -max_total_time="$seconds" -timeout=30 -rss_limit_mb=2048 \

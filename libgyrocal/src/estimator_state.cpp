@@ -40,7 +40,7 @@ static_assert(sizeof(EstimatorSetup) == kSavedSetupSize, "EstimatorSetup changed
 
 constexpr unsigned char kMagic[4] = {'G', 'C', 'E', 'S'};
 constexpr std::uint32_t kBlobVersion = 1;
-constexpr size_t kHeaderSize = 32;
+constexpr size_t kHeaderSize = kStateConfigOffset;
 constexpr size_t kTrailerSize = 4;
 
 // FNV-1a (64 bit) of everything that makes one build's bytes unreadable by another. Hashed
@@ -255,6 +255,20 @@ bool same_config(const gyrocal_estimator_config &a, const gyrocal_estimator_conf
     config_fields(pb, b, mb);
     return !wa.overflowed() && wa.size() == wb.size() && std::memcmp(ba, bb, wa.size()) == 0;
 }
+
+}  // namespace
+
+size_t state_config_bytes() {
+    gyrocal_estimator_config cfg;
+    gyrocal_estimator_config_init(&cfg);
+    int method = 0;
+    StateWriter w(nullptr, 0);
+    auto put = [&w](const auto &v) { w.put(v); };
+    config_fields(put, cfg, method);
+    return w.size();
+}
+
+namespace {
 
 size_t blob_size(const EstimatorParts &p) {
     StateWriter counter(nullptr, 0);

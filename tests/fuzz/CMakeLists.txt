@@ -19,9 +19,11 @@ target_compile_definitions(gyrocal_fuzz_lib PUBLIC GYROCAL_STATIC_DEFINE PRIVATE
 target_compile_options(gyrocal_fuzz_lib PRIVATE ${_fuzz_common} -fsanitize=fuzzer-no-link)
 target_link_libraries(gyrocal_fuzz_lib PRIVATE Eigen3::Eigen PUBLIC Threads::Threads)
 
-foreach(_name fuzz_estimator fuzz_solver fuzz_compensator fuzz_calibration_image)
+foreach(_name fuzz_estimator fuzz_solver fuzz_compensator fuzz_calibration_image fuzz_estimator_state)
   add_executable(${_name} ${_name}.cpp)
   target_compile_options(${_name} PRIVATE ${_fuzz_common} -fsanitize=fuzzer -Wall -Wextra)
   target_link_options(${_name} PRIVATE -fsanitize=fuzzer,${GYROCAL_FUZZ_SANITIZERS})
   target_link_libraries(${_name} PRIVATE gyrocal_fuzz_lib m)
 endforeach()
+# The state harness edits the blob behind its configuration: it needs the blob's layout.
+target_include_directories(fuzz_estimator_state PRIVATE ${PROJECT_SOURCE_DIR}/libgyrocal/src)

@@ -6,7 +6,8 @@ each seed is a plausible session, so that fuzzing starts from inputs that reach 
 (whole periods, results, both methods, disturbances, taper, bad samples, time errors,
 solver plans, compensator layouts) instead of from random bytes.  The committed corpus also
 holds inputs found by fuzzing (merged with -merge=1); re-running this script only rewrites
-the seed-*.bin files.
+the seed-*.bin files.  The estimator_state harness writes its own seeds (saved states are
+valid only for the build that wrote them): GYROCAL_FUZZ_WRITE_SEEDS=DIR fuzz_estimator_state.
 
 Usage: python3 tests/fuzz/make_corpus.py
 """

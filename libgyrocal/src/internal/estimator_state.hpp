@@ -34,6 +34,11 @@ struct EstimatorParts {
 
 EstimatorParts estimator_parts(gyrocal_estimator &e);
 
+// Where the saved configuration lies in a state blob: [kStateConfigOffset, + bytes). For the
+// fuzz harness, which edits the state behind it (docs/estimators.md "Pickling").
+constexpr size_t kStateConfigOffset = 32;
+size_t state_config_bytes();
+
 // Sizes (bytes, x86-64 Linux) of the structures as their save()/load() know them: static
 // asserts compare them, so adding a field without saving it fails the build (a missed field
 // would break bitwise resumption silently).
