@@ -234,6 +234,18 @@ def test_interrupt_during_start_up_prints_no_traceback(lab, tmp_path):
         assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
+def test_console_script_import_is_light_so_main_sees_every_interrupt():
+    """The console script runs ``from gyrocal.cli import main`` before main() can catch
+    anything: an interrupt there printed a traceback, and that import took ~0.4 s (the package
+    imported numpy, the extension module and every submodule). Now the package is lazy, so the
+    heavy imports run inside main(), where the interrupt tests above send their signals."""
+    code = ("import sys; from gyrocal.cli import main; "
+            "print(' '.join(m for m in ('numpy', 'scipy', 'gyrocal._core', 'gyrocal.estimator') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "", f"imported before main(): {out.stdout.strip()}"
+
+
 # ------------------------------------------------------------------------------ item 4
 
 @pytest.fixture(scope="module")
