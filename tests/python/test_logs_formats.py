@@ -276,12 +276,12 @@ def _peak_mb(code: str) -> int:
 
 
 @pytest.mark.parametrize("ext,big,slack_mb", [("npz", 4_000_000, 60), ("parquet", 4_000_000, 60),
-                                              ("csv", 2_000_000, 30)])
+                                              ("csv", 4_000_000, 60)])
 def test_apply_memory_does_not_grow_with_the_file(tmp_path, cal_file, ext, big, slack_mb):
     """Peak RSS of apply on ``big`` rows stays within ``slack_mb`` of that on 4e5 rows; holding
-    the extra rows of five float64 columns would take 144 MB (4e6) or 64 MB (2e6).  Both sizes
+    the extra rows of five float64 columns would take 144 MB.  Both sizes
     span several read blocks and Parquet row groups, whose size bounds the memory (the Parquet
-    writer's peak varies by ~30 MB from run to run, hence its larger file and slack)."""
+    writer's and the CSV reader's peaks vary by ~30 MB from run to run, hence 60 MB of slack)."""
     peaks = []
     for n in (400_000, big):
         src = tmp_path / f"in{n}.{ext}"
