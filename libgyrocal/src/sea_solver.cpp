@@ -255,13 +255,13 @@ double SeaSolver::noise_floor(const double *x) {
     return median_of(scratch_.data(), m);
 }
 
-bool SeaSolver::kept(double f, const double *lines, int n_lines) const {
+bool SeaSolver::kept(double f, const double *lines, int n_lines, int skip) const {
     const double f0 = 1.0 / setup_->cfg.dither_period_s;
     if (!(f > 0.0 && f < f_top_)) return false;
     for (int h = 0; h <= setup_->cfg.harmonics; ++h)
-        if (std::fabs(f - h * f0) < 0.05 * f0) return false;
+        if (!(std::fabs(f - h * f0) >= (h == 0 ? guard_dc_ : guard_))) return false;
     for (int l = 0; l < n_lines; ++l)
-        if (std::fabs(f - lines[l]) < excl_) return false;
+        if (l != skip && std::fabs(f - lines[l]) < excl_) return false;
     return true;
 }
 
@@ -360,14 +360,20 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
                         fft_.max_size());
     const size_t nbins = nfft_ / 2 + 1;
     df_fine_ = 1.0 / (static_cast<double>(nfft_ * static_cast<size_t>(D)) * dt);
-    guard_ = std::fmax(0.05 * f0, 2.0 / T_rec_);
+    // Lines are searched down to one Rayleigh bin (1/T_rec) from the dither line and its
+    // harmonics: a ship line closer than that cannot be told from them in this record, while
+    // one further out and left out of the fit leaks into the coupling with a sigma that does
+    // not show it (measured on sea_lines: a heading line 1.2 bins from f0, unmodelled, moved
+    // the vertical gyro's scale factor by 8 %). Near 0 Hz the drift polynomial needs more room.
+    guard_dc_ = std::fmax(0.05 * f0, 2.0 / T_rec_);
+    guard_ = 1.0 / T_rec_;
     excl_ = std::fmax(0.01 * f0, 1.0 / T_rec_);
     for (size_t q = 0; q < nbins; ++q) {
         const double f = static_cast<double>(q) / (static_cast<double>(nfft_ * static_cast<size_t>(D)) * dt);
         freqs_[q] = f;
         bool ok = f > 0.0 && f < f_top_;
         for (int h = 0; h <= H && ok; ++h)
-            if (!(std::fabs(f - h * f0) >= guard_)) ok = false;
+            if (!(std::fabs(f - h * f0) >= (h == 0 ? guard_dc_ : guard_))) ok = false;
         base_mask_[q] = ok ? 1 : 0;
     }
     const double ln2 = std::log(2.0);
@@ -434,7 +440,10 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
             set_column_products(Pb + kLineColumns * l, kLineColumns, P);
         };
         for (int l = 0; l < n_lines; ++l) add_line(l);
-        // Lines from `first` on take their frequency from their own slope phasor.
+        // Lines from `first` on take their frequency from their own slope phasor. A step that
+        // would break the spacing rule is not taken: a declared line keeps its frequency, a
+        // found one is not separable (GYROCAL_E_INSUFFICIENT_DATA: the caller drops it). A line
+        // walking onto the dither line is taking the dither response for ship motion.
         auto refine = [&](int first, ErrorSlot &where) -> gyrocal_status {
             for (int pass = 0; pass < kRefinePasses; ++pass) {
                 const gyrocal_status s2 = wls(P, y, beta, false, where);
@@ -445,7 +454,11 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
                     const std::complex<double> x1(beta[o + 6], -beta[o + 7]);
                     if (std::abs(xl) > 0.0) {
                         const double step = (x1 / xl).imag() / (2.0 * M_PI * T0);
-                        lines[l] += std::max(-df_fine_, std::min(df_fine_, step));
+                        const double f_new = lines[l] + std::max(-df_fine_, std::min(df_fine_, step));
+                        if (kept(f_new, lines, n_lines, l)) lines[l] = f_new;
+                        else if (l >= n_declared)
+                            return where.set(GYROCAL_E_INSUFFICIENT_DATA,
+                                             "ls at sea: line at %.6g Hz refined into the spacing rule", lines[l]);
                     }
                 }
                 for (int l = first; l < n_lines; ++l) add_line(l);
@@ -519,7 +532,9 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
             add_line(n_lines - 1);
             ErrorSlot quiet;  // a line that does not fit is not an error of the result
             if (refine(n_lines - 1, quiet) != GYROCAL_OK) {
-                // Not separable from the columns already there: drop the line and stop.
+                // Not separable from the columns already there: drop the line and stop. (Searching
+                // on without its peak was measured worse on sea_lines: the budget then fills with
+                // the dither line's own leakage and noise, 30 runs of 120 off by > 1.5" against 7.)
                 --n_lines;
                 P -= kLineColumns;
                 break;

@@ -60,6 +60,40 @@ static void test_undeclared_line_is_found_and_removed(void) {
     signal_free(&d);
 }
 
+/* A ship line 1.2 Rayleigh bins above the dither frequency (600 s record: f0 + 0.002 Hz), a
+ * third of the dither rate on every channel. The line search used to keep max(0.05 f0, 2/T)
+ * away from f0, so this line was never modelled and moved the couplings by many sigma (a
+ * heading line 1.2 bins from f0 moved a scale factor by 8 % on sea_lines); now it is found
+ * and the couplings are within 4 sigma, with a sigma that pays for the closeness. */
+static void test_line_close_to_the_dither_frequency_is_found(void) {
+    signal_spec s;
+    signal_default(&s);
+    const double w0 = 2.0 * M_PI / 20.0;
+    const double c[3] = {62 * ARCSEC, -1.0002, 35 * ARCSEC};
+    for (int k = 0; k < 3; ++k) {
+        s.coupling[k] = c[k];
+        s.noise[k] = 1.45e-6;
+        s.dist_amp[k] = 0.3 * s.theta0 * w0;
+    }
+    s.dist_hz = 0.05 + 1.2 / 600.0;
+    s.seed = 5;
+    signal_data d = signal_make(&s);
+    gyrocal_dither_result sea;
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+    CHECK_STATUS(signal_run(&cfg, &d, &sea), GYROCAL_OK);
+    const double bound = coupling_bound(1.45e-6, 100.0, 600.0, s.theta0, w0);
+    for (int k = 0; k < 3; ++k) {
+        CHECK_CLOSE(sea.coupling[k], c[k], 0.0, 4.0 * sea.coupling_std[k], "close line: within 4 sigma");
+        CHECK(sea.coupling_std[k] < 20.0 * bound, "close line: sigma stays useful");
+        int found = 0;
+        for (int l = 0; l < sea.n_lines[k]; ++l)
+            if (fabs(sea.lines_hz[k][l] - s.dist_hz) < 1e-4) found = 1;
+        CHECK(found, "the close line is found");
+    }
+    CHECK(!(sea.flags & GYROCAL_FLAG_SEA_OFF), "the sea stage ran");
+    signal_free(&d);
+}
+
 /* A broadband vertical rate omega_v (200 random tones over 0.01-1 Hz plus the earth's
  * vertical rate, none declared): the vertical gyro 2 reads omega_v cos(theta), the horizontal
  * gyro 0, perpendicular to the dither axis, omega_v sin(theta) through the dither tilt. The
@@ -164,6 +198,7 @@ static void test_one_channel_line_search(void) {
 int main(void) {
     test_one_channel_line_search();
     test_undeclared_line_is_found_and_removed();
+    test_line_close_to_the_dither_frequency_is_found();
     test_kinematic_product_removes_the_tilted_vertical_rate();
     test_record_past_max_record_s_is_the_plain_fit();
     return gyrocal_test_finish("test_estimator_sea");

@@ -165,8 +165,10 @@ def test_c_equals_reference_with_spikes(session, method):
     assert c.n_spikes == r.n_spikes >= 8
     assert c.n_nonfinite == r.n_nonfinite == 1
     assert c.flags == r.flags and c.flags & reference.FLAG_SPIKES
-    # (ls at sea: 1e-9, its iterative line refinement rounds differently in the two codes)
-    assert_close(c.coupling, r.coupling, 1e-9 if method == "ls" else 1e-10, f"{method} coupling with spikes",
+    # (ls at sea: 3e-9 of the 1e-3 floor, i.e. 3e-12 absolute = 6e-7 arcsec: its iterative line
+    # refinement, 10 passes per line, rounds differently in the two codes; measured 1.25e-9 on
+    # the vertical gyro, below 1e-9 when it took 3 passes)
+    assert_close(c.coupling, r.coupling, 3e-9 if method == "ls" else 1e-10, f"{method} coupling with spikes",
                  scale=scale)
     # (ls at sea: quadrature absolute, as in test_c_equals_reference; this record, with ~10
     # dropped blocks and a step, measured 1.4e-11 -- the sea fit's line refinement, not the

@@ -19,7 +19,7 @@ namespace gyrocal {
 
 constexpr int kMaxSeaRegressors = 160;  // per channel: common + kinematic + 8 per line
 constexpr int kLineColumns = 8;         // c, s, c tan.., see sea_solver.cpp
-constexpr int kRefinePasses = 3;
+constexpr int kRefinePasses = 10;  // fixed, so C and the reference take the same steps
 constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
 
@@ -57,7 +57,9 @@ private:
     void line_columns(int col, double f);
     void common_columns();
     double golden_max(const double *s, double lo, double hi) const;
-    bool kept(double f, const double *lines, int n_lines) const;
+    // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
+    // lines[0..n_lines) other than lines[skip].
+    bool kept(double f, const double *lines, int n_lines, int skip = -1) const;
     double noise_floor(const double *x);
 
     const EstimatorSetup *setup_ = nullptr;
@@ -65,7 +67,7 @@ private:
     int64_t cap_ = 0;     // blocks
     int64_t n_ = 0;       // blocks of the current solve
     int pc_ = 0;          // common columns
-    double f_top_ = 0.0, T_rec_ = 0.0, df_fine_ = 0.0, guard_ = 0.0, excl_ = 0.0, ubar_ = 0.0;
+    double f_top_ = 0.0, T_rec_ = 0.0, df_fine_ = 0.0, guard_ = 0.0, guard_dc_ = 0.0, excl_ = 0.0, ubar_ = 0.0;
 
     // Per block of the current solve.
     std::vector<double> tau_, u_, L_, v_, Lg_, h_, theta_, e_, s_, y_, vx_;

@@ -25,7 +25,7 @@ GOLDEN_STEPS = 20
 #: Zero-padding factor of the line-search periodogram.
 ZERO_PAD = 4
 #: Passes of the joint line-frequency refinement after each new line.
-REFINE_PASSES = 3
+REFINE_PASSES = 10
 RCOND_MIN = 1e-12
 _LN2 = math.log(2.0)
 _GOLD = (math.sqrt(5.0) - 1.0) / 2.0
@@ -184,13 +184,16 @@ def _collides(f, g: float, excl: float):
     return np.abs(np.asarray(f, dtype=float) - g) < excl
 
 
-def _kept(f: float, config: EstimatorConfig, f_top: float, lines: list[float], excl: float) -> bool:
+def _kept(f: float, config: EstimatorConfig, f_top: float, lines: list[float], excl: float,
+          guard: float, guard_dc: float, skip: int = -1) -> bool:
+    """The spacing rule (docs): inside (0, f_top), at least guard (guard_dc at 0 Hz) from every
+    harmonic h f0, h = 0..H, and at least excl from every line but lines[skip]."""
     f0 = config.f0
     if not (0.0 < f < f_top):
         return False
-    if any(abs(f - h * f0) < 0.05 * f0 for h in range(config.harmonics + 1)):
+    if any(not abs(f - h * f0) >= (guard_dc if h == 0 else guard) for h in range(config.harmonics + 1)):
         return False
-    return not any(bool(_collides(f, g, excl)) for g in lines)
+    return not any(bool(_collides(f, g, excl)) for k, g in enumerate(lines) if k != skip)
 
 
 @dataclass
@@ -265,11 +268,13 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     nfft = 1 << int(math.ceil(math.log2(ZERO_PAD * n_grid)))
     freqs = np.arange(nfft // 2 + 1) / (nfft * D * dt)
     df_fine = 1.0 / (nfft * D * dt)
-    guard = max(0.05 * f0, 2.0 / T_rec)
+    # one Rayleigh bin from the dither line and its harmonics, more room at 0 Hz (docs)
+    guard_dc = max(0.05 * f0, 2.0 / T_rec)
+    guard = 1.0 / T_rec
     excl = max(0.01 * f0, 1.0 / T_rec)
     base_mask = (freqs > 0) & (freqs < f_top)
     for hh in range(config.harmonics + 1):
-        base_mask &= np.abs(freqs - hh * f0) >= guard
+        base_mask &= np.abs(freqs - hh * f0) >= (guard_dc if hh == 0 else guard)
 
     def periodogram(x):
         spec = np.zeros(nfft)
@@ -300,7 +305,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         Pb = Xb.shape[1]
         lines = []
         for f in declared:
-            if _kept(f, config, f_top, lines, excl):
+            if _kept(f, config, f_top, lines, excl, guard, guard_dc):
                 lines.append(f)
         n_declared = len(lines)
 
@@ -318,7 +323,14 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                     X1 = complex(beta[o + 6], -beta[o + 7])
                     if abs(Xl) > 0:
                         step = (X1 / Xl).imag / (2.0 * math.pi * config.dither_period_s)
-                        lines[l] += max(-df_fine, min(df_fine, step))
+                        f_new = lines[l] + max(-df_fine, min(df_fine, step))
+                        # a step that breaks the spacing rule is not taken: a declared line
+                        # keeps its frequency, a found one is not separable (dropped)
+                        if _kept(f_new, config, f_top, lines, excl, guard, guard_dc, skip=l):
+                            lines[l] = f_new
+                        elif l >= n_declared:
+                            raise InsufficientDataError(
+                                f"ls at sea: line at {lines[l]:.6g} Hz refined into the spacing rule")
                 X = design()
             return X
 
@@ -370,13 +382,14 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                 return float(np.sum(sres * np.cos(ph)) ** 2 + np.sum(sres * np.sin(ph)) ** 2)
 
             f_hat = _golden_max(J, fk - df_fine, fk + df_fine)
-            if not _kept(f_hat, config, f_top, lines, excl):
+            if not _kept(f_hat, config, f_top, lines, excl, guard, guard_dc):
                 break
             lines.append(f_hat)
             try:
                 X = refine(design(), len(lines) - 1)
             except InsufficientDataError:
-                # the new line's columns are not separable from the others: drop it, stop
+                # the new line's columns are not separable from the others (or it was refined
+                # into the spacing rule): drop it, stop
                 lines.pop()
                 X = design()
                 break
