@@ -246,6 +246,23 @@ static unsigned char *small_blob(gyrocal_method method, int sea, size_t *size, s
     return blob;
 }
 
+/* The saved configuration (docs/estimators.md "Pickling"): at offset 32, its fields one after
+ * the other in the header's order, each of its own size. */
+#define CFG_SIZE(f) sizeof(((gyrocal_estimator_config *)0)->f)
+enum {
+    kOffMethod = 32 + CFG_SIZE(struct_size) + CFG_SIZE(sample_rate_hz) + CFG_SIZE(channels) +
+                 CFG_SIZE(dither_amplitude_rad) + CFG_SIZE(dither_period_s),
+    kOffChannels = 32 + CFG_SIZE(struct_size) + CFG_SIZE(sample_rate_hz),
+    kOffHarmonics = kOffMethod + CFG_SIZE(method) + CFG_SIZE(settle_s) + CFG_SIZE(dither_start_s) +
+                    CFG_SIZE(lpf_order) + CFG_SIZE(lpf_cutoff_hz) + CFG_SIZE(lpf_settle_s),
+    kOffTaper = kOffHarmonics + CFG_SIZE(harmonics) + CFG_SIZE(drift_order) + CFG_SIZE(n_disturbances) +
+                CFG_SIZE(disturbance_hz) + CFG_SIZE(disturbance_sidebands),
+    kConfigEnd = kOffTaper + CFG_SIZE(taper_periods) + CFG_SIZE(block_s) + CFG_SIZE(saturation_rad_s) +
+                 CFG_SIZE(amplitude_tol) + CFG_SIZE(frequency_tol) + CFG_SIZE(min_periods) +
+                 CFG_SIZE(time_tol) + CFG_SIZE(kinematic_regressors) + CFG_SIZE(max_lines) +
+                 CFG_SIZE(line_false_alarm) + CFG_SIZE(max_record_s)
+};
+
 /* Every byte of the header, configuration, counters and clocks (the first 1 KB), then a
  * sample of the arrays of values behind them. */
 static size_t next_position(size_t i) { return i < 1024 ? i + 1 : i + 97; }
@@ -313,10 +330,24 @@ static void test_bad_blobs(void) {
         bad[size - 1] ^= 1;
         CHECK(refused(bad, size) && strstr(gyrocal_create_error(), "CRC") != NULL, "CRC mismatch");
 
-        /* Re-stamped edits of the payload: refused, or accepted as a state that saves back to
-         * the same bytes and runs on (values are not checked, only what could break memory). */
+        /* A state under another configuration (channels, harmonics, taper, method changed in
+         * the saved configuration, re-stamped): refused. */
+        const size_t edits[4] = {kOffChannels, kOffHarmonics, kOffTaper, kOffMethod};
+        const int values[4] = {2, 4, 1, methods[k] == GYROCAL_METHOD_LS ? GYROCAL_METHOD_PAPER : GYROCAL_METHOD_LS};
+        for (int j = 0; j < 4; ++j) {
+            memcpy(bad, blob, size);
+            memcpy(bad + edits[j], &values[j], sizeof(int));
+            restamp(bad, size);
+            CHECK(refused(bad, size) && strstr(gyrocal_create_error(), "invalid state") != NULL,
+                  "a state under another configuration is refused");
+        }
+
+        /* Re-stamped edits of the state behind the configuration: refused, or accepted as a
+         * state that saves back to the same bytes and runs on (values are not checked, only
+         * what could break memory). The configuration itself is create's to check; its edits
+         * can ask for any allocation up to create's bounds (GBs), so they are not swept. */
         int consistent = 1, accepted = 0;
-        for (size_t i = 32; i + 4 < size; i = next_position(i)) {
+        for (size_t i = kConfigEnd; i + 4 < size; i = next_position(i)) {
             for (int flip = 0; flip < 2; ++flip) {
                 memcpy(bad, blob, size);
                 bad[i] ^= flip ? 0x80 : 0x01;
@@ -325,6 +356,7 @@ static void test_bad_blobs(void) {
                 const gyrocal_status st = gyrocal_estimator_state_load(bad, size, &e);
                 if (st != GYROCAL_OK) {
                     consistent &= st == GYROCAL_E_INVALID_ARG && e == NULL && gyrocal_create_error()[0] != '\0';
+                    if (!consistent) fprintf(stderr, "edit at %zu: status %d: %s\n", i, (int)st, gyrocal_create_error());
                     continue;
                 }
                 ++accepted;
