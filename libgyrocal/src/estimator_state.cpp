@@ -16,7 +16,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <string>
 
 #include "internal/cpu_dispatch.hpp"  // GYROCAL_HAVE_DISPATCH, part of the layout hash
 #include "internal/crc32.hpp"
@@ -361,10 +360,14 @@ gyrocal_status gyrocal_estimator_state_load(const void *buf, size_t size, gyroca
             return slot.set(GYROCAL_E_INVALID_ARG, "%s: configuration method %d is neither LS nor PAPER", fn, method);
         cfg.method = static_cast<gyrocal_method>(method);
         gyrocal_estimator *e = nullptr;
-        if (gyrocal_estimator_create(&cfg, &e) != GYROCAL_OK) {
-            // create left its message in this slot; keep its text behind ours.
-            const std::string why = slot.message;
-            return slot.set(GYROCAL_E_INVALID_ARG, "%s: the saved configuration is refused: %s", fn, why.c_str());
+        const gyrocal_status created = gyrocal_estimator_create(&cfg, &e);
+        if (created != GYROCAL_OK) {
+            // create left its message in this slot; keep its text behind ours. Out of memory
+            // stays itself: the blob may be fine.
+            char why[sizeof slot.message];
+            std::memcpy(why, slot.message, sizeof why);
+            return slot.set(created == GYROCAL_E_NO_MEMORY ? GYROCAL_E_NO_MEMORY : GYROCAL_E_INVALID_ARG,
+                            "%s: the saved configuration is refused: %s", fn, why);
         }
         const EstimatorParts parts = estimator_parts(*e);
         // The configuration as create resolved it (defaults filled in) must be the saved one,

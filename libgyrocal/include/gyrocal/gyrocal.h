@@ -310,6 +310,7 @@ GYROCAL_API gyrocal_status gyrocal_estimator_state_save(const gyrocal_estimator 
  * truncated, extended, corrupted (CRC-32), from another version or build, or a well-formed
  * one whose state this configuration cannot reach -- gives GYROCAL_E_INVALID_ARG and *out =
  * NULL, with the reason in gyrocal_create_error() (as for *_create()); never a crash.
+ * GYROCAL_E_NO_MEMORY when the estimator of the saved configuration cannot be allocated.
  */
 GYROCAL_API gyrocal_status gyrocal_estimator_state_load(const void *buf, size_t size,
                                                         gyrocal_estimator **out);
