@@ -360,13 +360,14 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
                         fft_.max_size());
     const size_t nbins = nfft_ / 2 + 1;
     df_fine_ = 1.0 / (static_cast<double>(nfft_ * static_cast<size_t>(D)) * dt);
-    // Lines are searched down to one Rayleigh bin (1/T_rec) from the dither line and its
-    // harmonics: a ship line closer than that cannot be told from them in this record, while
-    // one further out and left out of the fit leaks into the coupling with a sigma that does
-    // not show it (measured on sea_lines: a heading line 1.2 bins from f0, unmodelled, moved
-    // the vertical gyro's scale factor by 8 %). Near 0 Hz the drift polynomial needs more room.
+    // Lines are searched down to half a Rayleigh bin (0.5/T_rec) from the dither line and its
+    // harmonics: a ship line left out of the fit leaks into the coupling with a sigma that
+    // does not show it (measured on sea_lines: a heading line 1.2 bins from f0, unmodelled,
+    // moved the vertical gyro's scale factor by 8 %; lines 0.6-1 bin away, unmodelled at a
+    // guard of one bin, gave 3000" errors), while a modelled one costs variance, which sigma
+    // shows. Near 0 Hz the drift polynomial needs more room.
     guard_dc_ = std::fmax(0.05 * f0, 2.0 / T_rec_);
-    guard_ = 1.0 / T_rec_;
+    guard_ = 0.5 / T_rec_;
     excl_ = std::fmax(0.01 * f0, 1.0 / T_rec_);
     for (size_t q = 0; q < nbins; ++q) {
         const double f = static_cast<double>(q) / (static_cast<double>(nfft_ * static_cast<size_t>(D)) * dt);
@@ -540,6 +541,19 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
                 break;
             }
             just_added = true;
+        }
+        // Joint refinement of every found line: each was refined with the later ones absent,
+        // so two lines a few bins apart (or one near f0) settled off their frequencies, and
+        // the misfit leaked into the coupling (measured on sea_lines: 3" and 4000" errors with
+        // 10-16 sigma, gone after this). Should it fail, the frequencies before it stay.
+        if (n_lines > n_declared) {
+            double saved[GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES];
+            std::memcpy(saved, lines, sizeof(double) * static_cast<size_t>(n_lines));
+            ErrorSlot quiet;
+            if (refine(n_declared, quiet) != GYROCAL_OK) {
+                std::memcpy(lines, saved, sizeof(double) * static_cast<size_t>(n_lines));
+                for (int l = n_declared; l < n_lines; ++l) add_line(l);
+            }
         }
         // Final fit with the inverse, its residual, and the noise from batch projections.
         st = wls(P, y, beta, true, slot);

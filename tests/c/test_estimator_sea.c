@@ -94,6 +94,42 @@ static void test_line_close_to_the_dither_frequency_is_found(void) {
     signal_free(&d);
 }
 
+/* Two ship lines a few bins apart below f0, the nearer 0.77 bins from it (600 s record; a
+ * sea_lines seed has them so): both are found, and the couplings stay within 4 sigma with a
+ * useful sigma. (The sea_lines seed itself, where each line refined alone settled off its
+ * frequency, is in tests/python/test_sea_regressions.py.) */
+static void test_two_close_lines_below_the_dither_frequency(void) {
+    signal_spec s;
+    signal_default(&s);
+    const double w0 = 2.0 * M_PI / 20.0;
+    const double c[3] = {62 * ARCSEC, -1.0002, 35 * ARCSEC};
+    for (int k = 0; k < 3; ++k) {
+        s.coupling[k] = c[k];
+        s.noise[k] = 1.45e-6;
+        s.dist_amp[k] = 0.3 * s.theta0 * w0;
+    }
+    s.dist_hz = 0.05 - 0.77 / 600.0;
+    s.seed = 9;
+    signal_data d = signal_make(&s);
+    const double f2 = 0.05 - 3.9 / 600.0, a2[3] = {0.2, 0.25, 0.3};
+    for (size_t m = 0; m < d.n; ++m)
+        for (int k = 0; k < 3; ++k)
+            d.gyro[3 * m + k] += a2[k] * s.theta0 * w0 * sin(2.0 * M_PI * f2 * d.t[m] + 0.3 * k);
+    gyrocal_dither_result sea;
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+    CHECK_STATUS(signal_run(&cfg, &d, &sea), GYROCAL_OK);
+    const double bound = coupling_bound(1.45e-6, 100.0, 600.0, s.theta0, w0);
+    for (int k = 0; k < 3; ++k) {
+        CHECK_CLOSE(sea.coupling[k], c[k], 0.0, 4.0 * sea.coupling_std[k], "two close lines: within 4 sigma");
+        CHECK(sea.coupling_std[k] < 20.0 * bound, "two close lines: sigma stays useful");
+        int found = 0;
+        for (int l = 0; l < sea.n_lines[k]; ++l)
+            found += fabs(sea.lines_hz[k][l] - s.dist_hz) < 2e-5 || fabs(sea.lines_hz[k][l] - f2) < 2e-5;
+        CHECK(found == 2, "both lines found to 2e-5 Hz");
+    }
+    signal_free(&d);
+}
+
 /* A broadband vertical rate omega_v (200 random tones over 0.01-1 Hz plus the earth's
  * vertical rate, none declared): the vertical gyro 2 reads omega_v cos(theta), the horizontal
  * gyro 0, perpendicular to the dither axis, omega_v sin(theta) through the dither tilt. The
@@ -199,6 +235,7 @@ int main(void) {
     test_one_channel_line_search();
     test_undeclared_line_is_found_and_removed();
     test_line_close_to_the_dither_frequency_is_found();
+    test_two_close_lines_below_the_dither_frequency();
     test_kinematic_product_removes_the_tilted_vertical_rate();
     test_record_past_max_record_s_is_the_plain_fit();
     return gyrocal_test_finish("test_estimator_sea");

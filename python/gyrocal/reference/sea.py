@@ -268,9 +268,9 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     nfft = 1 << int(math.ceil(math.log2(ZERO_PAD * n_grid)))
     freqs = np.arange(nfft // 2 + 1) / (nfft * D * dt)
     df_fine = 1.0 / (nfft * D * dt)
-    # one Rayleigh bin from the dither line and its harmonics, more room at 0 Hz (docs)
+    # half a Rayleigh bin from the dither line and its harmonics, more room at 0 Hz (docs)
     guard_dc = max(0.05 * f0, 2.0 / T_rec)
-    guard = 1.0 / T_rec
+    guard = 0.5 / T_rec
     excl = max(0.01 * f0, 1.0 / T_rec)
     base_mask = (freqs > 0) & (freqs < f_top)
     for hh in range(config.harmonics + 1):
@@ -394,6 +394,17 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                 X = design()
                 break
             just_added = True
+        # joint refinement of every found line; should it fail, the frequencies before it stay
+        if len(lines) > n_declared:
+            saved = list(lines)
+            try:
+                X = refine(design(), n_declared)
+            except InsufficientDataError:
+                lines[:] = saved
+                X = design()
+            fit = _Wls(X, v)
+            beta = fit.solve(y)
+            e = np.where(bt.good, y - X @ beta, 0.0)
         found = lines[n_declared:]
 
         # sigma: batch projections of the residual on the Hann-windowed dither line, against

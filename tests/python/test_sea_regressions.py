@@ -1,0 +1,49 @@
+"""The ls at sea on simulator seeds that once gave confident wrong numbers (issue 10).
+
+Truth is the simulator's misalignment matrix; each case is one experiment of a ``sea_lines``
+session (600 s, nothing declared) where the estimator used to be many sigma off:
+
+- seed 18, azimuth dither: a heading line 1.03 bins above f0 was never searched (the guard
+  was max(0.05 f0, 2/T)); the vertical gyro's coupling was off by 17000" with a sigma of 145";
+- seed 20, pitch dither (east): heading lines at 0.77 and 3.7 bins below f0; each refined
+  alone settled off its frequency, the y gyro was off by 10 sigma and the vertical one by
+  14000" (sigma 110");
+- seed 10, pitch dither (east): a heading line 0.93 bins above f0, not searched with a guard of
+  one bin: an honest but useless sigma of 8000" on the vertical gyro.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import gyrocal
+
+sim = pytest.importorskip("gyrocal.sim")
+
+ARCSEC = math.pi / 648000.0
+
+
+def coupling_truth(session, exp) -> np.ndarray:
+    """The couplings the plan expects: M times the dither axis seen at the locked azimuth."""
+    a = {"x": np.array([1.0, 0.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}[exp.dither_axis]
+    psi = math.radians(exp.psi_deg)
+    rz = np.array([[math.cos(psi), -math.sin(psi), 0.0], [math.sin(psi), math.cos(psi), 0.0],
+                   [0.0, 0.0, 1.0]])
+    return session.truth.M @ (rz.T @ a)
+
+
+@pytest.mark.parametrize("seed,index,max_sigma_arcsec", [(18, 2, 5.0), (20, 0, 5.0), (10, 0, 5.0)])
+def test_sea_lines_seed_within_four_sigma_with_a_useful_sigma(seed, index, max_sigma_arcsec):
+    session = sim.simulate("sea_lines", seed=seed, duration_s=600)
+    exp = session.experiments[index]
+    est = gyrocal.DitherEstimator(sample_rate_hz=session.sample_rate_hz,
+                                  dither_amplitude_rad=math.radians(exp.dither_amplitude_deg),
+                                  dither_period_s=exp.dither_period_s)
+    est.push(exp.t, exp.dither, exp.gyro)
+    r = est.result()
+    err = (r.coupling - coupling_truth(session, exp)) / ARCSEC
+    sd = r.coupling_std / ARCSEC
+    assert np.all(np.abs(err) < 4.0 * sd), (err, sd)
+    assert np.all(sd < max_sigma_arcsec), (err, sd)
