@@ -124,6 +124,14 @@ gyrocal_estimator_config make_config(Reader &in) {
     cfg.time_tol = pick(in, 0.25, [](uint8_t s, const gyrocal_estimator_config &) {
         return 0.01 + 0.01 * (s % 49);
     }, cfg);
+    // The ls at sea costs O(lines x passes x columns x blocks) in result() (docs/estimators.md):
+    // with the defaults, a long record and 16 lines took longer than libFuzzer's 30 s timeout
+    // under ASan, and 4 declared lines refined over 3800 samples took 5 s of CPU per result.
+    // Four lines and at most 1024 samples in the sea record keep one input to about a second;
+    // the search still runs, and a longer record takes the SEA_OFF fallback, fuzzed too.
+    cfg.max_lines = 4;
+    const double fs = (cfg.sample_rate_hz > 0.0 && std::isfinite(cfg.sample_rate_hz)) ? cfg.sample_rate_hz : 100.0;
+    cfg.max_record_s = std::fmin(cfg.max_record_s, 1024.0 / fs);
     return cfg;
 }
 

@@ -171,9 +171,10 @@ def test_c_equals_reference_with_spikes(session, method):
     assert_close(c.coupling, r.coupling, 3e-9 if method == "ls" else 1e-10, f"{method} coupling with spikes",
                  scale=scale)
     # (ls at sea: quadrature absolute, as in test_c_equals_reference; this record, with ~10
-    # dropped blocks and a step, measured 1.4e-11 -- the sea fit's line refinement, not the
-    # spike decisions, which n_spikes and the couplings show equal)
-    assert_close(c.quadrature, r.quadrature, 3e-11 if method == "ls" else 1e-10,
+    # dropped blocks and a step, measured 1.4e-11 with 3 refinement passes and 4.2e-11 with 10
+    # and the joint refinement (8e-6 arcsec) -- the sea fit's line refinement, not the spike
+    # decisions, which n_spikes and the couplings show equal)
+    assert_close(c.quadrature, r.quadrature, 1e-10 if method == "ls" else 1e-10,
                  f"{method} quadrature with spikes",
                  scale=np.ones(3) if method == "ls" else np.maximum(scale, np.hypot(r.coupling, r.quadrature)))
     assert_close(c.coupling_std, r.coupling_std, 1e-6, f"{method} std with spikes")
