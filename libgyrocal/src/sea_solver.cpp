@@ -45,9 +45,10 @@ void SeaSolver::configure(const EstimatorSetup &setup, int channels) {
     nch_ = channels;
     cap_ = capacity_blocks(setup);
     const size_t cap = static_cast<size_t>(cap_);
-    for (auto *vec : {&tau_, &u_, &L_, &v_, &Lg_, &h_, &theta_, &e_, &s_, &y_, &vx_}) vec->assign(cap, 0.0);
+    for (auto *vec : {&tau_, &u_, &L_, &v_, &vf_, &Lg_, &h_, &theta_, &e_, &s_, &y_, &vx_}) vec->assign(cap, 0.0);
     period_.assign(cap, 0);
     grid_.assign(cap, 0);
+    rec_good_.assign(cap, 0);
     X_.assign(cap * kMaxSeaRegressors, 0.0);
     kin_.assign(cap * static_cast<size_t>(channels), 0.0);
     pc_ = 4 + 2 * (setup.cfg.harmonics - 1) + setup.cfg.drift_order + 1;
@@ -245,9 +246,32 @@ double SeaSolver::golden_max(const double *s, double lo, double hi) const {
     return 0.5 * (a + b);
 }
 
+// The floor of a block series: dropped blocks are filled by linear interpolation (in block
+// index) between their nearest kept neighbours, and every block weighs w_b L_b, so a dropped
+// block leaves no notch in the window. A notch spreads the series' low-frequency content (the
+// dither response, the bias) over every frequency: one block dropped for a spike raised two
+// channels' floors a million-fold and flipped the drop rule (test_spikes, paper2003 seed 5).
 double SeaSolver::noise_floor(const double *x) {
+    double *f = y_.data();
+    int64_t prev = -1;  // last kept block
+    for (int64_t b = 0; b < n_;) {
+        if (rec_good_[static_cast<size_t>(b)]) {
+            f[b] = x[b];
+            prev = b++;
+            continue;
+        }
+        int64_t next = b + 1;  // first kept block after this gap (n_: none)
+        while (next < n_ && !rec_good_[static_cast<size_t>(next)]) ++next;
+        for (; b < next; ++b) {
+            if (prev < 0 && next >= n_) f[b] = 0.0;
+            else if (prev < 0) f[b] = x[next];
+            else if (next >= n_) f[b] = x[prev];
+            else  // numpy.interp's arithmetic, as the reference
+                f[b] = (x[next] - x[prev]) / static_cast<double>(next - prev) * static_cast<double>(b - prev) + x[prev];
+        }
+    }
     for (size_t q = 0; q < nfft_; ++q) spec_[q] = 0.0;
-    for (int64_t b = 0; b < n_; ++b) spec_[static_cast<size_t>(grid_[b])] += v_[b] * x[b];
+    for (int64_t b = 0; b < n_; ++b) spec_[static_cast<size_t>(grid_[b])] += vf_[b] * f[b];
     fft_.forward(spec_.data(), nfft_);
     size_t m = 0;
     for (size_t q = 0; q < nfft_ / 2 + 1; ++q)
@@ -301,6 +325,8 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         }
         const bool good = rec.good[i] != 0;
         v_[i] = good ? w * L : 0.0;
+        vf_[i] = w * L;
+        rec_good_[i] = good ? 1 : 0;
         Lg_[i] = good ? L : 0.0;
         if (good) used += rec.length[i];
         const double sh = std::sin(M_PI * (static_cast<double>(m - p_start) + 0.5 * (L - 1.0) + 0.5) /

@@ -70,7 +70,8 @@ private:
     double f_top_ = 0.0, T_rec_ = 0.0, df_fine_ = 0.0, guard_ = 0.0, guard_dc_ = 0.0, excl_ = 0.0, ubar_ = 0.0;
 
     // Per block of the current solve.
-    std::vector<double> tau_, u_, L_, v_, Lg_, h_, theta_, e_, s_, y_, vx_;
+    std::vector<double> tau_, u_, L_, v_, vf_, Lg_, h_, theta_, e_, s_, y_, vx_;  // vf_: w L of every block
+    std::vector<unsigned char> rec_good_;  // the record's good flags of the current solve
     std::vector<int64_t> period_, grid_;
     // Design matrix (column-major, cap_ rows, kMaxSeaRegressors columns) and common columns.
     std::vector<double> X_, Xc_, kin_;  // kin_: each channel's rate * tan(theta)

@@ -276,15 +276,26 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     for hh in range(config.harmonics + 1):
         base_mask &= np.abs(freqs - hh * f0) >= (guard_dc if hh == 0 else guard)
 
-    def periodogram(x):
+    def periodogram(x, weight=v):
         spec = np.zeros(nfft)
-        np.add.at(spec, grid, v * x)
+        np.add.at(spec, grid, weight * x)
         return np.abs(np.fft.rfft(spec)) ** 2
 
-    # white-noise floors: the median periodogram over the upper half of the block-rate band
+    kept_idx = np.flatnonzero(bt.good)
+
+    def filled(x):
+        # dropped blocks by linear interpolation in block index between the nearest kept
+        # ones (the nearest one at an end), so that the floor's window has no notch (docs)
+        if kept_idx.size == 0:
+            return np.zeros_like(x)
+        return np.interp(np.arange(len(x), dtype=float), kept_idx.astype(float), x[kept_idx])
+
+    # white-noise floors: the median periodogram over the upper half of the block-rate band,
+    # of the filled series, every block weighing w_b L_b
+    vf = taper * Lf
     upper = (freqs >= 0.5 * f_top) & (freqs < f_top)
-    floor_kin = [float(np.median(periodogram(col)[upper])) for col in kin]
-    floor_ch = [float(np.median(periodogram(bt.g[:, j])[upper])) for j in range(nch)]
+    floor_kin = [float(np.median(periodogram(filled(col), vf)[upper])) for col in kin]
+    floor_ch = [float(np.median(periodogram(filled(bt.g[:, j]), vf)[upper])) for j in range(nch)]
 
     channels = []
     for i in range(nch):
