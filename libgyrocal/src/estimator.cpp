@@ -6,6 +6,7 @@
 #include <cstring>
 #include <new>
 
+#include "internal/block_lanes.hpp"
 #include "internal/block_regression.hpp"
 #include "internal/cpu_dispatch.hpp"
 #include "internal/error.hpp"
@@ -29,8 +30,9 @@ struct gyrocal_estimator {
     gyrocal::SeaRecord sea_record;
     gyrocal::SeaSolver sea;
     gyrocal::SeaSolution sea_solution;
-    // the current block's sums of rate * tan(theta) per channel, then of tan(theta)
-    double tan_sums[GYROCAL_MAX_CHANNELS + 1] = {0.0, 0.0, 0.0, 0.0};
+    // ls: the current block's running sums as lane sums (internal/block_lanes.hpp): the
+    // dither angle, the rates, and at sea each rate * tan(theta) and tan(theta).
+    gyrocal::BlockLanes lanes;
     bool paper = false;
     int64_t n_total = 0;    // samples accepted since create/reset
     double t_first = 0.0;   // s
@@ -49,7 +51,7 @@ void estimator_reset(gyrocal_estimator &e) {
     e.regression.reset();
     if (e.paper) e.lockin.reset();
     e.sea_record.reset();
-    for (double &t : e.tan_sums) t = 0.0;
+    e.lanes.reset();
     e.n_total = 0;
     e.t_first = 0.0;
     e.t_start = 0.0;
@@ -79,23 +81,16 @@ struct GatherResult {
     int saturated;
 };
 
-// The per-sample loop: timestamp check, one comparison per value for non-finite or saturated,
-// and either (ls) the block's running sums continued in sample order, or (paper) the values
-// staged for the lock-in and for the dither-angle block sums. NCH = channels, a template
-// parameter so the loop carries no per-sample channel tests.
-template <int NCH, bool Paper, bool Sea = false>
+// The per-sample check: timestamp, then one comparison per value for non-finite or saturated;
+// bad[j] says which samples failed the value check. Stage (the paper method on strided input):
+// the values are also copied for the lock-in and for the dither-angle block sums, rows of
+// GYROCAL_MAX_CHANNELS (0-padded). NCH = channels, a template parameter so the loop carries
+// no per-sample channel tests.
+template <int NCH, bool Stage>
 GatherResult gather(const Input &in, size_t first, int run, double t_first, int64_t n_total,
-                    double dt, double tol, double limit, double *sums, double *staged,
-                    double *staged_theta, unsigned char *bad, double *tsums = nullptr) {
+                    double dt, double tol, double limit, double *staged, double *staged_theta,
+                    unsigned char *bad) {
     GatherResult r{0, 0, 0};
-    double s0 = sums[0], s1 = sums[1], s2 = sums[2], s3 = sums[3];
-    double t0 = 0.0, t1 = 0.0, t2 = 0.0, t3 = 0.0;
-    if (Sea) {
-        t0 = tsums[0];
-        t1 = tsums[1];
-        t2 = tsums[2];
-        t3 = tsums[3];
-    }
     for (; r.done < run; ++r.done) {
         const ptrdiff_t ii = static_cast<ptrdiff_t>(first) + r.done;
         const double t = in.t[ii * in.t_stride];
@@ -115,37 +110,14 @@ GatherResult gather(const Input &in, size_t first, int run, double t_first, int6
             if (finite) ++r.saturated;
             else ++r.nonfinite;
         }
-        if (Paper) {
+        if (Stage) {
             double *dst = staged + GYROCAL_MAX_CHANNELS * r.done;
             dst[0] = g0;
             dst[1] = g1;
             dst[2] = g2;
             staged_theta[r.done] = theta;
-            bad[r.done] = ok ? 0 : 1;
-        } else {
-            s0 += theta;
-            s1 += g0;
-            if (NCH > 1) s2 += g1;
-            if (NCH > 2) s3 += g2;
-            if (Sea) {
-                // the kinematic products of the ls at sea (docs/estimators.md)
-                const double tt = gyrocal::kinematic_tan(theta);
-                t3 += tt;
-                t0 += g0 * tt;
-                if (NCH > 1) t1 += g1 * tt;
-                if (NCH > 2) t2 += g2 * tt;
-            }
         }
-    }
-    sums[0] = s0;
-    sums[1] = s1;
-    sums[2] = s2;
-    sums[3] = s3;
-    if (Sea) {
-        tsums[0] = t0;
-        tsums[1] = t1;
-        tsums[2] = t2;
-        tsums[3] = t3;
+        bad[r.done] = ok ? 0 : 1;
     }
     return r;
 }
@@ -160,7 +132,7 @@ GatherResult gather(const Input &in, size_t first, int run, double t_first, int6
 template <int NCH>
 __attribute__((target("avx2"))) GatherResult check_contiguous_avx2(
     const Input &in, size_t first, int run, double t_first, int64_t n_total, double dt, double tol,
-    double limit, unsigned char *bad, double *scratch, double *scratch_theta) {
+    double limit, unsigned char *bad) {
     const __m256d abs_mask = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffffLL));
     const __m256d v_tol = _mm256_set1_pd(tol), v_dt = _mm256_set1_pd(dt);
     const __m256d v_t0 = _mm256_set1_pd(t_first), v_lim = _mm256_set1_pd(limit);
@@ -190,12 +162,9 @@ __attribute__((target("avx2"))) GatherResult check_contiguous_avx2(
     }
     GatherResult r{i, 0, 0};
     if (i < run) {
-        // The rest (a group with a bad time or value, and the last < 4 samples) sample by sample;
-        // what gather() stages there is not read (the caller reads its own arrays).
-        double sums[kMaxSeries] = {0.0, 0.0, 0.0, 0.0};
-        const GatherResult tail = gather<NCH, true>(in, first + static_cast<size_t>(i), run - i, t_first,
-                                                  n_total + i, dt, tol, limit, sums, scratch,
-                                                  scratch_theta, bad + i);
+        // The rest (a group with a bad time or value, and the last < 4 samples) sample by sample.
+        const GatherResult tail = gather<NCH, false>(in, first + static_cast<size_t>(i), run - i, t_first,
+                                                   n_total + i, dt, tol, limit, nullptr, nullptr, bad + i);
         r.done += tail.done;
         r.nonfinite = tail.nonfinite;
         r.saturated = tail.saturated;
@@ -205,15 +174,13 @@ __attribute__((target("avx2"))) GatherResult check_contiguous_avx2(
 #endif
 
 // One call site per instantiation, so each is inlined into the push loop.
-inline GatherResult gather_any(bool paper, bool sea, int nch, const Input &in, size_t first, int run,
+inline GatherResult gather_any(bool stage, int nch, const Input &in, size_t first, int run,
                                double t_first, int64_t n_total, double dt, double tol, double limit,
-                               double *sums, double *staged, double *staged_theta,
-                               unsigned char *bad, double *tsums) {
-#define GYROCAL_GATHER(NCH, PAPER, SEA) \
-    gather<NCH, PAPER, SEA>(in, first, run, t_first, n_total, dt, tol, limit, sums, staged, staged_theta, bad, tsums)
-    if (paper) return nch == 1 ? GYROCAL_GATHER(1, true, false) : nch == 2 ? GYROCAL_GATHER(2, true, false) : GYROCAL_GATHER(3, true, false);
-    if (sea) return nch == 1 ? GYROCAL_GATHER(1, false, true) : nch == 2 ? GYROCAL_GATHER(2, false, true) : GYROCAL_GATHER(3, false, true);
-    return nch == 1 ? GYROCAL_GATHER(1, false, false) : nch == 2 ? GYROCAL_GATHER(2, false, false) : GYROCAL_GATHER(3, false, false);
+                               double *staged, double *staged_theta, unsigned char *bad) {
+#define GYROCAL_GATHER(NCH, STAGE) \
+    gather<NCH, STAGE>(in, first, run, t_first, n_total, dt, tol, limit, staged, staged_theta, bad)
+    if (stage) return nch == 1 ? GYROCAL_GATHER(1, true) : nch == 2 ? GYROCAL_GATHER(2, true) : GYROCAL_GATHER(3, true);
+    return nch == 1 ? GYROCAL_GATHER(1, false) : nch == 2 ? GYROCAL_GATHER(2, false) : GYROCAL_GATHER(3, false);
 #undef GYROCAL_GATHER
 }
 
@@ -302,8 +269,10 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
     int64_t bad_index = -1;
     double bad_time = 0.0;
     gyrocal::BlockRegression &reg = e->regression;
+    // Every array contiguous (t and dither stride 1, gyro rows of nch values: numpy's and most
+    // loggers' layout): the AVX2 checks, and the caller's arrays are read in place.
 #if GYROCAL_HAVE_DISPATCH
-    const bool direct = paper && t_stride == 1 && dither_stride == 1 && gyro_row_stride == nch &&
+    const bool direct = t_stride == 1 && dither_stride == 1 && gyro_row_stride == nch &&
                         (nch == 1 || gyro_channel_stride == 1) &&
                         gyrocal::dispatch_isa() >= gyrocal::Isa::avx2;
 #else
@@ -323,53 +292,66 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
             ++i;
         }
         if (i >= n || status != GYROCAL_OK) break;
-        // ls: a run never crosses a block end, so block and period bookkeeping stays outside.
-        // paper: a run may span blocks but never a period end; the lock-in takes it whole and
-        // the dither-angle block sums are formed from the staged values afterwards, in the
-        // same sample order.
-        const int64_t room = paper ? reg.period_room() : reg.block_room();
+        // A run is checked as a whole, then summed block by block (ls) or given to the lock-in
+        // (paper). paper: a run never crosses a period end; the lock-in takes it whole and the
+        // dither-angle block sums are formed from the staged values afterwards, in the same
+        // sample order. ls: a run may span blocks and periods.
+        const int64_t room = paper ? reg.period_room() : static_cast<int64_t>(kRun);
         const int run = static_cast<int>(std::min(std::min(static_cast<int64_t>(n - i), room), static_cast<int64_t>(kRun)));
-        // All kMaxSeries sums are carried (the unused ones are never read): a fixed-size copy
-        // is four moves, the n_series-long one compiled to a memcpy call per run (13 % of push).
-        double sums[kMaxSeries];
-        for (int k = 0; k < kMaxSeries; ++k) sums[k] = reg.block_sums()[k];
         GatherResult g;
 #if GYROCAL_HAVE_DISPATCH
         if (direct)
-            g = nch == 1   ? check_contiguous_avx2<1>(in, i, run, t_first, n_total, dt, tol, limit, bad, staged, staged_theta)
-                : nch == 2 ? check_contiguous_avx2<2>(in, i, run, t_first, n_total, dt, tol, limit, bad, staged, staged_theta)
-                           : check_contiguous_avx2<3>(in, i, run, t_first, n_total, dt, tol, limit, bad, staged, staged_theta);
+            g = nch == 1   ? check_contiguous_avx2<1>(in, i, run, t_first, n_total, dt, tol, limit, bad)
+                : nch == 2 ? check_contiguous_avx2<2>(in, i, run, t_first, n_total, dt, tol, limit, bad)
+                           : check_contiguous_avx2<3>(in, i, run, t_first, n_total, dt, tol, limit, bad);
         else
 #endif
-            g = gather_any(paper, s.sea, nch, in, i, run, t_first, n_total, dt, tol, limit, sums, staged,
-                           staged_theta, bad, e->tan_sums);
+            g = gather_any(paper, nch, in, i, run, t_first, n_total, dt, tol, limit, staged,
+                           staged_theta, bad);
         const int done = g.done;
         e->n_nonfinite += g.nonfinite;
         e->n_saturated += g.saturated;
         // Spikes are marked bad before the regression and the lock-in see the run.
-        const int spikes = e->spikes.scan(done, dither_rad + static_cast<ptrdiff_t>(i) * dither_stride,
-                                          dither_stride, gyro_rad_s + static_cast<ptrdiff_t>(i) * gyro_row_stride,
-                                          gyro_row_stride, gyro_channel_stride, limit, paper ? bad : nullptr);
+        const double *theta_in = dither_rad + static_cast<ptrdiff_t>(i) * dither_stride;
+        const double *gyro_in = gyro_rad_s + static_cast<ptrdiff_t>(i) * gyro_row_stride;
+        const int spikes = e->spikes.scan(done, theta_in, dither_stride, gyro_in, gyro_row_stride,
+                                          gyro_channel_stride, limit, bad);
         e->n_spikes += spikes;
         if (done < run) {
             status = GYROCAL_E_TIME;
             bad_index = n_total + done;
             bad_time = t_s[(static_cast<ptrdiff_t>(i) + done) * t_stride];
         }
-        if (done > 0 && !paper) {
-            reg.add_run(sums, done, g.nonfinite + g.saturated + spikes > 0);
-            if (reg.block_full()) {
-                if (s.sea) {
-                    e->sea_record.append(reg.block_start(), reg.block_count(), reg.block_bad(),
-                                         reg.block_sums(), e->tan_sums);
-                    for (double &t : e->tan_sums) t = 0.0;
+        if (!paper) {
+            // Block by block: the piece's samples join the lanes of their block positions; a
+            // block with a bad sample is dropped whole, so its sums are not formed at all.
+            for (int j = 0; j < done;) {
+                const int piece = static_cast<int>(std::min<int64_t>(done - j, reg.block_room()));
+                bool piece_bad = false;
+                for (int q = j; q < j + piece; ++q) piece_bad |= bad[q] != 0;
+                if (!piece_bad && !reg.block_bad())
+                    gyrocal::add_to_lanes(e->lanes, nch, s.sea, direct, theta_in + static_cast<ptrdiff_t>(j) * dither_stride,
+                                          dither_stride, gyro_in + static_cast<ptrdiff_t>(j) * gyro_row_stride,
+                                          gyro_row_stride, gyro_channel_stride, piece, reg.block_count());
+                j += piece;
+                if (piece < reg.block_room()) {
+                    // The block goes on in the next push: its sums stay in the lanes.
+                    reg.add_run(reg.block_sums(), piece, piece_bad);
+                    break;
                 }
+                double sums[kMaxSeries], tsums[kMaxSeries];
+                e->lanes.combine(sums, tsums);
+                e->lanes.reset();
+                reg.add_run(sums, piece, piece_bad);
+                if (s.sea)
+                    e->sea_record.append(reg.block_start(), reg.block_count(), reg.block_bad(),
+                                         reg.block_sums(), tsums);
                 reg.close_block();
             }
         } else if (done > 0) {
             // Where the lock-in and the sums read: the caller's arrays or the staged copies.
-            const double *gyro_rows = direct ? gyro_rad_s + nch * static_cast<ptrdiff_t>(i) : staged;
-            const double *theta_run = direct ? dither_rad + i : staged_theta;
+            const double *gyro_rows = direct ? gyro_in : staged;
+            const double *theta_run = direct ? theta_in : staged_theta;
             const int row = direct ? nch : GYROCAL_MAX_CHANNELS;  // staged rows are 3 wide, 0-padded
             e->lockin.run(done, gyro_rows, row, row, bad);
             for (int j = 0; j < done;) {

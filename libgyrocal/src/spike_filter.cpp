@@ -43,14 +43,78 @@ void SpikeFilter::reset() {
     m_ = 0;
 }
 
+namespace {
+
+// The windows' medians (close_window) come from sorting each series' group maxima with a
+// bitonic network: 80 min/max pairs with no data-dependent branch, the four series side by
+// side (one AVX2 vector per slot). std::nth_element's branches mispredicted on noise and cost
+// ~1 ns per pushed sample. A sort is exact, so the portable and the AVX2 network, and
+// nth_element, give the same element.
+struct Comparator {
+    int i, l;
+    bool ascending;
+};
+constexpr int kSlots = SpikeFilter::kEntries;
+static_assert((kSlots & (kSlots - 1)) == 0, "the bitonic network needs a power of 2");
+constexpr int kComparators = kSlots / 2 * 10;  // log2(16) (log2(16) + 1) / 2 stages of 8
+
+struct Network {
+    Comparator c[kComparators];
+};
+constexpr Network make_network() {
+    Network net{};
+    int n = 0;
+    for (int k = 2; k <= kSlots; k *= 2)
+        for (int j = k / 2; j > 0; j /= 2)
+            for (int i = 0; i < kSlots; ++i)
+                if ((i ^ j) > i) net.c[n++] = Comparator{i, i ^ j, (i & k) == 0};
+    return net;
+}
+constexpr Network kNetwork = make_network();
+
+void sort_slots_portable(double (*v)[kMaxSeries]) {
+    for (const Comparator &c : kNetwork.c)
+        for (int k = 0; k < kMaxSeries; ++k) {
+            const double lo = std::min(v[c.i][k], v[c.l][k]), hi = std::max(v[c.i][k], v[c.l][k]);
+            v[c.i][k] = c.ascending ? lo : hi;
+            v[c.l][k] = c.ascending ? hi : lo;
+        }
+}
+
+#if GYROCAL_HAVE_DISPATCH
+__attribute__((target("avx2"))) void sort_slots_avx2(double (*v)[kMaxSeries]) {
+    static_assert(kMaxSeries == 4, "one vector per slot");
+    __m256d x[kSlots];
+    for (int i = 0; i < kSlots; ++i) x[i] = _mm256_load_pd(v[i]);
+#pragma GCC unroll 80
+    for (int n = 0; n < kComparators; ++n) {
+        const Comparator &c = kNetwork.c[n];
+        // minpd/maxpd return the second operand on a tie: the values are equal then (no NaN
+        // or signed zero among the maxima of |r|), so which one is irrelevant.
+        const __m256d lo = _mm256_min_pd(x[c.i], x[c.l]), hi = _mm256_max_pd(x[c.i], x[c.l]);
+        x[c.i] = c.ascending ? lo : hi;
+        x[c.l] = c.ascending ? hi : lo;
+    }
+    for (int i = 0; i < kSlots; ++i) _mm256_store_pd(v[i], x[i]);
+}
+#endif
+
+}  // namespace
+
 void SpikeFilter::close_window() {
+    // Slot i of every series, +inf beyond its n entries (they sort last, so index n / 2 is
+    // one of the n).
+    alignas(32) double v[kSlots][kMaxSeries];
+    for (int i = 0; i < kSlots; ++i)
+        for (int k = 0; k < kMaxSeries; ++k) v[i][k] = i < n_entries_[k] ? entries_[k][i] : kInf;
+#if GYROCAL_HAVE_DISPATCH
+    if (dispatch_isa() >= Isa::avx2) sort_slots_avx2(v);
+    else
+#endif
+        sort_slots_portable(v);
     for (int k = 0; k < n_series_; ++k) {
         const int n = n_entries_[k];
-        if (n >= kMinEntries) {
-            double *e = entries_[k];
-            std::nth_element(e, e + n / 2, e + n);
-            threshold_[k] = std::max(kMedianFactor * e[n / 2], kQuantumFactor * quantum_[k]);
-        }
+        if (n >= kMinEntries) threshold_[k] = std::max(kMedianFactor * v[n / 2][k], kQuantumFactor * quantum_[k]);
         n_entries_[k] = 0;
     }
 }
