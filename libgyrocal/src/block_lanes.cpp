@@ -38,8 +38,8 @@ void lanes_portable(BlockLanes &lanes, const double *theta, std::ptrdiff_t theta
 #if GYROCAL_HAVE_DISPATCH
 // kinematic_tan on four lanes where all are within its polynomial's range (|x| <= 0.1): the
 // same polynomial, operation for operation. No call may sit in the kernel's loop (every ymm
-// register is caller-saved, so GCC kept the lane sums in memory), so lanes_avx2 checks the
-// range for a whole piece first.
+// register is caller-saved, so GCC kept the lane sums in memory), so pieces_any checks the
+// range for a whole batch first.
 __attribute__((target("avx2"), always_inline)) inline __m256d tan4(__m256d x) {
     constexpr double c0 = 1.0 / 3.0, c1 = 2.0 / 15.0, c2 = 17.0 / 315.0, c3 = 62.0 / 2835.0,
                      c4 = 1382.0 / 155925.0, c5 = 21844.0 / 6081075.0, c6 = 929569.0 / 638512875.0;
@@ -98,7 +98,7 @@ __attribute__((target("avx2"), always_inline)) inline void load_columns(const do
 // a lane sum plus +0.0 is itself (a lane sum starts at +0.0 and so is never -0.0), so
 // they add nothing. Masked loads, not a zero-padded copy: a vector load of freshly stored
 // scalars stalls on store forwarding (it cost a third of this kernel).
-// The lane sums of one lanes_avx2 call, in registers: named, not an array (GCC kept an array
+// The lane sums of one pieces_avx2 call, in registers: named, not an array (GCC kept an array
 // of them on the stack).
 struct Acc {
     __m256d th, g0, g1, g2;   // dither angle, rates
@@ -140,75 +140,119 @@ __attribute__((target("avx2"), always_inline)) inline void add_group(const doubl
     }
 }
 
+// (l0 + l1) + (l2 + l3) of two series at once, as BlockLanes::combine forms it (each IEEE
+// addition is commutative, so hadd's operand order changes nothing).
+__attribute__((target("avx2"), always_inline)) inline void combine2(__m256d a, __m256d b, double *out) {
+    const __m256d h = _mm256_hadd_pd(a, b);  // [a0+a1, b0+b1, a2+a3, b2+b3]
+    _mm_storeu_pd(out, _mm_add_pd(_mm256_castpd256_pd128(h), _mm256_extractf128_pd(h, 1)));
+}
+
 template <int NCH, bool Sea>
-__attribute__((target("avx2"))) void lanes_avx2(BlockLanes &lanes, const double *theta,
-                                                const double *gyro, int count, int pos0) {
-    if (Sea && !tan_in_range(theta, count)) {
-        // A dither angle beyond 5.7 deg: std::tan for it, one sample at a time.
-        lanes_portable<NCH, Sea>(lanes, theta, 1, gyro, NCH, 1, count, pos0);
-        return;
-    }
+__attribute__((target("avx2"))) void pieces_avx2(BlockLanes &lanes, const double *theta,
+                                                 const double *gyro, const int *len, int n_pieces,
+                                                 bool last_open, int pos0, double (*sums)[kLaneSeries]) {
     double(*s)[kLanes] = lanes.s;
     constexpr int kT = kMaxSeries;  // first sea series
     Acc acc{_mm256_load_pd(s[0]),      _mm256_load_pd(s[1]),      _mm256_load_pd(s[2]),
             _mm256_load_pd(s[3]),      _mm256_load_pd(s[kT]),     _mm256_load_pd(s[kT + 1]),
             _mm256_load_pd(s[kT + 2]), _mm256_load_pd(s[kT + 3])};
-    int q = 0;
-    const int head = pos0 & (kLanes - 1);
-    if (head != 0) {
-        // The block continues a group begun in an earlier push (or call): positions
-        // head.. of the group, read from the group's (virtual) start `head` samples back.
-        const int hi = count < kLanes - head ? head + count : kLanes;
-        add_group<NCH, Sea, true>(theta - head, gyro - NCH * head, head, hi, acc);
-        q = hi - head;
+    const __m256d zero = _mm256_setzero_pd();
+    int pos = pos0;
+    for (int k = 0; k < n_pieces; ++k) {
+        const int count = len[k];
+        int q = 0;
+        const int head = pos & (kLanes - 1);
+        if (head != 0 && count > 0) {
+            // The block continues a group begun in an earlier push (or call): positions
+            // head.. of the group, read from the group's (virtual) start `head` samples back.
+            const int hi = count < kLanes - head ? head + count : kLanes;
+            add_group<NCH, Sea, true>(theta - head, gyro - NCH * head, head, hi, acc);
+            q = hi - head;
+        }
+        for (; q + kLanes <= count; q += kLanes) add_group<NCH, Sea, false>(theta + q, gyro + NCH * q, 0, kLanes, acc);
+        if (q < count) add_group<NCH, Sea, true>(theta + q, gyro + NCH * q, 0, count - q, acc);
+        theta += count;
+        gyro += NCH * count;
+        pos = 0;
+        if (k == n_pieces - 1 && last_open) break;
+        combine2(acc.th, acc.g0, sums[k]);
+        combine2(acc.g1, acc.g2, sums[k] + 2);
+        combine2(acc.gt0, acc.gt1, sums[k] + kT);
+        combine2(acc.gt2, acc.tt, sums[k] + kT + 2);
+        acc = Acc{zero, zero, zero, zero, zero, zero, zero, zero};
     }
-    for (; q + kLanes <= count; q += kLanes) add_group<NCH, Sea, false>(theta + q, gyro + NCH * q, 0, kLanes, acc);
-    if (q < count) add_group<NCH, Sea, true>(theta + q, gyro + NCH * q, 0, count - q, acc);
     _mm256_store_pd(s[0], acc.th);
     _mm256_store_pd(s[1], acc.g0);
     _mm256_store_pd(s[2], acc.g1);
     _mm256_store_pd(s[3], acc.g2);
-    if (Sea) {
-        _mm256_store_pd(s[kT], acc.gt0);
-        _mm256_store_pd(s[kT + 1], acc.gt1);
-        _mm256_store_pd(s[kT + 2], acc.gt2);
-        _mm256_store_pd(s[kT + 3], acc.tt);
-    }
+    _mm256_store_pd(s[kT], acc.gt0);
+    _mm256_store_pd(s[kT + 1], acc.gt1);
+    _mm256_store_pd(s[kT + 2], acc.gt2);
+    _mm256_store_pd(s[kT + 3], acc.tt);
 }
 #endif
 
 template <int NCH, bool Sea>
-void lanes_any(BlockLanes &lanes, bool vector, const double *theta, std::ptrdiff_t theta_stride,
-               const double *gyro, std::ptrdiff_t row_stride, std::ptrdiff_t channel_stride,
-               int count, int pos0) {
+void pieces_portable(BlockLanes &lanes, const double *theta, std::ptrdiff_t theta_stride,
+                     const double *gyro, std::ptrdiff_t row_stride, std::ptrdiff_t channel_stride,
+                     const int *len, int n_pieces, bool last_open, int pos0,
+                     double (*sums)[kLaneSeries]) {
+    int pos = pos0;
+    for (int k = 0; k < n_pieces; ++k) {
+        lanes_portable<NCH, Sea>(lanes, theta, theta_stride, gyro, row_stride, channel_stride, len[k], pos);
+        theta += static_cast<std::ptrdiff_t>(len[k]) * theta_stride;
+        gyro += static_cast<std::ptrdiff_t>(len[k]) * row_stride;
+        pos = 0;
+        if (k == n_pieces - 1 && last_open) break;
+        lanes.combine(sums[k]);
+        lanes.reset();
+    }
+}
+
+template <int NCH, bool Sea>
+void pieces_any(BlockLanes &lanes, bool vector, const double *theta, std::ptrdiff_t theta_stride,
+                const double *gyro, std::ptrdiff_t row_stride, std::ptrdiff_t channel_stride,
+                const int *len, int n_pieces, bool last_open, int pos0, double (*sums)[kLaneSeries]) {
 #if GYROCAL_HAVE_DISPATCH
     if (vector) {
-        lanes_avx2<NCH, Sea>(lanes, theta, gyro, count, pos0);
-        return;
+        int total = 0;
+        for (int k = 0; k < n_pieces; ++k) total += len[k];
+        // A dither angle beyond 5.7 deg (or not finite: its block is dropped anyway) needs
+        // std::tan: those batches go one sample at a time, with the same arithmetic.
+        if (!Sea || tan_in_range(theta, total)) {
+            pieces_avx2<NCH, Sea>(lanes, theta, gyro, len, n_pieces, last_open, pos0, sums);
+            return;
+        }
+        theta_stride = 1;
+        row_stride = NCH;
+        channel_stride = 1;
     }
 #else
     (void)vector;
 #endif
-    lanes_portable<NCH, Sea>(lanes, theta, theta_stride, gyro, row_stride, channel_stride, count, pos0);
+    pieces_portable<NCH, Sea>(lanes, theta, theta_stride, gyro, row_stride, channel_stride, len,
+                              n_pieces, last_open, pos0, sums);
 }
 
 }  // namespace
 
-void add_to_lanes(BlockLanes &lanes, int nch, bool sea, bool vector, const double *theta,
-                  std::ptrdiff_t theta_stride, const double *gyro, std::ptrdiff_t row_stride,
-                  std::ptrdiff_t channel_stride, int count, int pos0) {
-#define GYROCAL_LANES(NCH, SEA) \
-    lanes_any<NCH, SEA>(lanes, vector, theta, theta_stride, gyro, row_stride, channel_stride, count, pos0)
+void add_pieces_to_lanes(BlockLanes &lanes, int nch, bool sea, bool vector, const double *theta,
+                         std::ptrdiff_t theta_stride, const double *gyro, std::ptrdiff_t row_stride,
+                         std::ptrdiff_t channel_stride, const int *len, int n_pieces,
+                         bool last_open, int pos0, double (*sums)[kLaneSeries]) {
+#define GYROCAL_PIECES(NCH, SEA)                                                                      \
+    pieces_any<NCH, SEA>(lanes, vector, theta, theta_stride, gyro, row_stride, channel_stride, len, \
+                         n_pieces, last_open, pos0, sums)
     if (sea) {
-        if (nch == 1) GYROCAL_LANES(1, true);
-        else if (nch == 2) GYROCAL_LANES(2, true);
-        else GYROCAL_LANES(3, true);
+        if (nch == 1) GYROCAL_PIECES(1, true);
+        else if (nch == 2) GYROCAL_PIECES(2, true);
+        else GYROCAL_PIECES(3, true);
     } else {
-        if (nch == 1) GYROCAL_LANES(1, false);
-        else if (nch == 2) GYROCAL_LANES(2, false);
-        else GYROCAL_LANES(3, false);
+        if (nch == 1) GYROCAL_PIECES(1, false);
+        else if (nch == 2) GYROCAL_PIECES(2, false);
+        else GYROCAL_PIECES(3, false);
     }
-#undef GYROCAL_LANES
+#undef GYROCAL_PIECES
 }
 
 }  // namespace gyrocal

@@ -323,30 +323,47 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
             bad_time = t_s[(static_cast<ptrdiff_t>(i) + done) * t_stride];
         }
         if (!paper) {
-            // Block by block: the piece's samples join the lanes of their block positions; a
-            // block with a bad sample is dropped whole, so its sums are not formed at all.
+            // In batches of blocks inside one period (so every block but the batch's first is
+            // D samples, or shorter at the period's end): the lane kernel adds the batch and
+            // returns the sums of the blocks it completed, which are then closed in order. A
+            // block with a bad sample is dropped whole (its sums are formed but never read).
+            constexpr int kBatch = 32;
+            int len[kBatch];
+            double block_sums[kBatch][gyrocal::kLaneSeries];
+            const int D = reg.block_length();
             for (int j = 0; j < done;) {
-                const int piece = static_cast<int>(std::min<int64_t>(done - j, reg.block_room()));
-                bool piece_bad = false;
-                for (int q = j; q < j + piece; ++q) piece_bad |= bad[q] != 0;
-                if (!piece_bad && !reg.block_bad())
-                    gyrocal::add_to_lanes(e->lanes, nch, s.sea, direct, theta_in + static_cast<ptrdiff_t>(j) * dither_stride,
-                                          dither_stride, gyro_in + static_cast<ptrdiff_t>(j) * gyro_row_stride,
-                                          gyro_row_stride, gyro_channel_stride, piece, reg.block_count());
-                j += piece;
-                if (piece < reg.block_room()) {
-                    // The block goes on in the next push: its sums stay in the lanes.
-                    reg.add_run(reg.block_sums(), piece, piece_bad);
-                    break;
+                const int avail = static_cast<int>(std::min<int64_t>(done - j, reg.period_room()));
+                int n_pieces = 0, taken = 0;
+                const int64_t period_room = reg.period_room();
+                int64_t block_room = reg.block_room();
+                bool last_open = false;
+                while (taken < avail && n_pieces < kBatch) {
+                    const int piece = static_cast<int>(std::min<int64_t>(avail - taken, block_room));
+                    len[n_pieces++] = piece;
+                    taken += piece;
+                    last_open = piece < block_room;
+                    // the next block: D samples, or up to the period's end
+                    block_room = std::min<int64_t>(D, period_room - taken);
                 }
-                double sums[kMaxSeries], tsums[kMaxSeries];
-                e->lanes.combine(sums, tsums);
-                e->lanes.reset();
-                reg.add_run(sums, piece, piece_bad);
-                if (s.sea)
-                    e->sea_record.append(reg.block_start(), reg.block_count(), reg.block_bad(),
-                                         reg.block_sums(), tsums);
-                reg.close_block();
+                gyrocal::add_pieces_to_lanes(e->lanes, nch, s.sea, direct, theta_in + static_cast<ptrdiff_t>(j) * dither_stride,
+                                             dither_stride, gyro_in + static_cast<ptrdiff_t>(j) * gyro_row_stride,
+                                             gyro_row_stride, gyro_channel_stride, len, n_pieces, last_open,
+                                             reg.block_count(), block_sums);
+                for (int k = 0; k < n_pieces; ++k) {
+                    bool piece_bad = false;
+                    for (int q = j; q < j + len[k]; ++q) piece_bad |= bad[q] != 0;
+                    j += len[k];
+                    if (k == n_pieces - 1 && last_open) {
+                        // The block goes on in the next run or push: its sums stay in the lanes.
+                        reg.add_run(reg.block_sums(), len[k], piece_bad);
+                        break;
+                    }
+                    reg.add_run(block_sums[k], len[k], piece_bad);
+                    if (s.sea)
+                        e->sea_record.append(reg.block_start(), reg.block_count(), reg.block_bad(),
+                                             block_sums[k], block_sums[k] + kMaxSeries);
+                    reg.close_block();
+                }
             }
         } else if (done > 0) {
             // Where the lock-in and the sums read: the caller's arrays or the staged copies.

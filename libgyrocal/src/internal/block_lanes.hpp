@@ -30,23 +30,23 @@ struct BlockLanes {
         for (auto &series : s)
             for (double &v : series) v = 0.0;
     }
-    // The block's sums: sums[k] for series k < kMaxSeries, tsums[k] for kMaxSeries + k.
-    void combine(double *sums, double *tsums) const {
-        for (int k = 0; k < kMaxSeries; ++k) {
-            sums[k] = (s[k][0] + s[k][1]) + (s[k][2] + s[k][3]);
-            tsums[k] = (s[kMaxSeries + k][0] + s[kMaxSeries + k][1]) +
-                       (s[kMaxSeries + k][2] + s[kMaxSeries + k][3]);
-        }
+    // The block's sums, sums[k] for lane series k.
+    void combine(double *sums) const {
+        for (int k = 0; k < kLaneSeries; ++k) sums[k] = (s[k][0] + s[k][1]) + (s[k][2] + s[k][3]);
     }
 };
 
-// Adds `count` samples at block positions pos0, pos0 + 1, ... to the lanes: sample j's angle
-// at theta[j * theta_stride], its channel c at gyro[j * row_stride + c * channel_stride].
-// sea: also the sea sums (else those lanes are untouched). vector: the caller has checked
-// that the AVX2 kernel may run (dispatch_isa() >= avx2, theta_stride 1, rows of exactly nch
-// contiguous values).
-void add_to_lanes(BlockLanes &lanes, int nch, bool sea, bool vector, const double *theta,
-                  std::ptrdiff_t theta_stride, const double *gyro, std::ptrdiff_t row_stride,
-                  std::ptrdiff_t channel_stride, int count, int pos0);
+// Adds consecutive pieces of input to the lanes: piece k has len[k] samples, the first
+// starting at block position pos0, every other one at position 0 of a new block. Every piece
+// but the last, and the last too unless last_open, ends its block: that block's sums go to
+// sums[k] (BlockLanes::combine: sums[k][s] for lane series s) and the lanes restart at 0.
+// Sample j's angle is at theta[j * theta_stride], its channel c at
+// gyro[j * row_stride + c * channel_stride]. sea: also the sea sums (else those lanes stay 0).
+// vector: the caller has checked that the AVX2 kernel may run (dispatch_isa() >= avx2,
+// theta_stride 1, rows of exactly nch contiguous values).
+void add_pieces_to_lanes(BlockLanes &lanes, int nch, bool sea, bool vector, const double *theta,
+                         std::ptrdiff_t theta_stride, const double *gyro, std::ptrdiff_t row_stride,
+                         std::ptrdiff_t channel_stride, const int *len, int n_pieces,
+                         bool last_open, int pos0, double (*sums)[kLaneSeries]);
 
 }  // namespace gyrocal

@@ -57,6 +57,11 @@ private:
     int run_avx2(int j, int end, const double *dither, std::ptrdiff_t dither_stride,
                  const double *gyro, std::ptrdiff_t row_stride, std::ptrdiff_t channel_stride,
                  double limit);
+    // The same for contiguous input (dither stride 1, rows of exactly NCH values): four
+    // samples per step once two samples of the call have passed (their history is then the
+    // input itself), single samples around group ends and after a failed group of four.
+    template <int NCH>
+    int run_rows_avx2(int j, int end, const double *dither, const double *gyro, double limit);
     void end_sample();  // advances m_, closes groups and windows
     void close_window();
 
