@@ -322,6 +322,7 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
             bad_index = n_total + done;
             bad_time = t_s[(static_cast<ptrdiff_t>(i) + done) * t_stride];
         }
+        const bool any_bad = g.nonfinite + g.saturated + spikes > 0;  // else bad[] is all 0
         if (!paper) {
             // In batches of blocks inside one period (so every block but the batch's first is
             // D samples, or shorter at the period's end): the lane kernel adds the batch and
@@ -351,7 +352,8 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
                                              reg.block_count(), block_sums);
                 for (int k = 0; k < n_pieces; ++k) {
                     bool piece_bad = false;
-                    for (int q = j; q < j + len[k]; ++q) piece_bad |= bad[q] != 0;
+                    if (any_bad)
+                        for (int q = j; q < j + len[k]; ++q) piece_bad |= bad[q] != 0;
                     j += len[k];
                     if (k == n_pieces - 1 && last_open) {
                         // The block goes on in the next run or push: its sums stay in the lanes.
