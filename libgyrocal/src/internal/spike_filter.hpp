@@ -26,9 +26,9 @@ class SpikeFilter {
 public:
     // The scale is the median of the 16 group maxima of a 512-sample window: a maximum
     // measures the tail of |r| (so noise bursts or a coloured noise raise it), the median of
-    // 16 varies by ~10 % and ignores up to 7 groups with spikes, and 4 selections of 16 per
-    // 512 samples cost well under 1 ns per sample (a median of every 8th |r| cost ~5 ns and
-    // fell to 0.2 sigma in one window of a test signal).
+    // 16 varies by ~10 % and ignores up to 7 groups with spikes, and one branch-free sort of
+    // 16 slots per 512 samples (the four series side by side) costs ~0.15 ns per sample (a
+    // median of every 8th |r| cost ~5 ns and fell to 0.2 sigma in one window of a test signal).
     static constexpr int kWindow = 512;                  // samples per scale window
     static constexpr int kGroup = 32;                    // samples per group maximum
     static constexpr int kEntries = kWindow / kGroup;
