@@ -27,9 +27,9 @@ class SpikeFilter {
 public:
     // The scale is the median of the 16 group maxima of a 512-sample window: a maximum
     // measures the tail of |r| (so noise bursts or a coloured noise raise it), the median of
-    // 16 varies by ~10 % and ignores up to 7 groups with spikes, and 4 selections of 16 per
-    // 512 samples cost well under 1 ns per sample (a median of every 8th |r| cost ~5 ns and
-    // fell to 0.2 sigma in one window of a test signal).
+    // 16 varies by ~10 % and ignores up to 7 groups with spikes, and one branch-free sort of
+    // 16 slots per 512 samples (the four series side by side) costs ~0.15 ns per sample (a
+    // median of every 8th |r| cost ~5 ns and fell to 0.2 sigma in one window of a test signal).
     static constexpr int kWindow = 512;                  // samples per scale window
     static constexpr int kGroup = 32;                    // samples per group maximum
     static constexpr int kEntries = kWindow / kGroup;
@@ -64,6 +64,11 @@ private:
     int run_avx2(int j, int end, const double *dither, std::ptrdiff_t dither_stride,
                  const double *gyro, std::ptrdiff_t row_stride, std::ptrdiff_t channel_stride,
                  double limit);
+    // The same for contiguous input (dither stride 1, rows of exactly NCH values): four
+    // samples per step once two samples of the call have passed (their history is then the
+    // input itself), single samples around group ends and after a failed group of four.
+    template <int NCH>
+    int run_rows_avx2(int j, int end, const double *dither, const double *gyro, double limit);
     void end_sample();  // advances m_, closes groups and windows
     void close_window();
 
