@@ -557,6 +557,6 @@ gyrocal::EstimatorParts gyrocal::estimator_parts(gyrocal_estimator &e) {
                   "gyrocal_estimator changed: save/load the new field (estimator_state.cpp), then "
                   "update kSavedHandleSize");
 #endif
-    return {&e.error, &e.setup,   &e.regression, &e.lockin,      &e.spikes,      &e.sea_record, e.tan_sums,
+    return {&e.error, &e.setup,   &e.regression, &e.lockin,      &e.spikes,      &e.sea_record, &e.lanes,
             &e.n_total, &e.t_first,    &e.t_start,     &e.n_nonfinite, &e.n_saturated, &e.n_spikes};
 }

@@ -85,6 +85,7 @@ std::uint64_t layout_hash() {
     h.number("lockin_lanes", kLockInPadded);
     h.number("butter_sections", kButterMaxSections);
     h.number("spike_entries", SpikeFilter::kEntries);
+    h.number("lanes", sizeof(BlockLanes));
     const std::uint16_t probe = 0x0102;
     unsigned char first;
     std::memcpy(&first, &probe, 1);
@@ -163,7 +164,7 @@ void save_payload(const EstimatorParts &p, StateWriter &w) {
     w.put(*p.n_nonfinite);
     w.put(*p.n_saturated);
     w.put(*p.n_spikes);
-    w.put_array(p.tan_sums, GYROCAL_MAX_CHANNELS + 1);
+    w.put_array(&p.lanes->s[0][0], static_cast<size_t>(kLaneSeries) * kLanes);
     p.regression->save(w);
     if (cfg.method == GYROCAL_METHOD_PAPER) p.lockin->save(w);
     p.spikes->save(w);
@@ -201,7 +202,7 @@ bool load_payload(const EstimatorParts &p, StateReader &r) {
     r.get(*p.n_nonfinite);
     r.get(*p.n_saturated);
     r.get(*p.n_spikes);
-    r.get_array(p.tan_sums, GYROCAL_MAX_CHANNELS + 1);
+    r.get_array(&p.lanes->s[0][0], static_cast<size_t>(kLaneSeries) * kLanes);
     if (!r.ok()) return false;
     const int64_t n_total = *p.n_total;
     if (n_total < 0 || n_total > (int64_t{1} << 62)) return r.fail("sample count out of range");

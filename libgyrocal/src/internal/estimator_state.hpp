@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "gyrocal/gyrocal.h"
+#include "internal/block_lanes.hpp"
 #include "internal/block_regression.hpp"
 #include "internal/error.hpp"
 #include "internal/estimator_setup.hpp"
@@ -26,7 +27,7 @@ struct EstimatorParts {
     LockIn *lockin;          // used with the paper method only
     SpikeFilter *spikes;
     SeaRecord *sea_record;   // used when setup->sea only
-    double *tan_sums;        // GYROCAL_MAX_CHANNELS + 1 values
+    BlockLanes *lanes;       // ls: the current block's running lane sums
     int64_t *n_total;
     double *t_first, *t_start;  // s
     int64_t *n_nonfinite, *n_saturated, *n_spikes;
@@ -42,7 +43,7 @@ size_t state_config_bytes();
 // Sizes (bytes, x86-64 Linux) of the structures as their save()/load() know them: static
 // asserts compare them, so adding a field without saving it fails the build (a missed field
 // would break bitwise resumption silently).
-constexpr size_t kSavedHandleSize = 120128;
+constexpr size_t kSavedHandleSize = 120448;
 constexpr size_t kSavedRegressionSize = 115040;
 constexpr size_t kSavedLockInSize = 1536;
 constexpr size_t kSavedSpikeFilterSize = 736;
