@@ -25,18 +25,37 @@ static double coupling_bound(double sigma, double fs, double T, double theta0, d
     return sqrt(2.0 / (fs * T)) * sigma / (theta0 * w0);
 }
 
-static void test_undeclared_line_is_found_and_removed(void) {
+/* The couplings every line test uses: two misalignments and a dither-axis scale factor. */
+static const double kCoupling[3] = {62 * ARCSEC, -1.0002, 35 * ARCSEC};
+
+/* signal_default() with kCoupling, the paper2003 gyros' ARW at 100 Hz (1.45e-6 rad/s) and one
+ * undeclared line at dist_hz of dist_rates times the full dither rate on every channel. */
+static signal_spec line_spec(double dist_rates, double dist_hz, unsigned seed) {
     signal_spec s;
     signal_default(&s);
     const double w0 = 2.0 * M_PI / 20.0;
-    const double c[3] = {62 * ARCSEC, -1.0002, 35 * ARCSEC};
     for (int k = 0; k < 3; ++k) {
-        s.coupling[k] = c[k];
-        s.noise[k] = 1.45e-6;  /* the paper2003 gyros' ARW at 100 Hz */
-        s.dist_amp[k] = 3.0 * s.theta0 * w0;  /* three times the full dither rate */
+        s.coupling[k] = kCoupling[k];
+        s.noise[k] = 1.45e-6;
+        s.dist_amp[k] = dist_rates * s.theta0 * w0;
     }
-    s.dist_hz = 0.0731;  /* 13.7 s: not a dither harmonic, nobody declares it */
-    s.seed = 7;
+    s.dist_hz = dist_hz;
+    s.seed = seed;
+    return s;
+}
+
+/* Whether channel k's found lines include f to within tol Hz. */
+static int has_line(const gyrocal_dither_result *r, int k, double f, double tol) {
+    for (int l = 0; l < r->n_lines[k]; ++l)
+        if (fabs(r->lines_hz[k][l] - f) < tol) return 1;
+    return 0;
+}
+
+static void test_undeclared_line_is_found_and_removed(void) {
+    /* three times the full dither rate at 13.7 s: not a dither harmonic, nobody declares it */
+    const signal_spec s = line_spec(3.0, 0.0731, 7);
+    const double w0 = 2.0 * M_PI / 20.0;
+    const double *c = kCoupling;
     signal_data d = signal_make(&s);
     gyrocal_dither_result plain, sea;
     gyrocal_estimator_config cfg = plain_ls();
@@ -51,10 +70,7 @@ static void test_undeclared_line_is_found_and_removed(void) {
         CHECK_CLOSE(sea.coupling[k], c[k], 0.0, 4.0 * sea.coupling_std[k], "ls at sea within 4 sigma");
         CHECK(sea.coupling_std[k] > 0.8 * bound && sea.coupling_std[k] < 2.0 * bound,
               "ls at sea sigma near the white-noise bound");
-        int found = 0;
-        for (int l = 0; l < sea.n_lines[k]; ++l)
-            if (fabs(sea.lines_hz[k][l] - s.dist_hz) < 1e-5) found = 1;
-        CHECK(found, "the line's frequency is found to 1e-5 Hz");
+        CHECK(has_line(&sea, k, s.dist_hz, 1e-5), "the line's frequency is found to 1e-5 Hz");
     }
     CHECK(!(sea.flags & GYROCAL_FLAG_SEA_OFF), "the sea stage ran");
     signal_free(&d);
@@ -66,17 +82,9 @@ static void test_undeclared_line_is_found_and_removed(void) {
  * heading line 1.2 bins from f0 moved a scale factor by 8 % on sea_lines); now it is found
  * and the couplings are within 4 sigma, with a sigma that pays for the closeness. */
 static void test_line_close_to_the_dither_frequency_is_found(void) {
-    signal_spec s;
-    signal_default(&s);
+    const signal_spec s = line_spec(0.3, 0.05 + 1.2 / 600.0, 5);
     const double w0 = 2.0 * M_PI / 20.0;
-    const double c[3] = {62 * ARCSEC, -1.0002, 35 * ARCSEC};
-    for (int k = 0; k < 3; ++k) {
-        s.coupling[k] = c[k];
-        s.noise[k] = 1.45e-6;
-        s.dist_amp[k] = 0.3 * s.theta0 * w0;
-    }
-    s.dist_hz = 0.05 + 1.2 / 600.0;
-    s.seed = 5;
+    const double *c = kCoupling;
     signal_data d = signal_make(&s);
     gyrocal_dither_result sea;
     gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
@@ -85,10 +93,7 @@ static void test_line_close_to_the_dither_frequency_is_found(void) {
     for (int k = 0; k < 3; ++k) {
         CHECK_CLOSE(sea.coupling[k], c[k], 0.0, 4.0 * sea.coupling_std[k], "close line: within 4 sigma");
         CHECK(sea.coupling_std[k] < 20.0 * bound, "close line: sigma stays useful");
-        int found = 0;
-        for (int l = 0; l < sea.n_lines[k]; ++l)
-            if (fabs(sea.lines_hz[k][l] - s.dist_hz) < 1e-4) found = 1;
-        CHECK(found, "the close line is found");
+        CHECK(has_line(&sea, k, s.dist_hz, 1e-4), "the close line is found");
     }
     CHECK(!(sea.flags & GYROCAL_FLAG_SEA_OFF), "the sea stage ran");
     signal_free(&d);
@@ -99,17 +104,9 @@ static void test_line_close_to_the_dither_frequency_is_found(void) {
  * useful sigma. (The sea_lines seed itself, where each line refined alone settled off its
  * frequency, is in tests/python/test_sea_regressions.py.) */
 static void test_two_close_lines_below_the_dither_frequency(void) {
-    signal_spec s;
-    signal_default(&s);
+    const signal_spec s = line_spec(0.3, 0.05 - 0.77 / 600.0, 9);
     const double w0 = 2.0 * M_PI / 20.0;
-    const double c[3] = {62 * ARCSEC, -1.0002, 35 * ARCSEC};
-    for (int k = 0; k < 3; ++k) {
-        s.coupling[k] = c[k];
-        s.noise[k] = 1.45e-6;
-        s.dist_amp[k] = 0.3 * s.theta0 * w0;
-    }
-    s.dist_hz = 0.05 - 0.77 / 600.0;
-    s.seed = 9;
+    const double *c = kCoupling;
     signal_data d = signal_make(&s);
     const double f2 = 0.05 - 3.9 / 600.0, a2[3] = {0.2, 0.25, 0.3};
     for (size_t m = 0; m < d.n; ++m)
@@ -122,10 +119,7 @@ static void test_two_close_lines_below_the_dither_frequency(void) {
     for (int k = 0; k < 3; ++k) {
         CHECK_CLOSE(sea.coupling[k], c[k], 0.0, 4.0 * sea.coupling_std[k], "two close lines: within 4 sigma");
         CHECK(sea.coupling_std[k] < 20.0 * bound, "two close lines: sigma stays useful");
-        int found = 0;
-        for (int l = 0; l < sea.n_lines[k]; ++l)
-            found += fabs(sea.lines_hz[k][l] - s.dist_hz) < 2e-5 || fabs(sea.lines_hz[k][l] - f2) < 2e-5;
-        CHECK(found == 2, "both lines found to 2e-5 Hz");
+        CHECK(has_line(&sea, k, s.dist_hz, 2e-5) && has_line(&sea, k, f2, 2e-5), "both lines found to 2e-5 Hz");
     }
     signal_free(&d);
 }
