@@ -1,5 +1,6 @@
 // Estimator configuration: defaults, validation and derived layout.
 #include <cmath>
+#include <cstddef>
 #include <cstring>
 
 #include "internal/estimator_setup.hpp"
@@ -7,13 +8,18 @@
 namespace gyrocal {
 
 gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s, ErrorSlot &slot) {
-    if (in.struct_size != sizeof(gyrocal_estimator_config))
+    // A caller built against the 0.x header before the references were added passes the
+    // shorter struct: its fields are read and the new ones take their defaults (no prior).
+    constexpr size_t kBeforeReferences = offsetof(gyrocal_estimator_config, coupling_prior);
+    if (in.struct_size != sizeof(gyrocal_estimator_config) && in.struct_size != kBeforeReferences)
         return slot.set(GYROCAL_E_INVALID_ARG,
                         "config.struct_size is %zu, expected %zu: initialise the config with "
                         "gyrocal_estimator_config_init()",
                         in.struct_size, sizeof(gyrocal_estimator_config));
     gyrocal_estimator_config c;
-    std::memcpy(&c, &in, sizeof c);  // a byte copy: the method field is checked as an int below
+    std::memset(&c, 0, sizeof c);
+    std::memcpy(&c, &in, in.struct_size);  // a byte copy: the method field is checked as an int below
+    c.struct_size = sizeof c;
     auto positive = [](double v) { return std::isfinite(v) && v > 0.0; };
     if (!positive(c.sample_rate_hz))
         return slot.set(GYROCAL_E_INVALID_ARG, "config.sample_rate_hz %g is not a positive number",
@@ -94,6 +100,15 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
         return slot.set(GYROCAL_E_INVALID_ARG,
                         "config.max_record_s %g s is not positive or beyond 1e9 samples",
                         c.max_record_s);
+    for (int j = 0; j < GYROCAL_MAX_CHANNELS; ++j) {
+        if (!std::isfinite(c.coupling_prior[j]))
+            return slot.set(GYROCAL_E_INVALID_ARG, "config.coupling_prior[%d] %g is not finite", j,
+                            c.coupling_prior[j]);
+        if (!(std::isfinite(c.coupling_prior_std[j]) && c.coupling_prior_std[j] >= 0.0))
+            return slot.set(GYROCAL_E_INVALID_ARG,
+                            "config.coupling_prior_std[%d] %g is not a finite number >= 0", j,
+                            c.coupling_prior_std[j]);
+    }
     if (!(positive(c.time_tol) && c.time_tol < 0.5))
         return slot.set(GYROCAL_E_INVALID_ARG, "config.time_tol %g is outside (0, 0.5) samples",
                         c.time_tol);

@@ -150,6 +150,8 @@ void config_fields(IO &io, Config &c, Method &method) {
     io(c.max_lines);
     io(c.line_false_alarm);
     io(c.max_record_s);
+    for (auto &v : c.coupling_prior) io(v);
+    for (auto &v : c.coupling_prior_std) io(v);
 }
 
 // The handle's counters and parts, in payload order after the configuration.

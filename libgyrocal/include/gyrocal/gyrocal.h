@@ -201,6 +201,17 @@ typedef struct gyrocal_estimator_config {
                                       s, > 0 (default 1800); create allocates about
                                       2 KB per block (10 blocks/s by default: about
                                       36 MB at 1800 s) for it */
+    /* ls at sea, references (docs/estimators.md, "References"): what the experiment plan says
+       of each channel's coupling before the data. A channel whose own coupling the data
+       determine worse than this prior (the vertical gyro in swell, whose heading motion at
+       f0 no other gyro measures) lends the other channels its rate and the angle it measures
+       as regressors, and their couplings are composed with the prior. */
+    double coupling_prior[GYROCAL_MAX_CHANNELS];     /**< ls: nominal coupling of each channel,
+                                                          (-): the ideal gyro's input axis . the
+                                                          dither axis, e.g. 1, 0, 0 (default 0) */
+    double coupling_prior_std[GYROCAL_MAX_CHANNELS]; /**< ls: its 1-sigma, (-), finite, >= 0;
+                                                          0 = no prior: the channel lends
+                                                          nothing (default 0, every channel) */
 } gyrocal_estimator_config;
 
 /** Estimator result. Couplings are dimensionless (gyro rad/s per rad/s of dither rate). */
