@@ -102,6 +102,8 @@ class EstimatorConfig:
     max_lines: int = 16
     line_false_alarm: float = 0.01
     max_record_s: float = 1800.0
+    coupling_prior: tuple[float, ...] = ()
+    coupling_prior_std: tuple[float, ...] = ()
 
     @property
     def sea(self) -> bool:
@@ -115,6 +117,12 @@ class EstimatorConfig:
         except (TypeError, ValueError) as exc:
             raise ValueError(f"disturbance_hz: not a sequence of numbers ({exc})") from None
         object.__setattr__(self, "disturbance_hz", dist)
+        for name in ("coupling_prior", "coupling_prior_std"):
+            try:
+                val = tuple(float(x) for x in np.atleast_1d(np.asarray(getattr(self, name), dtype=float)))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{name}: not a sequence of numbers ({exc})") from None
+            object.__setattr__(self, name, val)
         self._validate()
 
     # -- validation: every message starts with the field's name
@@ -181,6 +189,16 @@ class EstimatorConfig:
             # DECISION: base frequencies must be finite and > 0 (the doc only filters lines).
             if not (math.isfinite(f) and f > 0):
                 raise ValueError(f"disturbance_hz: every base frequency must be finite and > 0, got {f!r}")
+        if len(self.coupling_prior) != len(self.coupling_prior_std):
+            raise ValueError("coupling_prior and coupling_prior_std must have the same length")
+        if self.coupling_prior and len(self.coupling_prior) != self.channels:
+            raise ValueError(f"coupling_prior: one value per channel ({self.channels}), "
+                             f"got {len(self.coupling_prior)}")
+        for c, sd in zip(self.coupling_prior, self.coupling_prior_std):
+            if not math.isfinite(c):
+                raise ValueError(f"coupling_prior: every value must be finite, got {c!r}")
+            if not (math.isfinite(sd) and sd >= 0):
+                raise ValueError(f"coupling_prior_std: every value must be finite and >= 0, got {sd!r}")
         if not (math.isfinite(self.saturation_rad_s) and self.saturation_rad_s >= 0):
             raise ValueError(f"saturation_rad_s must be finite and >= 0, got {self.saturation_rad_s!r}")
         for name in ("amplitude_tol", "frequency_tol"):

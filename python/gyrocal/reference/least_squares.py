@@ -236,6 +236,57 @@ def prepare(config: EstimatorConfig, t, dither, gyro):
                 bounds=bounds, K=K)
 
 
+#: A channel's own estimate farther than this many combined sigmas from its prior is taken to
+#: show the prior wrong (the prior is then not used; docs, "Raw-rate references").
+PRIOR_CONFLICT_SIGMAS = 3.0
+
+
+def compose_references(config: EstimatorConfig, sea, kappa: complex, coupling, quadrature,
+                       c_std, q_std):
+    """Couplings of the channels fitted with raw-rate references (docs/estimators.md).
+
+    Channel ``i``'s fit with reference ``j``'s rate (less ``j``'s own dither line) reads
+    ``c_i' = a_i + beta c_j^``, where ``a_i = c_i - beta c_j`` is what the data determine and
+    ``c_j^`` is ``j``'s own estimate. The coupling is ``a_i + beta c_j~``, with ``c_j~`` the
+    precision-weighted combination of ``c_j^`` and the prior ``N(mu_j, b_j^2)`` (quadrature:
+    prior ``N(0, b_j^2)``), and its variance adds ``beta^2 b_j^2 s_j^2 / (b_j^2 + s_j^2)``.
+    """
+    own = []
+    for c in sea.channels:
+        ph = c.phasor1 if c.refs else c.phasor
+        cv = c.cov1 if c.refs else c.cov_pc_ps
+        rho = ph * kappa
+        kr, ki = kappa.real, kappa.imag
+        jc, jq = np.array([kr, ki]), np.array([-ki, kr])
+        own.append((rho.real, -rho.imag, float(np.sqrt(jc @ cv @ jc)), float(np.sqrt(jq @ cv @ jq))))
+    coupling, quadrature = coupling.copy(), quadrature.copy()
+    c_var, q_var = c_std ** 2, q_std ** 2
+    w_m = (1.0 / (kappa * sea.theta_phasor)).imag   # rad/s (kappa = 1 / (i w_m Theta))
+    for i, ch in enumerate(sea.channels):
+        for j, (b_rate, b_angle, ang_phasor) in ch.refs.items():
+            mu, b = config.coupling_prior[j], config.coupling_prior_std[j]
+            est, var = [], []
+            for val, sd, mean in ((own[j][0], own[j][2], mu), (own[j][1], own[j][3], 0.0)):
+                if not (sd > 0 and math.isfinite(sd)) or abs(val - mean) > PRIOR_CONFLICT_SIGMAS * math.hypot(sd, b):
+                    est.append(val)                  # the data rule (or nothing to weigh)
+                    var.append(sd * sd)
+                else:
+                    w = b * b / (b * b + sd * sd)
+                    est.append(mean + w * (val - mean))
+                    var.append(w * sd * sd)
+            rho_t = complex(est[0], -est[1])         # the combined c - i q of channel j
+            rho_h = complex(own[j][0], -own[j][1])   # its own estimate
+            # rate column: its dither content was j's own estimate; angle column: the fitted
+            # dither content of the angle, whose truth is the combined rate over i w
+            d_rho = b_rate * (rho_t - rho_h) + b_angle * (rho_t / (1j * w_m) - ang_phasor * kappa)
+            coupling[i] += d_rho.real
+            quadrature[i] += -d_rho.imag
+            ga = b_angle / w_m
+            c_var[i] += b_rate ** 2 * var[0] + ga ** 2 * var[1]
+            q_var[i] += b_rate ** 2 * var[1] + ga ** 2 * var[0]
+    return coupling, quadrature, np.sqrt(c_var), np.sqrt(q_var)
+
+
 def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
     pre = prepare(config, t, dither, gyro)
     bounds, K = pre["bounds"], pre["K"]
@@ -293,6 +344,9 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
     cov = cov_all
     c_std = np.sqrt(np.einsum("i,sij,j->s", jc, cov, jc))
     q_std = np.sqrt(np.einsum("i,sij,j->s", jq, cov, jq))
+    if sea is not None and any(c.refs for c in sea.channels):
+        coupling, quadrature, c_std, q_std = compose_references(
+            config, sea, kappa, coupling, quadrature, c_std, q_std)
     return EstimatorResult(
         coupling=coupling, quadrature=quadrature, coupling_std=c_std, quadrature_std=q_std,
         noise_rad_s=np.sqrt(sigma2), bias_rad_s=bias, periods=K, samples_used=samples_used,

@@ -9,7 +9,7 @@ are evaluated per block in closed form; everything else is dense linear algebra 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -205,6 +205,9 @@ class ChannelFit:
     bias: float
     lines_hz: list            # found base lines, Hz
     n_regressors: int
+    refs: dict = field(default_factory=dict)   # reference j -> [rate coef, angle coef, angle's dither phasor]
+    phasor1: complex = 0j     # without the references (the composition's own-channel term)
+    cov1: np.ndarray | None = None
 
 
 @dataclass
@@ -297,12 +300,41 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     floor_kin = [float(np.median(periodogram(filled(col), vf)[upper])) for col in kin]
     floor_ch = [float(np.median(periodogram(filled(bt.g[:, j]), vf)[upper])) for j in range(nch)]
 
+    def read(X, fit, beta, e, found):
+        # sigma: batch projections of the residual on the Hann-windowed dither line, against
+        # their exact expectation for white noise (docs)
+        G = fit.G
+        Vx = X * v[:, None]
+        cov_unit = G @ (X.T @ (X * (v * v / np.where(Lg > 0, Lg, 1.0))[:, None])) @ G
+        Z = 0.0
+        E = 0.0
+        for kb in range(nb):
+            sel = batch == kb
+            Qk = np.zeros((len(v), 2))
+            Qk[sel] = q[sel]
+            z = Qk.T @ e
+            Z += float(z @ z)
+            MQ = Qk - Vx @ (G @ (X.T @ Qk))
+            E += float(np.sum(MQ[bt.good] ** 2 / Lg[bt.good, None]))
+        sigma2 = Z / E if E > 0 else float("nan")
+        W = np.zeros((2, X.shape[1]))
+        W[0, 0], W[0, 2], W[1, 1], W[1, 3] = 1.0, ubar, 1.0, ubar
+        cov = sigma2 * (W @ cov_unit @ W.T)
+        pc = beta[0] + beta[2] * ubar
+        ps = beta[1] + beta[3] * ubar
+        poly = slice(4 + 2 * (config.harmonics - 1), 4 + 2 * (config.harmonics - 1) + config.drift_order + 1)
+        bias = float(beta[poly] @ (ubar ** np.arange(config.drift_order + 1)))
+        return ChannelFit(beta=beta, phasor=complex(pc - 1j * ps), cov_pc_ps=cov,
+                          sigma2=sigma2, bias=bias, lines_hz=found, n_regressors=X.shape[1])
+
     channels = []
+    finals = []
+    stage2 = {}
     for i in range(nch):
         y = bt.g[:, i]
         # kinematic columns of the other channels, less any that would add more white noise
         # to this channel than half its own (errors in variables, docs)
-        cand = [j for j in range(nch) if j != i and floor_kin[j] > 0] if config.kinematic_regressors else []
+        cand = [j for j in range(len(kin)) if j != i and floor_kin[j] > 0] if config.kinematic_regressors else []
         while True:
             Xb = np.column_stack([Xc] + [kin[j] for j in cand])
             if not cand or not floor_ch[i] > 0:   # noise-free channel: nothing to amplify
@@ -417,32 +449,65 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             beta = fit.solve(y)
             e = np.where(bt.good, y - X @ beta, 0.0)
         found = lines[n_declared:]
+        finals.append((X, fit, beta, e, found))
+        channels.append(read(X, fit, beta, e, found))
 
-        # sigma: batch projections of the residual on the Hann-windowed dither line, against
-        # their exact expectation for white noise (docs)
-        G = fit.G
-        Vx = X * v[:, None]
-        cov_unit = G @ (X.T @ (X * (v * v / np.where(Lg > 0, Lg, 1.0))[:, None])) @ G
-        Z = 0.0
-        E = 0.0
-        for kb in range(nb):
-            sel = batch == kb
-            Qk = np.zeros((len(v), 2))
-            Qk[sel] = q[sel]
-            z = Qk.T @ e
-            Z += float(z @ z)
-            MQ = Qk - Vx @ (G @ (X.T @ Qk))
-            E += float(np.sum(MQ[bt.good] ** 2 / Lg[bt.good, None]))
-        sigma2 = Z / E if E > 0 else float("nan")
-        W = np.zeros((2, X.shape[1]))
-        W[0, 0], W[0, 2], W[1, 1], W[1, 3] = 1.0, ubar, 1.0, ubar
-        cov = sigma2 * (W @ cov_unit @ W.T)
-        pc = beta[0] + beta[2] * ubar
-        ps = beta[1] + beta[3] * ubar
-        poly = slice(4 + 2 * (config.harmonics - 1), 4 + 2 * (config.harmonics - 1) + config.drift_order + 1)
-        bias = float(beta[poly] @ (ubar ** np.arange(config.drift_order + 1)))
-        channels.append(ChannelFit(beta=beta, phasor=complex(pc - 1j * ps), cov_pc_ps=cov,
-                                   sigma2=sigma2, bias=bias, lines_hz=found, n_regressors=X.shape[1]))
+    # references (docs, "References"): a channel whose own data say less about its coupling
+    # than its prior does (sigma > prior std) lends every other channel two columns, its rate
+    # and the angle it measures (the rate's running integral), each less its dither line; the
+    # coupling is composed from them in the read-out (estimate_ls). A better-determined
+    # channel would only carry its own error at f0 into the others.
+    amp = abs(Theta)
+    refs = []
+    if config.coupling_prior_std and amp > 0:
+        f_m = f0 + (X1 / Theta).imag / (2.0 * math.pi * config.dither_period_s)
+        kappa = 1.0 / (1j * 2.0 * math.pi * f_m * Theta)
+        jc = np.array([kappa.real, kappa.imag])
+        for j in range(nch):
+            sd = math.sqrt(max(float(jc @ channels[j].cov_pc_ps @ jc), 0.0))
+            if config.coupling_prior_std[j] > 0 and floor_ch[j] > 0 and sd > config.coupling_prior_std[j]:
+                refs.append(j)
+    ref_cols = {}
+    for j in refs:
+        rate = np.where(bt.good, bt.g[:, j] - Xc[:, 0:4] @ finals[j][2][0:4], 0.0)
+        step = filled(bt.g[:, j]) * Lf * dt          # the rotation of each block, rad
+        angle = np.where(bt.good, np.cumsum(step) - 0.5 * step, 0.0)
+        gamma = common.solve(angle)[0:4]
+        angle = np.where(bt.good, angle - Xc[:, 0:4] @ gamma, 0.0)
+        ang_phasor = complex((gamma[0] + gamma[2] * ubar) - 1j * (gamma[1] + gamma[3] * ubar))
+        floor_angle = float(np.median(periodogram(filled(angle), vf)[upper]))
+        ref_cols[j] = ((rate, floor_ch[j]), (angle, floor_angle), ang_phasor)
+    for i in range(nch):
+        X, _, _, _, found = finals[i]
+        cand = [(j, k) for j in refs if j != i for k in (0, 1)]
+        P = X.shape[1]
+        while cand:
+            X2 = np.column_stack([X] + [ref_cols[j][k][0] for j, k in cand])
+            try:
+                fit2 = _Wls(X2, v)
+            except InsufficientDataError:
+                cand = []       # not separable: the channel keeps its fit without references
+                break
+            beta2 = fit2.solve(bt.g[:, i])
+            if not floor_ch[i] > 0:
+                break
+            gains = [beta2[P + c] ** 2 * ref_cols[j][k][1] / floor_ch[i] for c, (j, k) in enumerate(cand)]
+            worst = int(np.argmax(gains))
+            if not gains[worst] > 0.5:
+                break
+            del cand[worst]
+        if not cand:
+            continue
+        e2 = np.where(bt.good, bt.g[:, i] - X2 @ beta2, 0.0)
+        ch = read(X2, fit2, beta2, e2, found)
+        ch.phasor1, ch.cov1 = channels[i].phasor, channels[i].cov_pc_ps
+        ch.bias = channels[i].bias     # the channel's own bias (a column carries the other's)
+        for c, (j, k) in enumerate(cand):
+            r = ch.refs.setdefault(j, [0.0, 0.0, ref_cols[j][2]])
+            r[k] = float(beta2[P + c])
+        stage2[i] = ch
+    for i, ch in stage2.items():
+        channels[i] = ch
     used = int(bt.L[bt.good].sum())
     return SeaFit(K=K, ubar=ubar, theta_phasor=complex(Theta), theta_slope=complex(X1),
                   channels=channels, samples_used=used)
