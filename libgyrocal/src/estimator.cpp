@@ -495,6 +495,8 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
                     r->n_lines[c] = ch.n_lines;
                     for (int l = 0; l < ch.n_lines; ++l) r->lines_hz[c][l] = ch.lines_hz[l];
                 }
+                gyrocal::compose_references(cfg, ss, kappa, w_meas, r->coupling, r->quadrature, r->coupling_std,
+                                            r->quadrature_std);
                 r->samples_used = ss.samples_used;
                 return GYROCAL_OK;
             }

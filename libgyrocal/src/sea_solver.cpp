@@ -49,13 +49,14 @@ void SeaSolver::configure(const EstimatorSetup &setup, int channels) {
     period_.assign(cap, 0);
     grid_.assign(cap, 0);
     rec_good_.assign(cap, 0);
-    X_.assign(cap * kMaxSeaRegressors, 0.0);
+    X_.assign(cap * kMaxDesignColumns, 0.0);
+    ref_.assign(cap * 2 * static_cast<size_t>(channels), 0.0);
     kin_.assign(cap * static_cast<size_t>(channels), 0.0);
     pc_ = 4 + 2 * (setup.cfg.harmonics - 1) + setup.cfg.drift_order + 1;
     Xc_.assign(cap * static_cast<size_t>(pc_), 0.0);
-    const size_t PP = static_cast<size_t>(kMaxSeaRegressors) * kMaxSeaRegressors;
+    const size_t PP = static_cast<size_t>(kMaxDesignColumns) * kMaxDesignColumns;
     for (auto *vec : {&A_, &Ae_, &chol_, &inv_}) vec->assign(PP, 0.0);
-    for (auto *vec : {&d_, &rhs_, &tmp_, &beta_}) vec->assign(kMaxSeaRegressors, 0.0);
+    for (auto *vec : {&d_, &rhs_, &tmp_, &beta_}) vec->assign(kMaxDesignColumns, 0.0);
     tmp2_.assign(4 * cap, 0.0);
     // The periodogram grid: one slot per block rate sample of the longest record, zero padded.
     const double max_used = setup.cfg.max_record_s * setup.cfg.sample_rate_hz + setup.samples_per_period;
@@ -78,7 +79,7 @@ bool SeaSolver::fits(int64_t periods) const {
 
 // A[p][q] for q in [first, first + count) and every p < P, both halves.
 void SeaSolver::set_column_products(int first, int count, int P) {
-    const size_t ld = static_cast<size_t>(kMaxSeaRegressors);
+    const size_t ld = static_cast<size_t>(kMaxDesignColumns);
     double *vx = vx_.data();  // v x_q, once per column
     for (int q = first; q < first + count; ++q) {
         const double *xq = X_.data() + static_cast<size_t>(q) * cap_;
@@ -96,7 +97,7 @@ void SeaSolver::set_column_products(int first, int count, int P) {
 // Weighted least squares over the first P columns with the normal matrix A_ (equilibrated,
 // Cholesky, condition from the factor's diagonal). inverse: leaves (X'VX)^-1 in inv_.
 gyrocal_status SeaSolver::wls(int P, const double *y, double *beta, bool inverse, ErrorSlot &slot) {
-    const size_t ld = static_cast<size_t>(kMaxSeaRegressors);
+    const size_t ld = static_cast<size_t>(kMaxDesignColumns);
     for (int p = 0; p < P; ++p) {
         const double a = A_[static_cast<size_t>(p) * ld + p];
         d_[p] = std::sqrt(a);
@@ -246,13 +247,13 @@ double SeaSolver::golden_max(const double *s, double lo, double hi) const {
     return 0.5 * (a + b);
 }
 
-// The floor of a block series: dropped blocks are filled by linear interpolation (in block
-// index) between their nearest kept neighbours, and every block weighs w_b L_b, so a dropped
+// Dropped blocks of x filled by linear interpolation (in block index) between their nearest
+// kept neighbours (the nearest one at an end), into f.
+// The floor of a block series: dropped blocks are filled (fill_dropped), and every block weighs w_b L_b, so a dropped
 // block leaves no notch in the window. A notch spreads the series' low-frequency content (the
 // dither response, the bias) over every frequency: one block dropped for a spike raised two
 // channels' floors a million-fold and flipped the drop rule (test_spikes, paper2003 seed 5).
-double SeaSolver::noise_floor(const double *x) {
-    double *f = y_.data();
+void SeaSolver::fill_dropped(const double *x, double *f) const {
     int64_t prev = -1;  // last kept block
     for (int64_t b = 0; b < n_;) {
         if (rec_good_[static_cast<size_t>(b)]) {
@@ -270,6 +271,11 @@ double SeaSolver::noise_floor(const double *x) {
                 f[b] = (x[next] - x[prev]) / static_cast<double>(next - prev) * static_cast<double>(b - prev) + x[prev];
         }
     }
+}
+
+double SeaSolver::noise_floor(const double *x) {
+    double *f = y_.data();
+    fill_dropped(x, f);
     for (size_t q = 0; q < nfft_; ++q) spec_[q] = 0.0;
     for (int64_t b = 0; b < n_; ++b) spec_[static_cast<size_t>(grid_[b])] += vf_[b] * f[b];
     fft_.forward(spec_.data(), nfft_);
@@ -287,6 +293,102 @@ bool SeaSolver::kept(double f, const double *lines, int n_lines, int skip) const
     for (int l = 0; l < n_lines; ++l)
         if (l != skip && std::fabs(f - lines[l]) < excl_) return false;
     return true;
+}
+
+// The final fit of a channel's design (the first P columns, with the inverse), its residual
+// and the noise at f0 from batch projections of it (docs/estimators.md, "Result and sigma").
+gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, int P, int64_t nb, int64_t B,
+                                         SeaChannel &ch, ErrorSlot &slot) {
+    const size_t n = static_cast<size_t>(cap_);
+    double *beta = beta_.data();
+    double *e = e_.data();
+    const gyrocal_status st = wls(P, y, beta, true, slot);
+    if (st != GYROCAL_OK) return st;
+    for (int64_t b = 0; b < n_; ++b) {
+        if (!rec.good[static_cast<size_t>(b)]) {
+            e[b] = 0.0;
+            continue;
+        }
+        double fit = 0.0;
+        for (int p = 0; p < P; ++p) fit += X_[static_cast<size_t>(p) * n + b] * beta[p];
+        e[b] = y[b] - fit;
+    }
+    const size_t ld = static_cast<size_t>(kMaxDesignColumns);
+    // cov_unit[0..3][0..3] = (G X' diag(v^2/L) X G) via r_j = X G[:, j].
+    double *r4 = tmp2_.data();
+    for (int j = 0; j < 4; ++j)
+        for (int64_t b = 0; b < n_; ++b) {
+            double t = 0.0;
+            for (int p = 0; p < P; ++p) t += X_[static_cast<size_t>(p) * n + b] * inv_[p * ld + j];
+            r4[static_cast<size_t>(j) * n + b] = t;
+        }
+    double cu[4][4];
+    for (int a = 0; a < 4; ++a)
+        for (int c = 0; c < 4; ++c) {
+            double t = 0.0;
+            for (int64_t b = 0; b < n_; ++b) {
+                const double lg = Lg_[b] > 0.0 ? Lg_[b] : 1.0;
+                t += r4[static_cast<size_t>(a) * n + b] * (v_[b] * v_[b] / lg) * r4[static_cast<size_t>(c) * n + b];
+            }
+            cu[a][c] = t;
+        }
+    double Z = 0.0, E = 0.0;
+    const double *q0 = Xc_.data(), *q1 = Xc_.data() + n;
+    for (int64_t kb = 0; kb < nb; ++kb) {
+        double z0 = 0.0, z1 = 0.0;
+        // t = X' Q_k (P x 2), then u = G t.
+        for (int p = 0; p < P; ++p) tmp_[p] = 0.0, rhs_[p] = 0.0;
+        for (int64_t b = 0; b < n_; ++b) {
+            if (period_[b] / B != kb) continue;
+            const double w = Lg_[b] * h_[b];
+            const double qa = w * q0[b], qb = w * q1[b];
+            z0 += qa * e[b];
+            z1 += qb * e[b];
+            for (int p = 0; p < P; ++p) {
+                const double x = X_[static_cast<size_t>(p) * n + b];
+                tmp_[p] += x * qa;
+                rhs_[p] += x * qb;
+            }
+        }
+        Z += z0 * z0 + z1 * z1;
+        double ua[kMaxDesignColumns], ub[kMaxDesignColumns];
+        for (int p = 0; p < P; ++p) {
+            double ta = 0.0, tb = 0.0;
+            for (int q = 0; q < P; ++q) {
+                ta += inv_[p * ld + q] * tmp_[q];
+                tb += inv_[p * ld + q] * rhs_[q];
+            }
+            ua[p] = ta;
+            ub[p] = tb;
+        }
+        for (int64_t b = 0; b < n_; ++b) {
+            if (!rec.good[static_cast<size_t>(b)]) continue;
+            double xa = 0.0, xb = 0.0;
+            for (int p = 0; p < P; ++p) {
+                const double x = X_[static_cast<size_t>(p) * n + b];
+                xa += x * ua[p];
+                xb += x * ub[p];
+            }
+            const bool in = period_[b] / B == kb;
+            const double w = in ? Lg_[b] * h_[b] : 0.0;
+            const double ma = w * q0[b] - v_[b] * xa, mb = w * q1[b] - v_[b] * xb;
+            E += (ma * ma + mb * mb) / Lg_[b];
+        }
+    }
+    ch.sigma2 = E > 0.0 ? Z / E : NAN;
+    const double ub2 = ubar_ * ubar_;
+    ch.cov[0][0] = ch.sigma2 * (cu[0][0] + 2.0 * ubar_ * cu[0][2] + ub2 * cu[2][2]);
+    ch.cov[0][1] = ch.cov[1][0] =
+        ch.sigma2 * (cu[0][1] + ubar_ * cu[0][3] + ubar_ * cu[2][1] + ub2 * cu[2][3]);
+    ch.cov[1][1] = ch.sigma2 * (cu[1][1] + 2.0 * ubar_ * cu[1][3] + ub2 * cu[3][3]);
+    ch.pc = beta[0] + beta[2] * ubar_;
+    ch.ps = beta[1] + beta[3] * ubar_;
+    const int po = 4 + 2 * (setup_->cfg.harmonics - 1);
+    double bias = 0.0, upow = 1.0;
+    for (int p = 0; p <= setup_->cfg.drift_order; ++p, upow *= ubar_) bias += beta[po + p] * upow;
+    ch.bias = bias;
+    ch.n_regressors = P;
+    return GYROCAL_OK;
 }
 
 gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &out, ErrorSlot &slot) {
@@ -408,11 +510,12 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
 
     // White-noise floors (the median periodogram over the upper half of the block-rate band,
     // where ship motion has no energy) of every kinematic column, then of every channel.
-    if (kin)
-        for (int j = 0; j < nch_; ++j) {
-            floor_[j] = noise_floor(kin_.data() + static_cast<size_t>(j) * n);
-            floor_[nch_ + j] = noise_floor(rec.g[j].data());
-        }
+    bool priors = false;
+    for (int j = 0; j < nch_; ++j) priors = priors || cfg.coupling_prior_std[j] > 0.0;
+    for (int j = 0; j < nch_; ++j) {
+        if (kin) floor_[j] = noise_floor(kin_.data() + static_cast<size_t>(j) * n);
+        if (kin || priors) floor_[nch_ + j] = noise_floor(rec.g[j].data());
+    }
 
     // Batches for the noise (as the plain ls): B = 2^l periods, >= 8 complete batches.
     int level = 0;
@@ -427,8 +530,9 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         // any that would add more white noise to this channel than half its own (a noisy,
         // scaled copy of a disturbance is no regressor: errors in variables, docs).
         int Pb = pc_;
+        int kin_used[GYROCAL_MAX_CHANNELS] = {0};  // the kinematic columns kept, by channel
         if (kin) {
-            int cand[GYROCAL_MAX_CHANNELS], n_cand = 0;
+            int *cand = kin_used, n_cand = 0;
             for (int j = 0; j < nch_; ++j)
                 if (j != i && floor_[j] > 0.0) cand[n_cand++] = j;  // (a dead channel offers nothing)
             for (;;) {
@@ -582,96 +686,21 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
             }
         }
         // Final fit with the inverse, its residual, and the noise from batch projections.
-        st = wls(P, y, beta, true, slot);
+        st = finish_channel(rec, y, P, nb, B, ch, slot);
         if (st != GYROCAL_OK) return st;
-        for (int64_t b = 0; b < n_; ++b) {
-            if (!rec.good[static_cast<size_t>(b)]) {
-                e[b] = 0.0;
-                continue;
-            }
-            double fit = 0.0;
-            for (int p = 0; p < P; ++p) fit += X_[static_cast<size_t>(p) * n + b] * beta[p];
-            e[b] = y[b] - fit;
-        }
-        const size_t ld = static_cast<size_t>(kMaxSeaRegressors);
-        // cov_unit[0..3][0..3] = (G X' diag(v^2/L) X G) via r_j = X G[:, j].
-        double *r4 = tmp2_.data();
-        for (int j = 0; j < 4; ++j)
-            for (int64_t b = 0; b < n_; ++b) {
-                double t = 0.0;
-                for (int p = 0; p < P; ++p) t += X_[static_cast<size_t>(p) * n + b] * inv_[p * ld + j];
-                r4[static_cast<size_t>(j) * n + b] = t;
-            }
-        double cu[4][4];
-        for (int a = 0; a < 4; ++a)
-            for (int c = 0; c < 4; ++c) {
-                double t = 0.0;
-                for (int64_t b = 0; b < n_; ++b) {
-                    const double lg = Lg_[b] > 0.0 ? Lg_[b] : 1.0;
-                    t += r4[static_cast<size_t>(a) * n + b] * (v_[b] * v_[b] / lg) * r4[static_cast<size_t>(c) * n + b];
-                }
-                cu[a][c] = t;
-            }
-        double Z = 0.0, E = 0.0;
-        const double *q0 = Xc_.data(), *q1 = Xc_.data() + n;
-        for (int64_t kb = 0; kb < nb; ++kb) {
-            double z0 = 0.0, z1 = 0.0;
-            // t = X' Q_k (P x 2), then u = G t.
-            for (int p = 0; p < P; ++p) tmp_[p] = 0.0, rhs_[p] = 0.0;
-            for (int64_t b = 0; b < n_; ++b) {
-                if (period_[b] / B != kb) continue;
-                const double w = Lg_[b] * h_[b];
-                const double qa = w * q0[b], qb = w * q1[b];
-                z0 += qa * e[b];
-                z1 += qb * e[b];
-                for (int p = 0; p < P; ++p) {
-                    const double x = X_[static_cast<size_t>(p) * n + b];
-                    tmp_[p] += x * qa;
-                    rhs_[p] += x * qb;
-                }
-            }
-            Z += z0 * z0 + z1 * z1;
-            double ua[kMaxSeaRegressors], ub[kMaxSeaRegressors];
-            for (int p = 0; p < P; ++p) {
-                double ta = 0.0, tb = 0.0;
-                for (int q = 0; q < P; ++q) {
-                    ta += inv_[p * ld + q] * tmp_[q];
-                    tb += inv_[p * ld + q] * rhs_[q];
-                }
-                ua[p] = ta;
-                ub[p] = tb;
-            }
-            for (int64_t b = 0; b < n_; ++b) {
-                if (!rec.good[static_cast<size_t>(b)]) continue;
-                double xa = 0.0, xb = 0.0;
-                for (int p = 0; p < P; ++p) {
-                    const double x = X_[static_cast<size_t>(p) * n + b];
-                    xa += x * ua[p];
-                    xb += x * ub[p];
-                }
-                const bool in = period_[b] / B == kb;
-                const double w = in ? Lg_[b] * h_[b] : 0.0;
-                const double ma = w * q0[b] - v_[b] * xa, mb = w * q1[b] - v_[b] * xb;
-                E += (ma * ma + mb * mb) / Lg_[b];
-            }
-        }
-        ch.sigma2 = E > 0.0 ? Z / E : NAN;
-        const double ub2 = ubar_ * ubar_;
-        ch.cov[0][0] = ch.sigma2 * (cu[0][0] + 2.0 * ubar_ * cu[0][2] + ub2 * cu[2][2]);
-        ch.cov[0][1] = ch.cov[1][0] =
-            ch.sigma2 * (cu[0][1] + ubar_ * cu[0][3] + ubar_ * cu[2][1] + ub2 * cu[2][3]);
-        ch.cov[1][1] = ch.sigma2 * (cu[1][1] + 2.0 * ubar_ * cu[1][3] + ub2 * cu[3][3]);
-        ch.pc = beta[0] + beta[2] * ubar_;
-        ch.ps = beta[1] + beta[3] * ubar_;
-        const int po = 4 + 2 * (H - 1);
-        double bias = 0.0, upow = 1.0;
-        for (int p = 0; p <= cfg.drift_order; ++p, upow *= ubar_) bias += beta[po + p] * upow;
-        ch.bias = bias;
+        ChannelDesign &dz = design_[i];
+        dz.n_kin = Pb - pc_;
+        for (int p = 0; p < dz.n_kin; ++p) dz.kin[p] = kin_used[p];
+        dz.n_lines = n_lines;
+        for (int l = 0; l < n_lines; ++l) dz.lines[l] = lines[l];
+        for (int p = 0; p < 4; ++p) dz.dither[p] = beta[p];
         ch.n_lines = n_lines - n_declared;
         for (int l = 0; l < ch.n_lines; ++l) ch.lines_hz[l] = lines[n_declared + l];
-        ch.n_regressors = P;
+        ch.pc1 = ch.pc, ch.ps1 = ch.ps;
+        std::memcpy(ch.cov1, ch.cov, sizeof ch.cov);
+        ch.n_refs = 0;
     }
-    return GYROCAL_OK;
+    return priors ? references(rec, nb, B, out) : GYROCAL_OK;
 }
 
 }  // namespace gyrocal

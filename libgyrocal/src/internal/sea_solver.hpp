@@ -22,6 +22,9 @@ constexpr int kLineColumns = 8;         // c, s, c tan.., see sea_solver.cpp
 constexpr int kRefinePasses = 10;  // fixed, so C and the reference take the same steps
 constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
+// A reference channel lends two columns (its rate and its angle) to each other channel.
+constexpr int kMaxReferenceColumns = 2 * (GYROCAL_MAX_CHANNELS - 1);
+constexpr int kMaxDesignColumns = kMaxSeaRegressors + kMaxReferenceColumns;
 
 struct SeaChannel {
     double pc = 0.0, ps = 0.0;  // centre phasor of the dither line, X = pc - i ps
@@ -31,6 +34,15 @@ struct SeaChannel {
     int n_lines = 0;            // lines found (declared ones not counted)
     double lines_hz[GYROCAL_MAX_FOUND_LINES] = {0};
     int n_regressors = 0;
+    // Without the references (what the composition takes of a reference channel).
+    double pc1 = 0.0, ps1 = 0.0, cov1[2][2] = {{0, 0}, {0, 0}};
+    // References (docs/estimators.md, "References"): channel ref[r]'s rate and angle columns
+    // had coefficients ref_rate[r] (-) and ref_angle[r] (1/s); the angle column's fitted
+    // dither phasor was ref_angle_pc[r] - i ref_angle_ps[r] (rad).
+    int n_refs = 0;
+    int ref[GYROCAL_MAX_CHANNELS] = {0};
+    double ref_rate[GYROCAL_MAX_CHANNELS] = {0}, ref_angle[GYROCAL_MAX_CHANNELS] = {0};
+    double ref_angle_pc[GYROCAL_MAX_CHANNELS] = {0}, ref_angle_ps[GYROCAL_MAX_CHANNELS] = {0};
 };
 
 struct SeaSolution {
@@ -52,6 +64,21 @@ public:
 
 private:
     struct Fit;  // defined in the .cpp
+    // A channel's final design of the first stage, to rebuild it for the references.
+    struct ChannelDesign {
+        int n_kin = 0;
+        int kin[GYROCAL_MAX_CHANNELS] = {0};  // the channels whose kinematic columns it kept
+        int n_lines = 0;                      // declared and found
+        double lines[GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES] = {0};
+        double dither[4] = {0};               // its dither line's coefficients
+    };
+    gyrocal_status finish_channel(const SeaRecord &rec, const double *y, int P, int64_t nb, int64_t B,
+                                  SeaChannel &ch, ErrorSlot &slot);
+    // The second stage (sea_references.cpp): never fails; a channel whose references do not
+    // fit keeps its first-stage result.
+    gyrocal_status references(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out);
+    int rebuild_design(int i);
+    void fill_dropped(const double *x, double *f) const;
     gyrocal_status wls(int P, const double *y, double *beta, bool inverse, ErrorSlot &slot);
     void set_column_products(int first, int count, int P);
     void line_columns(int col, double f);
@@ -73,8 +100,10 @@ private:
     std::vector<double> tau_, u_, L_, v_, vf_, Lg_, h_, theta_, e_, s_, y_, vx_;  // vf_: w L of every block
     std::vector<unsigned char> rec_good_;  // the record's good flags of the current solve
     std::vector<int64_t> period_, grid_;
-    // Design matrix (column-major, cap_ rows, kMaxSeaRegressors columns) and common columns.
+    // Design matrix (column-major, cap_ rows, kMaxDesignColumns columns) and common columns.
     std::vector<double> X_, Xc_, kin_;  // kin_: each channel's rate * tan(theta)
+    std::vector<double> ref_;           // (rate, angle) columns of each reference channel
+    ChannelDesign design_[GYROCAL_MAX_CHANNELS];
     double floor_[2 * GYROCAL_MAX_CHANNELS] = {0};  // white-noise floors: the columns, then the channels  // kin_: (projected rate, rate tan theta) per channel
     // Normal matrix of the current design and the Cholesky / inverse workspaces (P x P).
     std::vector<double> A_, Ae_, chol_, inv_, d_, rhs_, tmp_, beta_, tmp2_;
@@ -86,5 +115,13 @@ private:
     std::vector<int64_t> idx_;
     size_t nfft_ = 0;
 };
+
+// The couplings of the channels fitted with references, composed with the prior-combined
+// coupling of each reference (docs/estimators.md, "References"). kappa = 1 / (i w Theta),
+// w the measured dither frequency (rad/s); coupling .. quadrature_std hold the channels'
+// results as read from their fits and are updated in place.
+void compose_references(const gyrocal_estimator_config &cfg, const SeaSolution &ss, std::complex<double> kappa,
+                        double w, double *coupling, double *quadrature, double *coupling_std,
+                        double *quadrature_std);
 
 }  // namespace gyrocal
