@@ -6,12 +6,14 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
 #include <memory>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "gyrocal/gyrocal.h"
 
@@ -77,11 +79,10 @@ private:
     throw py::error_already_set();
 }
 
-// The defaults of gyrocal_estimator_config_init() under the option names Estimator accepts
-// (NaN or 0 "use the derived default" values as None), so Python never restates them.
-py::dict estimator_defaults() {
-    gyrocal_estimator_config cfg;
-    gyrocal_estimator_config_init(&cfg);
+// A configuration under the option names Estimator accepts (NaN or 0 "use the derived default"
+// values as None), so Python never restates the C defaults. The priors are None when every
+// channel's nominal and std are 0 (no prior: the default), else one value per channel each.
+py::dict config_dict(const gyrocal_estimator_config &cfg) {
     auto nan_none = [](double v) -> py::object { return std::isnan(v) ? py::object(py::none()) : py::float_(v); };
     py::dict d;
     d["channels"] = cfg.channels;
@@ -108,7 +109,25 @@ py::dict estimator_defaults() {
     d["max_lines"] = cfg.max_lines;
     d["line_false_alarm"] = cfg.line_false_alarm;
     d["max_record_s"] = cfg.max_record_s;
+    const int n = cfg.channels >= 1 && cfg.channels <= GYROCAL_MAX_CHANNELS ? cfg.channels : 0;
+    bool any_prior = false;
+    for (int i = 0; i < n; ++i) any_prior = any_prior || cfg.coupling_prior[i] != 0.0 || cfg.coupling_prior_std[i] != 0.0;
+    py::list prior, prior_std;
+    for (int i = 0; i < n; ++i) {
+        prior.append(cfg.coupling_prior[i]);
+        prior_std.append(cfg.coupling_prior_std[i]);
+    }
+    d["coupling_prior"] = any_prior ? py::object(py::tuple(prior)) : py::object(py::none());
+    d["coupling_prior_std"] = any_prior ? py::object(py::tuple(prior_std)) : py::object(py::none());
     return d;
+}
+
+// The defaults of gyrocal_estimator_config_init() (without the three values every caller
+// gives: sample rate, dither period and amplitude).
+py::dict estimator_defaults() {
+    gyrocal_estimator_config cfg;
+    gyrocal_estimator_config_init(&cfg);
+    return config_dict(cfg);
 }
 
 void check_create(gyrocal_status status) {
@@ -155,11 +174,37 @@ py::array_t<double> copy_vector(const double *v, int n) {
 
 // ----------------------------------------------------------------------------- estimator
 
+// A per-channel prior option (coupling_prior, coupling_prior_std): None or a sequence of
+// numbers; anything else is an InvalidInputError naming the key. The values themselves (finite,
+// std >= 0) are the C library's to check: its message names the key and the channel.
+std::vector<double> prior_values(const py::handle &v, const std::string &key) {
+    if (v.is_none()) return {};
+    try {
+        return v.cast<std::vector<double>>();
+    } catch (const py::cast_error &) {
+        raise_status(GYROCAL_E_INVALID_ARG, key + " must be a sequence of numbers, one per channel");
+    }
+}
+
+// Copies values into out (GYROCAL_MAX_CHANNELS doubles, left at 0 when values is empty): one
+// value per channel of cfg or none, so that a prior meant for three gyros is not silently cut.
+void set_prior(const gyrocal_estimator_config &cfg, const std::vector<double> &values, const char *key,
+               double *out) {
+    // A bad channel count is the C library's to report (its message names channels).
+    if (values.empty() || cfg.channels < 1 || cfg.channels > GYROCAL_MAX_CHANNELS) return;
+    if (static_cast<int>(values.size()) != cfg.channels)
+        raise_status(GYROCAL_E_INVALID_ARG, std::string(key) + " has " + std::to_string(values.size()) +
+                                                " values, expected one per channel (" +
+                                                std::to_string(cfg.channels) + ") or none");
+    std::copy(values.begin(), values.end(), out);
+}
+
 class Estimator {
 public:
     explicit Estimator(const py::dict &options) {
         gyrocal_estimator_config cfg;
         gyrocal_estimator_config_init(&cfg);
+        std::vector<double> prior, prior_std;  // empty: no prior (the defaults, all 0)
         for (auto item : options) {
             const std::string key = py::str(item.first);
             py::handle v = item.second;
@@ -198,8 +243,13 @@ public:
             else if (key == "max_lines") cfg.max_lines = v.cast<int>();
             else if (key == "line_false_alarm") cfg.line_false_alarm = v.cast<double>();
             else if (key == "max_record_s") cfg.max_record_s = v.cast<double>();
+            else if (key == "coupling_prior") prior = prior_values(v, key);
+            else if (key == "coupling_prior_std") prior_std = prior_values(v, key);
             else raise_status(GYROCAL_E_INVALID_ARG, "unknown estimator option '" + key + "'");
         }
+        // After the loop: their length is checked against channels whatever the keys' order.
+        set_prior(cfg, prior, "coupling_prior", cfg.coupling_prior);
+        set_prior(cfg, prior_std, "coupling_prior_std", cfg.coupling_prior_std);
         channels_ = cfg.channels;
         check_create(gyrocal_estimator_create(&cfg, &handle_));
     }
@@ -309,6 +359,20 @@ public:
         d["lines_hz"] = lines;
         const std::string message = st == GYROCAL_OK ? "" : gyrocal_estimator_last_error(handle_);
         return py::make_tuple(static_cast<int>(st), message, d);
+    }
+
+    // The handle's configuration (gyrocal_estimator_get_config: derived defaults resolved)
+    // under the option names: Estimator(config()) configures the same estimator again.
+    py::dict config() {
+        BusyFlag::Claim claim(busy_, "DitherEstimator.config");
+        gyrocal_estimator_config cfg;
+        const gyrocal_status st = gyrocal_estimator_get_config(handle_, &cfg);
+        if (st != GYROCAL_OK) raise_status(st, gyrocal_estimator_last_error(handle_));
+        py::dict d = config_dict(cfg);
+        d["sample_rate_hz"] = cfg.sample_rate_hz;
+        d["dither_period_s"] = cfg.dither_period_s;
+        d["dither_amplitude_rad"] = cfg.dither_amplitude_rad;
+        return d;
     }
 
     // The whole state as bytes (gyrocal_estimator_state_save), GIL released while it is written.
@@ -655,6 +719,7 @@ PYBIND11_MODULE(_core, m) {
         .def("result", &Estimator::result)
         .def("reset", &Estimator::reset)
         .def("state", &Estimator::state)
+        .def("config", &Estimator::config)
         .def_static("from_state", &Estimator::from_state, py::arg("state"))
         .def_property_readonly("samples", &Estimator::samples);
 
