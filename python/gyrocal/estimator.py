@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._errors import InsufficientDataError, NoDitherError
+from ._errors import InsufficientDataError, InvalidInputError, NoDitherError
 
 __all__ = ["DitherEstimator", "DitherResult", "butter_sos", "FLAG_NAMES"]
 
@@ -129,6 +129,24 @@ class DitherEstimator:
         per channel (default 16; 0 = no search), the search's false-alarm probability per step
         (0.01), and the longest record (s) the sea stage holds (1800; longer records get the
         plain ``ls`` fit and the ``SEA_OFF`` flag).
+    coupling_prior, coupling_prior_std : array_like of ``channels`` floats, optional
+        ``ls`` at sea, references (docs/estimators.md "References"): what the experiment
+        plan says of each channel's coupling before the data (dimensionless) -- its nominal
+        value ``mu_i = d_i``, the ideal gyro's input axis dotted with the dither direction
+        ``d`` in the platform frame, and its 1-sigma (finite, >= 0; 0 = no prior for that
+        channel). A channel whose own coupling the data determine worse than its prior (the
+        vertical gyro in swell, which sees the ship's heading motion at the dither frequency
+        that no other gyro measures) lends the other channels its rate and integrated angle
+        as regressors, and their couplings are composed with the prior-combined estimate of
+        its coupling. Both or neither; ``None`` (default): no prior on any channel.
+        :func:`gyrocal.calibrate` sets them from the plan (see its ``prior_*`` arguments).
+
+    Raises
+    ------
+    InvalidInputError
+        An option is out of range; for the priors: only one of the two given, not one
+        number per channel, a non-finite value or a negative std (the message names the
+        key and the channel).
 
     Notes
     -----
@@ -165,8 +183,18 @@ class DitherEstimator:
                  kinematic_regressors: bool = bool(_DEFAULTS["kinematic_regressors"]),
                  max_lines: int = _DEFAULTS["max_lines"],
                  line_false_alarm: float = _DEFAULTS["line_false_alarm"],
-                 max_record_s: float = _DEFAULTS["max_record_s"]) -> None:
+                 max_record_s: float = _DEFAULTS["max_record_s"],
+                 coupling_prior: ArrayLike | None = _DEFAULTS["coupling_prior"],
+                 coupling_prior_std: ArrayLike | None = _DEFAULTS["coupling_prior_std"]) -> None:
+        if (coupling_prior is None) != (coupling_prior_std is None):
+            given, missing = (("coupling_prior", "coupling_prior_std") if coupling_prior_std is None
+                              else ("coupling_prior_std", "coupling_prior"))
+            raise InvalidInputError(f"{given} given without {missing}: a prior needs both its "
+                                    f"nominal couplings and their 1-sigma (or neither)")
+        #: Per-channel prior (tuples of floats) or None: what the C estimator was given.
         self.channels = int(channels)
+        self.coupling_prior = _prior(coupling_prior, "coupling_prior", self.channels)
+        self.coupling_prior_std = _prior(coupling_prior_std, "coupling_prior_std", self.channels)
         self.method = str(method)
         self.sample_rate_hz = float(sample_rate_hz)
         self.dither_period_s = float(dither_period_s)
@@ -184,7 +212,8 @@ class DitherEstimator:
             frequency_tol=float(frequency_tol), min_periods=int(min_periods),
             time_tol=float(time_tol), kinematic_regressors=bool(kinematic_regressors),
             max_lines=int(max_lines), line_false_alarm=float(line_false_alarm),
-            max_record_s=float(max_record_s)))
+            max_record_s=float(max_record_s), coupling_prior=self.coupling_prior,
+            coupling_prior_std=self.coupling_prior_std))
 
     def push(self, t: ArrayLike, dither: ArrayLike, gyro: ArrayLike) -> None:
         """Add samples: times ``t`` (s, shape (n,)), measured dither angle (rad, (n,)) and gyro
@@ -220,6 +249,14 @@ class DitherEstimator:
             raise InsufficientDataError(message, res)
         return res
 
+    @property
+    def config(self) -> dict:
+        """The configuration the C estimator holds (``gyrocal_estimator_get_config``), under
+        this class's keyword names, derived defaults resolved (e.g. ``lpf_cutoff_hz``);
+        ``DitherEstimator(**est.config)`` configures the same estimator again. The priors
+        are ``None`` when no channel has one."""
+        return dict(self._core.config())
+
     def __reduce__(self):
         # The C state (gyrocal_estimator_state_save: configuration, counters, block sums,
         # period stores, noise batches, filter states, sea record) as bytes, plus this
@@ -241,7 +278,26 @@ class DitherEstimator:
         return (f"DitherEstimator(sample_rate_hz={self.sample_rate_hz!r}, "
                 f"dither_period_s={self.dither_period_s!r}, "
                 f"dither_amplitude_rad={self.dither_amplitude_rad!r}, method={self.method!r}, "
-                f"channels={self.channels}, samples={self.samples})")
+                f"channels={self.channels}"
+                + ("" if self.coupling_prior is None else
+                   f", coupling_prior={self.coupling_prior!r}, "
+                   f"coupling_prior_std={self.coupling_prior_std!r}")
+                + f", samples={self.samples})")
+
+
+def _prior(value: ArrayLike | None, key: str, channels: int) -> tuple[float, ...] | None:
+    """A prior option as a tuple of ``channels`` floats (None stays None); the values are
+    checked by the C library, whose messages name the key and the channel."""
+    if value is None:
+        return None
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{key} must be numbers, one per channel, got {value!r:.60}") from None
+    if a.ndim != 1 or (1 <= channels <= _core.MAX_CHANNELS and a.size != channels):
+        raise InvalidInputError(f"{key} must hold one number per channel ({channels}), "
+                                f"got shape {a.shape}")
+    return tuple(float(v) for v in a)
 
 
 def _restore(cls: type, state: bytes, attributes: dict) -> DitherEstimator:
