@@ -31,11 +31,64 @@ from .files.manifest import Manifest, ManifestExperiment, load_manifest
 from .plausibility import check_experiment, check_model
 
 __all__ = ["Calibration", "ExperimentResult", "calibrate", "compensator", "ARCSEC_PER_RAD",
-           "PARAMETER_NAMES", "METHODS"]
+           "PARAMETER_NAMES", "METHODS", "PRIOR_MISALIGNMENT_RAD", "PRIOR_SCALE_FACTOR",
+           "plan_coupling_prior"]
 
 ANGLES = ANGLE_NAMES
 #: Solver observability keys -> the parameter names used in messages and reports.
 PARAMETER_NAMES = {**{k: f"m_{k}" for k in ANGLES}, **{f"scale_{a}": f"k_{a}" for a in AXES}}
+
+
+#: The plan's bound on the installation errors that :func:`calibrate` gives the ``ls``
+#: estimator as every coupling's prior (docs/estimators.md "References"): 1-sigma of each
+#: misalignment angle, rad (1e-3 rad, about 206 arcsec) ...
+PRIOR_MISALIGNMENT_RAD = 1e-3
+#: ... and of each scale-factor error, dimensionless (1e-3, 1000 ppm). Both far above what
+#: the calibration measures, so the prior only matters where the data determine a coupling
+#: worse than that (the vertical gyro in swell).
+PRIOR_SCALE_FACTOR = 1e-3
+
+
+def plan_coupling_prior(dither_axis: Any, psi_deg: float, misalignment_rad: float = PRIOR_MISALIGNMENT_RAD,
+                        scale_factor: float = PRIOR_SCALE_FACTOR) -> tuple[np.ndarray, np.ndarray]:
+    """What the plan says of an experiment's three couplings before the data.
+
+    Parameters
+    ----------
+    dither_axis : {"x", "y", "z"} or array_like (3,)
+        Dither axis ``a`` in the gimbal frame G (normalised, as :class:`gyrocal.Solver` does).
+    psi_deg : float
+        Azimuth lock angle (deg), the one given to the solver.
+    misalignment_rad, scale_factor : float
+        1-sigma of every misalignment angle (rad) and scale-factor error (-), finite, >= 0.
+
+    Returns
+    -------
+    mu, std : ndarray, shape (3,)
+        Nominal couplings ``mu_i = d_i`` with ``d = Rz(psi)^T a`` (the ideal gyros, M = I)
+        and their 1-sigma ``sqrt(d_i^2 scale_factor^2 + (1 - d_i^2) misalignment_rad^2)``:
+        ``c_i = M[i, :] . d`` moves with the scale factor along ``d_i`` and with the two
+        misalignment angles of row ``i`` across it (SPEC section 2).
+
+    Raises
+    ------
+    InvalidInputError
+        A bad axis, or a negative or non-finite sigma.
+    """
+    from .plausibility import dither_direction
+    from .solver import gimbal_axis
+
+    for name, v in (("prior misalignment", misalignment_rad), ("prior scale factor", scale_factor)):
+        if not (math.isfinite(v) and v >= 0):
+            raise InvalidInputError(f"{name} 1-sigma must be a finite number >= 0, got {v!r}")
+    a = gimbal_axis(dither_axis)
+    norm = float(np.linalg.norm(a))
+    if not (math.isfinite(norm) and norm > 0):
+        raise InvalidInputError(f"dither axis {dither_axis!r} is not a direction")
+    d = dither_direction(a / norm, psi_deg)
+    d2 = d * d
+    std = np.sqrt(d2 * scale_factor ** 2 + np.maximum(1.0 - d2, 0.0) * misalignment_rad ** 2)
+    return d, std
 
 
 # ------------------------------------------------------------------------------ data types
@@ -73,11 +126,14 @@ class ExperimentResult:
     n_saturated: int
     disturbance_hz: list = field(default_factory=list)
     n_spikes: int = 0                # isolated spikes skipped (0 where the estimator has no detector)
+    # the priors the estimator was given (nominal coupling, its 1-sigma; std 0 = none)
+    coupling_prior: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    coupling_prior_std: np.ndarray = field(default_factory=lambda: np.zeros(3))
     file: str | None = None          # log file (absolute path) or None for in-memory data
     sha256: str | None = None        # of the log file
 
     _ARRAYS = ("coupling", "quadrature", "coupling_std", "quadrature_std", "noise_rad_s",
-               "bias_rad_s", "residual")
+               "bias_rad_s", "residual", "coupling_prior", "coupling_prior_std")
     _FLOATS = ("psi_deg", "psi_used_deg", "dither_amplitude_rad", "dither_frequency_hz",
                "dither_phase_rad", "nominal_amplitude_rad", "nominal_period_s", "settle_s",
                "sample_rate_hz")
@@ -107,6 +163,9 @@ class ExperimentResult:
                     continue
                 if k in ("file", "sha256"):
                     kw[k] = None
+                    continue
+                if k in ("coupling_prior", "coupling_prior_std"):  # files before the priors
+                    kw[k] = np.zeros(3)
                     continue
                 raise _FieldError((), f"missing key {k!r}")
             v = d[k]
@@ -564,7 +623,9 @@ def _utc_now() -> str:
 def calibrate(source, method: str = "ls", require_all: bool = False, *,
               chunk_rows: int = DEFAULT_CHUNK_ROWS, estimator_options: dict | None = None,
               progress: Callable[[str], None] | None = None,
-              allow_implausible: bool = False, columns: dict | None = None) -> Calibration:
+              allow_implausible: bool = False, columns: dict | None = None,
+              prior_misalignment_rad: float = PRIOR_MISALIGNMENT_RAD,
+              prior_scale_factor: float = PRIOR_SCALE_FACTOR) -> Calibration:
     """Calibrate from a session.
 
     Parameters
@@ -580,7 +641,8 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
     estimator_options : dict, optional
         Extra keyword arguments for every :class:`gyrocal.DitherEstimator` (e.g.
         ``{"harmonics": 2}``); the per-experiment ``disturbance_hz`` of the session is used
-        unless given here.
+        unless given here, and so are the plan's priors (below) unless ``coupling_prior`` or
+        ``coupling_prior_std`` is given here (``{"coupling_prior_std": [0, 0, 0]}``: none).
     progress : callable, optional
         Called with each experiment's name before it is processed.
     allow_implausible : bool
@@ -589,9 +651,20 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
     columns : dict, optional
         The logs' column names (standard name -> name in the log, see
         :func:`gyrocal.files.iter_table`) for experiments whose manifest gives no ``columns``.
+    prior_misalignment_rad, prior_scale_factor : float
+        ``ls``: the plan's 1-sigma bound on every misalignment angle (rad, default
+        :data:`PRIOR_MISALIGNMENT_RAD`) and scale-factor error (-, default
+        :data:`PRIOR_SCALE_FACTOR`), from which each experiment's estimator gets its
+        couplings' priors (:func:`plan_coupling_prior`: nominal ``d``, the dither direction in
+        the platform frame). 0 for both: no prior. Recorded per experiment in
+        ``ExperimentResult.coupling_prior`` / ``coupling_prior_std``.
 
     Raises
     ------
+    InvalidInputError
+        A bad option: ``method``, ``chunk_rows``, a prior sigma negative or not finite, or
+        an ``estimator_options`` value the estimator rejects (the message names the
+        experiment).
     FileFormatError
         Bad manifest or log (``FILE:LINE: problem``), timestamps off the sample grid included.
     InsufficientDataError, NoDitherError
@@ -612,6 +685,9 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
     if chunk_rows < 1:
         raise InvalidInputError("chunk_rows must be >= 1")
     options = dict(estimator_options or {})
+    prior_misalignment_rad = float(prior_misalignment_rad)
+    prior_scale_factor = float(prior_scale_factor)
+    plan_coupling_prior("x", 0.0, prior_misalignment_rad, prior_scale_factor)  # checks them first
 
     if isinstance(source, (str, os.PathLike)):
         source = load_manifest(source)
@@ -629,6 +705,7 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
 
     solver = Solver()
     measured = []
+    priors = []
     for spec in specs:
         if progress is not None:
             progress(spec.name)
@@ -636,6 +713,12 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
                   disturbance_hz=spec.disturbance_hz, dither_start_s=spec.dither_start_s)
         if spec.saturation_rad_s is not None:
             kw["saturation_rad_s"] = spec.saturation_rad_s
+        if method == "ls":  # the paper's lock-in has no use for them
+            # mu = d exactly as the solver forms it (psi used, axis normalised), so that the
+            # prior and the solver agree on what an ideal gyro reads.
+            mu, b = plan_coupling_prior(spec.axis_vector, spec.psi_used_deg,
+                                        prior_misalignment_rad, prior_scale_factor)
+            kw["coupling_prior"], kw["coupling_prior_std"] = mu, b
         kw.update(options)
         where = f"{spec.file}: experiment {spec.name!r}" if spec.file else f"experiment {spec.name!r}"
         try:
@@ -661,6 +744,7 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
         solver.add(np.asarray(spec.axis_vector), math.radians(spec.psi_used_deg),
                    res.coupling, res.coupling_std)
         measured.append((spec, res, est.samples))
+        priors.append((est.coupling_prior, est.coupling_prior_std))  # not est: it holds MBs
 
     src_name = src_info.get("path") or "session"
     try:
@@ -680,7 +764,7 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
         raise UnobservableError(f"{src_name}: " + "; ".join(parts))
 
     exps = []
-    for i, (spec, res, samples) in enumerate(measured):
+    for i, ((spec, res, samples), (prior, prior_std)) in enumerate(zip(measured, priors)):
         exps.append(ExperimentResult(
             name=spec.name, dither_axis=spec.dither_axis, psi_deg=spec.psi_deg,
             psi_used_deg=spec.psi_used_deg, method=method,
@@ -697,7 +781,9 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
             settle_s=float(spec.settle_s), sample_rate_hz=float(spec.sample_rate_hz),
             flags=int(res.flags), flag_names=list(res.flag_names),
             n_nonfinite=int(res.n_nonfinite), n_saturated=int(res.n_saturated),
-            n_spikes=int(getattr(res, "n_spikes", 0) or 0), disturbance_hz=list(spec.disturbance_hz), file=spec.file,
+            n_spikes=int(getattr(res, "n_spikes", 0) or 0), disturbance_hz=list(spec.disturbance_hz),
+            coupling_prior=_recorded_prior(prior), coupling_prior_std=_recorded_prior(prior_std),
+            file=spec.file,
             sha256=spec.sha256() if spec.sha256 else None))
 
     cal = Calibration.from_solution(
@@ -715,6 +801,11 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
                     {a: v for a, v in cal.scale_factor_ppm.items() if v is not None},
                     cal.misalignment_sigma_arcsec, cal.scale_factor_sigma_ppm)
     return cal
+
+
+def _recorded_prior(values) -> np.ndarray:
+    """An estimator's prior as recorded per experiment: 3 values, zeros for none."""
+    return np.zeros(3) if values is None else np.array(values, dtype=float)
 
 
 def _strip_c_prefix(msg: str) -> str:
