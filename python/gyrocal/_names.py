@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 __all__ = ["ANGLE_NAMES", "AXES", "GIMBAL_AXES", "ARCSEC", "ARCSEC_PER_RAD", "METHODS",
-           "SCENARIO_NAMES"]
+           "SCENARIO_NAMES", "PRIOR_MISALIGNMENT_RAD", "PRIOR_SCALE_FACTOR"]
 
 #: Misalignment angles m_ij = u_i . e_j (i != j), in the order of the C API's arrays.
 ANGLE_NAMES: tuple[str, ...] = ("xy", "xz", "yx", "yz", "zx", "zy")
@@ -31,3 +31,12 @@ METHODS: tuple[str, ...] = ("ls", "paper")
 #: defines exactly these, so the command line can list them without importing the simulator
 #: (and scipy).
 SCENARIO_NAMES: tuple[str, ...] = ("paper2003", "lab", "moored", "sea_lines", "swell")
+
+#: The plan's bound on the installation errors, from which gyrocal.calibrate gives the ``ls``
+#: estimator every coupling's prior (docs/estimators.md "References"): the 1-sigma of each
+#: misalignment angle, rad (1e-3 rad, about 206 arcsec), and of each scale-factor error,
+#: dimensionless (1e-3, 1000 ppm). Far above what the calibration measures, so a prior only
+#: matters where the data determine a coupling worse than that (the vertical gyro in swell).
+#: Here so that the command line's defaults need no numpy.
+PRIOR_MISALIGNMENT_RAD: float = 1e-3
+PRIOR_SCALE_FACTOR: float = 1e-3

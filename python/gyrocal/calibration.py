@@ -24,6 +24,9 @@ import numpy as np
 
 from ._errors import InsufficientDataError, InvalidInputError, TimeError, UnobservableError
 from ._names import ANGLE_NAMES, ARCSEC_PER_RAD, AXES, GIMBAL_AXES, METHODS
+# The plan's 1-sigma bounds on misalignment (rad) and scale factor (-) that calibrate() turns
+# into the ls estimator's coupling priors (defined with the other shared constants).
+from ._names import PRIOR_MISALIGNMENT_RAD, PRIOR_SCALE_FACTOR
 from .files import calibration_file as _cf
 from .files.errors import FileFormatError
 from .files.logs import DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, data_line, iter_log_chunks
@@ -39,14 +42,6 @@ ANGLES = ANGLE_NAMES
 PARAMETER_NAMES = {**{k: f"m_{k}" for k in ANGLES}, **{f"scale_{a}": f"k_{a}" for a in AXES}}
 
 
-#: The plan's bound on the installation errors that :func:`calibrate` gives the ``ls``
-#: estimator as every coupling's prior (docs/estimators.md "References"): 1-sigma of each
-#: misalignment angle, rad (1e-3 rad, about 206 arcsec) ...
-PRIOR_MISALIGNMENT_RAD = 1e-3
-#: ... and of each scale-factor error, dimensionless (1e-3, 1000 ppm). Both far above what
-#: the calibration measures, so the prior only matters where the data determine a coupling
-#: worse than that (the vertical gyro in swell).
-PRIOR_SCALE_FACTOR = 1e-3
 
 
 def plan_coupling_prior(dither_axis: Any, psi_deg: float, misalignment_rad: float = PRIOR_MISALIGNMENT_RAD,

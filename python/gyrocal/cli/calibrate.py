@@ -37,6 +37,7 @@ def _progress_bar(manifest):
 def run(args) -> int:
     from ..calibration import calibrate
     from ..files import check_not_an_input, check_writable, load_manifest
+    from ._main import prior_arguments
 
     columns = None                   # a usage mistake (exit 2) before any file is read
     if getattr(args, "columns", None):
@@ -57,7 +58,8 @@ def run(args) -> int:
     try:
         cal = calibrate(manifest, method=args.method, require_all=args.require_all,
                         chunk_rows=args.chunk_rows, allow_implausible=args.allow_implausible,
-                        columns=columns, progress=None if bar is None else bar.step)
+                        columns=columns, progress=None if bar is None else bar.step,
+                        **prior_arguments(args))
     finally:
         if bar is not None:
             bar.close()

@@ -142,6 +142,7 @@ def run(args) -> int:
     from ..calibration import calibrate
     from ..files import check_writable
     from .simulate import overrides_from_args, simulate_session
+    from ._main import prior_arguments
     from ._usage import UsageError
 
     if args.output:
@@ -149,6 +150,7 @@ def run(args) -> int:
             raise UsageError("-o must name a .json or .csv file")
         check_writable(args.output, args.force)
     methods = ["ls", "paper"] if args.method == "both" else [args.method]
+    priors = prior_arguments(args)
     errors = {m: [] for m in methods}
     sigmas = {m: [] for m in methods}
     failed = {m: 0 for m in methods}
@@ -164,7 +166,7 @@ def run(args) -> int:
                 truth = dict(session.truth.misalignment_arcsec)
             for m in methods:
                 try:
-                    cal = calibrate(session, method=m)
+                    cal = calibrate(session, method=m, **priors)
                 except GyrocalError as err:
                     failed[m] += 1
                     first_failure.setdefault(m, f"seed {args.seed + i}: {err}")
@@ -183,6 +185,8 @@ def run(args) -> int:
         doc = {"schema": "gyrocal.montecarlo/1", "scenario": args.scenario, "runs": args.runs,
                "seed": args.seed, "duration_s": args.duration,
                "overrides": overrides_from_args(args.overrides), "methods": methods,
+               "prior_misalignment_arcsec": args.prior_misalignment_arcsec,
+               "prior_scale_factor_ppm": args.prior_scale_factor_ppm,
                "crb_arcsec": crb, "rows": rows}
         _write(args.output, doc, rows, args.force)
         print(f"wrote {args.output}")
