@@ -13,6 +13,7 @@
  *     threshold, non-finite bias on update;
  *   NULL for every pointer argument and handle that the other tests leave out. */
 #include <math.h>
+#include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -361,8 +362,15 @@ static void test_invalid_configs(void) {
     EXPECT_INVALID(bad.min_periods = 1, "min_periods");
     EXPECT_INVALID(bad.time_tol = 0.0, "time_tol");
     EXPECT_INVALID(bad.time_tol = NAN, "time_tol");
+    EXPECT_INVALID(bad.coupling_prior[1] = NAN, "coupling_prior[1]");
+    EXPECT_INVALID(bad.coupling_prior[2] = -INFINITY, "coupling_prior[2]");
+    EXPECT_INVALID(bad.coupling_prior_std[0] = -1e-3, "coupling_prior_std[0]");
+    EXPECT_INVALID(bad.coupling_prior_std[2] = NAN, "coupling_prior_std[2]");
+    EXPECT_INVALID(bad.coupling_prior_std[1] = INFINITY, "coupling_prior_std[1]");
     EXPECT_INVALID(bad.struct_size = 0, "struct_size");
     EXPECT_INVALID(bad.struct_size = sizeof bad + 8, "struct_size");
+    /* between the pre-references size and the current one: no layout the library knows */
+    EXPECT_INVALID(bad.struct_size = offsetof(gyrocal_estimator_config, coupling_prior) + 8, "struct_size");
 #undef EXPECT_INVALID
     /* Disturbance entries beyond n_disturbances are not read. */
     bad = cfg;
@@ -371,6 +379,50 @@ static void test_invalid_configs(void) {
     bad.disturbance_hz[1] = NAN;
     CHECK_STATUS(gyrocal_estimator_create(&bad, &e), GYROCAL_OK);
     gyrocal_estimator_destroy(e);
+}
+
+/* A caller built against the header before the references (coupling priors) were added
+ * passes the shorter struct: it is accepted, nothing past its struct_size is read (the copy
+ * below is exactly that long, so ASan would see a read beyond it), and the priors are 0. */
+static void test_pre_references_config_is_accepted(void) {
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+    gyrocal_estimator_config back;
+    gyrocal_estimator *e = NULL;
+    const size_t old_size = offsetof(gyrocal_estimator_config, coupling_prior);
+    unsigned char *old = (unsigned char *)malloc(old_size);
+    int j;
+    CHECK(old != NULL, "malloc");
+    if (!old) return;
+    cfg.struct_size = old_size;
+    memcpy(old, &cfg, old_size);
+    CHECK_STATUS(gyrocal_estimator_create((const gyrocal_estimator_config *)(void *)old, &e), GYROCAL_OK);
+    CHECK(e != NULL, "handle from the old struct");
+    if (e) {
+        memset(&back, 0xff, sizeof back); /* every prior NaN unless get_config writes it */
+        CHECK_STATUS(gyrocal_estimator_get_config(e, &back), GYROCAL_OK);
+        CHECK(back.struct_size == sizeof back, "get_config gives the current layout");
+        CHECK(back.channels == cfg.channels && back.sample_rate_hz == cfg.sample_rate_hz &&
+                  back.max_record_s == cfg.max_record_s,
+              "the old fields as given");
+        for (j = 0; j < GYROCAL_MAX_CHANNELS; ++j)
+            CHECK(back.coupling_prior[j] == 0.0 && back.coupling_prior_std[j] == 0.0, "no prior");
+        gyrocal_estimator_destroy(e);
+    }
+    free(old);
+    /* and the current struct's priors are kept as given */
+    cfg = signal_config(GYROCAL_METHOD_LS);
+    cfg.coupling_prior[0] = 1.0;
+    cfg.coupling_prior_std[0] = 1e-3;
+    cfg.coupling_prior_std[2] = 2e-3;
+    e = NULL;
+    CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_OK);
+    if (e) {
+        CHECK_STATUS(gyrocal_estimator_get_config(e, &back), GYROCAL_OK);
+        CHECK(back.coupling_prior[0] == 1.0 && back.coupling_prior[1] == 0.0 &&
+                  back.coupling_prior_std[0] == 1e-3 && back.coupling_prior_std[2] == 2e-3,
+              "priors kept");
+        gyrocal_estimator_destroy(e);
+    }
 }
 
 /* ---- solver --------------------------------------------------------------------------- */
@@ -694,6 +746,7 @@ int main(void) {
     test_too_little_data();
     test_dither_off_nominal();
     test_invalid_configs();
+    test_pre_references_config_is_accepted();
     test_solver_inputs();
     test_compensator_inputs();
     test_null_everywhere();
