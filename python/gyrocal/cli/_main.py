@@ -19,8 +19,8 @@ import signal
 import sys
 import warnings
 
-from .._names import (ARCSEC_PER_RAD, METHODS, PRIOR_MISALIGNMENT_RAD, PRIOR_SCALE_FACTOR,
-                      SCENARIO_NAMES)
+from .._names import METHODS, SCENARIO_NAMES
+from ._priors import add_prior_options
 from ._usage import EXIT_BAD_INPUT, EXIT_OK, EXIT_OTHER, EXIT_USAGE, UsageError
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_OTHER", "EXIT_USAGE",
@@ -60,36 +60,6 @@ def _positive_float(text: str) -> float:
     if not v > 0 or v != v or v == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
     return v
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v >= 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return v
-
-
-def _add_prior_options(p: argparse.ArgumentParser) -> None:
-    """--prior-misalignment-arcsec / --prior-scale-factor-ppm: the plan's bound on the
-    installation errors that gives the ls estimator its coupling priors (calibrate())."""
-    p.add_argument("--prior-misalignment-arcsec", type=_nonneg_float, metavar="X",
-                   default=PRIOR_MISALIGNMENT_RAD * ARCSEC_PER_RAD,
-                   help="ls: 1-sigma of every misalignment angle before the data, arcsec "
-                   f"(default {PRIOR_MISALIGNMENT_RAD * ARCSEC_PER_RAD:.4g}); 0 for both "
-                   "prior options: no coupling priors")
-    p.add_argument("--prior-scale-factor-ppm", type=_nonneg_float, metavar="Y",
-                   default=PRIOR_SCALE_FACTOR * 1e6,
-                   help="ls: 1-sigma of every scale-factor error before the data, ppm "
-                   f"(default {PRIOR_SCALE_FACTOR * 1e6:g})")
-
-
-def prior_arguments(args) -> dict:
-    """calibrate()'s prior keywords from the parsed options (arcsec -> rad, ppm -> 1)."""
-    return {"prior_misalignment_rad": args.prior_misalignment_arcsec / ARCSEC_PER_RAD,
-            "prior_scale_factor": args.prior_scale_factor_ppm * 1e-6}
 
 
 def _positive_int(text: str) -> int:
@@ -161,7 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "dither couplings far out of range) instead of exit 3; see docs/cli.md")
     c.add_argument("--columns", metavar="MAP", help="the logs' column names, e.g. "
                    "t=timestamp,gx=w_RS_S_x,... (a manifest 'columns' key overrides it)")
-    _add_prior_options(c)
+    add_prior_options(c)
     c.add_argument("--quiet", action="store_true", help="do not print the report")
     c.add_argument("--force", action="store_true", help="overwrite an existing output")
     c.set_defaults(func="calibrate")
@@ -211,7 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--set", dest="overrides", action="append", type=_key_value, default=[],
                    metavar="KEY=VALUE")
     m.add_argument("--method", choices=(*METHODS, "both"), default="both")
-    _add_prior_options(m)
+    add_prior_options(m)
     m.add_argument("-o", "--output", metavar="TABLE", help="write the table (.json or .csv)")
     m.add_argument("--force", action="store_true", help="overwrite an existing output")
     m.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")

@@ -37,7 +37,7 @@ def _progress_bar(manifest):
 def run(args) -> int:
     from ..calibration import calibrate
     from ..files import check_not_an_input, check_writable, load_manifest
-    from ._main import prior_arguments
+    from ._priors import prior_arguments
 
     columns = None                   # a usage mistake (exit 2) before any file is read
     if getattr(args, "columns", None):

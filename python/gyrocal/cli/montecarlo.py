@@ -142,7 +142,7 @@ def run(args) -> int:
     from ..calibration import calibrate
     from ..files import check_writable
     from .simulate import overrides_from_args, simulate_session
-    from ._main import prior_arguments
+    from ._priors import prior_arguments
     from ._usage import UsageError
 
     if args.output:
