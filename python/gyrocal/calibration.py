@@ -42,6 +42,20 @@ ANGLES = ANGLE_NAMES
 PARAMETER_NAMES = {**{k: f"m_{k}" for k in ANGLES}, **{f"scale_{a}": f"k_{a}" for a in AXES}}
 
 
+# ------------------------------------------------------------------------------ priors
+
+def _prior_bounds(misalignment_rad: Any, scale_factor: Any) -> tuple[float, float]:
+    """The two prior bounds as floats; InvalidInputError unless finite and >= 0."""
+    out = []
+    for name, v in (("prior misalignment", misalignment_rad), ("prior scale factor", scale_factor)):
+        try:
+            f = float(v)
+        except (TypeError, ValueError):
+            f = math.nan
+        if not (math.isfinite(f) and f >= 0):
+            raise InvalidInputError(f"{name} 1-sigma must be a finite number >= 0, got {v!r}")
+        out.append(f)
+    return out[0], out[1]
 
 
 def plan_coupling_prior(dither_axis: Any, psi_deg: float, misalignment_rad: float = PRIOR_MISALIGNMENT_RAD,
@@ -73,9 +87,7 @@ def plan_coupling_prior(dither_axis: Any, psi_deg: float, misalignment_rad: floa
     from .plausibility import dither_direction
     from .solver import gimbal_axis
 
-    for name, v in (("prior misalignment", misalignment_rad), ("prior scale factor", scale_factor)):
-        if not (math.isfinite(v) and v >= 0):
-            raise InvalidInputError(f"{name} 1-sigma must be a finite number >= 0, got {v!r}")
+    misalignment_rad, scale_factor = _prior_bounds(misalignment_rad, scale_factor)
     a = gimbal_axis(dither_axis)
     norm = float(np.linalg.norm(a))
     if not (math.isfinite(norm) and norm > 0):
@@ -680,9 +692,8 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
     if chunk_rows < 1:
         raise InvalidInputError("chunk_rows must be >= 1")
     options = dict(estimator_options or {})
-    prior_misalignment_rad = float(prior_misalignment_rad)
-    prior_scale_factor = float(prior_scale_factor)
-    plan_coupling_prior("x", 0.0, prior_misalignment_rad, prior_scale_factor)  # checks them first
+    prior_misalignment_rad, prior_scale_factor = _prior_bounds(prior_misalignment_rad,
+                                                               prior_scale_factor)
 
     if isinstance(source, (str, os.PathLike)):
         source = load_manifest(source)

@@ -133,7 +133,8 @@ def test_plan_prior_by_hand_off_axis():
     assert b[2] == pytest.approx(2e-3)       # a channel across d: the misalignment bound alone
 
 
-@pytest.mark.parametrize("bm, bk", [(-1e-3, 1e-3), (1e-3, math.nan), (math.inf, 0.0)])
+@pytest.mark.parametrize("bm, bk", [(-1e-3, 1e-3), (1e-3, math.nan), (math.inf, 0.0),
+                                    ("x", 0.0), (None, 0.0)])
 def test_calibrate_rejects_bad_prior_bounds(bm, bk):
     with pytest.raises(gyrocal.InvalidInputError, match="prior"):
         calibrate(_session(), prior_misalignment_rad=bm, prior_scale_factor=bk)
