@@ -20,6 +20,7 @@ import sys
 import warnings
 
 from .._names import METHODS, SCENARIO_NAMES
+from ._priors import add_prior_options
 from ._usage import EXIT_BAD_INPUT, EXIT_OK, EXIT_OTHER, EXIT_USAGE, UsageError
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_OTHER", "EXIT_USAGE",
@@ -130,6 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "dither couplings far out of range) instead of exit 3; see docs/cli.md")
     c.add_argument("--columns", metavar="MAP", help="the logs' column names, e.g. "
                    "t=timestamp,gx=w_RS_S_x,... (a manifest 'columns' key overrides it)")
+    add_prior_options(c)
     c.add_argument("--quiet", action="store_true", help="do not print the report")
     c.add_argument("--force", action="store_true", help="overwrite an existing output")
     c.set_defaults(func="calibrate")
@@ -179,6 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--set", dest="overrides", action="append", type=_key_value, default=[],
                    metavar="KEY=VALUE")
     m.add_argument("--method", choices=(*METHODS, "both"), default="both")
+    add_prior_options(m)
     m.add_argument("-o", "--output", metavar="TABLE", help="write the table (.json or .csv)")
     m.add_argument("--force", action="store_true", help="overwrite an existing output")
     m.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
