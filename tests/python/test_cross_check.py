@@ -93,6 +93,29 @@ def test_c_equals_reference_at_sea_with_nothing_declared(scenario):
     assert c.flags == r.flags
 
 
+@pytest.mark.parametrize("index", [0, 2])
+def test_c_equals_reference_with_references(index):
+    # Swell: the vertical gyro's coupling is not determined by its data, so with the plan's
+    # priors it lends the other channels its rate and angle (docs/estimators.md, "References").
+    # Both implementations must choose the same references and compose the same couplings.
+    exp = sim.simulate("swell", seed=0, duration_s=300.0).experiments[index]
+    axis = np.array([1.0, 0.0, 0.0]) if exp.dither_axis == "x" else np.array([0.0, 0.0, 1.0])
+    psi = np.deg2rad(exp.psi_deg)
+    d = np.array([[np.cos(psi), np.sin(psi), 0.0], [-np.sin(psi), np.cos(psi), 0.0], [0, 0, 1.0]]) @ axis
+    priors = dict(coupling_prior=tuple(d), coupling_prior_std=(1e-3,) * 3)
+    c, r = run_both(exp, "ls", **priors)
+    plain, _ = run_both(exp, "ls")
+    assert c.coupling_std[2] > 1e-3, "the vertical gyro is a reference (its sigma is wider than its prior)"
+    assert np.max(np.abs(c.coupling[:2] - plain.coupling[:2])) > 1e-8, "the references changed the couplings"
+    assert_close(c.coupling, r.coupling, 1e-9, "coupling", scale=np.maximum(np.abs(r.coupling), 1e-4))
+    assert_close(c.quadrature, r.quadrature, 1e-11, "quadrature", scale=np.ones(3))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
+    assert_close(c.quadrature_std, r.quadrature_std, 1e-6, "quadrature_std")
+    assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
+    assert_close(c.bias_rad_s, r.bias_rad_s, 1e-8, "bias")
+    assert c.flags == r.flags
+
+
 def test_c_equals_reference_with_bad_samples(session):
     exp = session.experiments[0]
     gyro = exp.gyro.copy()
