@@ -337,3 +337,28 @@ def test_an_interrupt_turned_into_another_error_is_still_an_interrupt(monkeypatc
     err = capsys.readouterr().err
     assert code_seen == code, err
     assert f"interrupted ({signal.Signals(sig).name})" in err and "error" not in err, err
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signal_lost_inside_c_code_is_still_an_interrupt(monkeypatch, lab, tmp_path, sig, code,
+                                                         capsys):
+    """A signal landing inside an extension's import can come back as an unrelated error
+    with the KeyboardInterrupt dropped (seen in CI: SIGTERM in numpy's import gave
+    ``PyCapsule_Import could not import module "datetime"`` and exit 1): main() still
+    reports the interrupt."""
+    import gyrocal.cli._main as cli_main
+
+    def lossy_command(args):
+        try:
+            os.kill(os.getpid(), sig)
+            time.sleep(5)                    # the handler raises in here
+        except KeyboardInterrupt:
+            pass                             # what the C code does: the interrupt is dropped
+        raise ImportError('PyCapsule_Import could not import module "datetime"')
+
+    monkeypatch.setattr(cli_main, "_handler", lambda name: lossy_command)
+    out = tmp_path / "out.csv"
+    rc = main(["apply", "--cal", str(lab / "cal.json"), str(lab / "s2" / "session.json"), "-o", str(out)])
+    assert rc == code
+    assert "interrupted" in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, "SIGINT handler restored"

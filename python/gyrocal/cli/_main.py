@@ -234,8 +234,23 @@ class _Terminated(KeyboardInterrupt):
     signum = signal.SIGTERM
 
 
+#: The last SIGINT / SIGTERM main() received (None: none). A signal inside an extension's C
+#: code can come back as an unrelated error with the KeyboardInterrupt dropped (numpy's
+#: ``PyCapsule_Import could not import module "datetime"`` when SIGTERM lands in its import):
+#: the run was interrupted all the same, and this says so.
+_received: int | None = None
+
+
 def _on_sigterm(signum, frame):
+    global _received
+    _received = int(signal.SIGTERM)
     raise _Terminated()
+
+
+def _on_sigint(signum, frame):
+    global _received
+    _received = int(signal.SIGINT)
+    raise KeyboardInterrupt()
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
@@ -250,9 +265,13 @@ def main(argv: list[str] | None = None) -> int:
     SIGTERM is handled like SIGINT (Ctrl-C) for the duration of the call: exit code 143 (130
     for SIGINT), no traceback, no output or temporary file left behind -- at any moment,
     start-up (the imports in here) included."""
-    previous = None
+    global _received
+    _received = None
+    previous = previous_int = None
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            previous_int = signal.signal(signal.SIGINT, _on_sigint)
     except ValueError:   # not the main thread: signals are not ours to handle
         pass
     try:
@@ -269,6 +288,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
 
 
 def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
@@ -301,6 +322,9 @@ def _main(argv: list[str] | None) -> int:
             return int(_handler(args.func)(args) or EXIT_OK)
         except Exception as e:
             interrupt = _interrupt_behind(e)
+            if interrupt is None and _received is not None:
+                # the signal's KeyboardInterrupt was lost in C code (see _received)
+                interrupt = _Terminated() if _received == int(signal.SIGTERM) else KeyboardInterrupt()
             if interrupt is not None:    # main() reports it: 130/143, not exit 1
                 raise interrupt from None
             raise
