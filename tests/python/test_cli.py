@@ -299,6 +299,8 @@ def test_montecarlo_table(capsys, tmp_path):
     for r in rows:
         assert r["runs"] == 3 and r["crb_arcsec"] > 0 and 0.0 <= r["coverage95"] <= 1.0
         assert r["rms_arcsec"] >= abs(r["bias_arcsec"])
+        # the largest of 3 errors lies between the RMS and sqrt(3) RMS
+        assert r["rms_arcsec"] <= r["max_abs_arcsec"] <= math.sqrt(3) * r["rms_arcsec"] * (1 + 1e-12)
         # RMS cannot beat the white-noise bound beyond the scatter of 3 runs (P < 1e-4)
         assert r["rms_over_crb"] > 0.05
     code, out, _ = run(capsys, "montecarlo", "--scenario", "lab", "--runs", "2", "--duration", "60",

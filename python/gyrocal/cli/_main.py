@@ -172,7 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     m = sub.add_parser("montecarlo", help="scenario x runs -> bias, RMS, CRB, coverage table",
                        description="Repeat simulate + calibrate over seeds and tabulate, per angle "
-                       "and method, the bias, RMS error, Cramer-Rao bound and 95 %% coverage.")
+                       "and method, the bias, RMS error, Cramer-Rao bound and 95 % coverage.")
     m.add_argument("--scenario", required=True, choices=scenarios)
     m.add_argument("--runs", required=True, type=_positive_int, metavar="N")
     m.add_argument("--seed", type=_nonneg_int, default=0, help="first seed (runs use seed..seed+N-1)")

@@ -1,5 +1,6 @@
 """``gyrocal montecarlo``: repeat simulate + calibrate over seeds; per angle and method the
-bias, RMS error, Cramer-Rao bound, RMS/CRB and the coverage of the 95 % intervals.
+bias, RMS error, the largest error of any run, Cramer-Rao bound, RMS/CRB and the coverage of
+the 95 % intervals.
 
 The CRB is the white-noise least-squares bound of the coupling: with per-sample noise
 ``sigma = arw sqrt(fs)`` (the simulator's angle random walk), ``N`` samples in whole dither
@@ -95,6 +96,8 @@ def summarise(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict) 
                 "failed": int(failed.get(method, 0)),
                 "bias_arcsec": float(np.mean(err)) if n else math.nan,
                 "rms_arcsec": rms,
+                # the worst run: RMS hides a single bad one, and targets say "every run within"
+                "max_abs_arcsec": float(np.max(np.abs(err))) if n else math.nan,
                 "mean_sigma_arcsec": float(np.mean(sig[ok])) if ok.any() else math.nan,
                 "crb_arcsec": float(c),
                 "rms_over_crb": rms / c if (c > 0 and math.isfinite(c)) else math.nan,
@@ -106,14 +109,15 @@ def summarise(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict) 
 def format_table(rows: list) -> str:
     q = '"'
     head = (f"{'method':<6} {'angle':<5} {'true[' + q + ']':>8} {'bias[' + q + ']':>9} "
-            f"{'RMS[' + q + ']':>8} {'CRB[' + q + ']':>8} {'RMS/CRB':>8} {'cover95':>8} {'runs':>5}")
+            f"{'RMS[' + q + ']':>8} {'max|e|' + q:>8} {'CRB[' + q + ']':>8} {'RMS/CRB':>8} {'cover95':>8} "
+            f"{'runs':>5}")
     out = [head, "-" * len(head)]
     for r in rows:
         cover = r["coverage95"]
         cover = f"{100 * cover:7.1f}%" if math.isfinite(cover) else f"{'n/a':>8}"
         out.append(f"{r['method']:<6} {r['angle']:<5} {r['true_arcsec']:8.2f} "
                    f"{_num(r['bias_arcsec'], 9, 4, '+')} {_num(r['rms_arcsec'], 8, 4)} "
-                   f"{_num(r['crb_arcsec'], 8, 4)} {_num(r['rms_over_crb'], 8, 2)} {cover} "
+                   f"{_num(r['max_abs_arcsec'], 8, 4)} {_num(r['crb_arcsec'], 8, 4)} {_num(r['rms_over_crb'], 8, 2)} {cover} "
                    f"{r['runs']:5d}" + (f"  ({r['failed']} failed)" if r["failed"] else ""))
     return "\n".join(out)
 
