@@ -132,6 +132,15 @@ gyrocal_estimator_config make_config(Reader &in) {
     cfg.max_lines = 4;
     const double fs = (cfg.sample_rate_hz > 0.0 && std::isfinite(cfg.sample_rate_hz)) ? cfg.sample_rate_hz : 100.0;
     cfg.max_record_s = std::fmin(cfg.max_record_s, 1024.0 / fs);
+    // The plan's priors (the references stage of the ls at sea) in half of the inputs, and a
+    // bad one now and then, chosen from bytes already read so the committed corpus keeps its
+    // meaning. A prior std below most fuzzed sigmas makes every channel a reference.
+    if (cfg.min_periods % 2 == 0)
+        for (int j = 0; j < GYROCAL_MAX_CHANNELS; ++j) {
+            cfg.coupling_prior[j] = j == 1 ? -1.0 : 0.0;
+            cfg.coupling_prior_std[j] = cfg.min_periods % 4 == 0 ? 1e-3 : 1e-9;
+        }
+    if (cfg.min_periods % 7 == 3) cfg.coupling_prior_std[static_cast<unsigned>(cfg.taper_periods) % 3u] = -1.0;
     return cfg;
 }
 
