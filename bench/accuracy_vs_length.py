@@ -37,7 +37,9 @@ def main() -> None:
         bound = []
         for seed in range(args.runs):
             s = sim.simulate(args.scenario, seed=seed, duration_s=d)
-            cal = gyrocal.calibrate(s, method="ls")
+            # every run counts: a short record at sea leaves the vertical gyro's angles far
+            # off (with the sigma to say so), which the plausibility check would refuse
+            cal = gyrocal.calibrate(s, method="ls", allow_implausible=True)
             err.append([cal.misalignment_arcsec[a] - s.truth.misalignment_arcsec[a] for a in ANGLES])
             b = angle_crb(s)
             bound.append([b[a] for a in ANGLES])
