@@ -1,9 +1,10 @@
 // The ls estimator at sea (docs/estimators.md, "Method ls at sea"): over the decimated record
 // of the complete periods, per channel, a weighted least-squares fit with kinematic regressors
-// (the other channels' rates, projected off the dither regressors, and their products with
-// tan(dither angle)), narrow lines found in the residual and added one at a time, and the
-// noise at the dither frequency from batch projections of the residual. Every buffer is
-// allocated by configure(); solve() allocates nothing.
+// (the other channels' rates times tan(dither angle)), narrow lines found in the residual and
+// added one at a time, and the noise at the dither frequency from batch projections of the
+// residual; then the references (sea_references.cpp): a channel the plan knows better than
+// its data lends the others its rate and angle. Every buffer is allocated by configure();
+// solve() allocates nothing.
 #pragma once
 
 #include <complex>
@@ -104,7 +105,7 @@ private:
     std::vector<double> X_, Xc_, kin_;  // kin_: each channel's rate * tan(theta)
     std::vector<double> ref_;           // (rate, angle) columns of each reference channel
     ChannelDesign design_[GYROCAL_MAX_CHANNELS];
-    double floor_[2 * GYROCAL_MAX_CHANNELS] = {0};  // white-noise floors: the columns, then the channels  // kin_: (projected rate, rate tan theta) per channel
+    double floor_[2 * GYROCAL_MAX_CHANNELS] = {0};  // white-noise floors: the columns, then the channels
     // Normal matrix of the current design and the Cholesky / inverse workspaces (P x P).
     std::vector<double> A_, Ae_, chol_, inv_, d_, rhs_, tmp_, beta_, tmp2_;
     // Periodogram.
