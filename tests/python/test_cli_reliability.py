@@ -357,8 +357,15 @@ def test_signal_lost_inside_c_code_is_still_an_interrupt(monkeypatch, lab, tmp_p
         raise ImportError('PyCapsule_Import could not import module "datetime"')
 
     monkeypatch.setattr(cli_main, "_handler", lambda name: lossy_command)
-    out = tmp_path / "out.csv"
-    rc = main(["apply", "--cal", str(lab / "cal.json"), str(lab / "s2" / "session.json"), "-o", str(out)])
+    # Python's own SIGINT handler, as in a terminal (a job started in the background of a
+    # non-interactive shell inherits SIGINT ignored, and main() leaves an ignored one alone)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        out = tmp_path / "out.csv"
+        rc = main(["apply", "--cal", str(lab / "cal.json"), str(lab / "s2" / "session.json"), "-o", str(out)])
+        after = signal.getsignal(signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, before)
     assert rc == code
     assert "interrupted" in capsys.readouterr().err
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, "SIGINT handler restored"
+    assert after is signal.default_int_handler, "main() restored the SIGINT handler it found"
