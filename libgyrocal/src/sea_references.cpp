@@ -118,13 +118,7 @@ gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B
                 break;
             }
             if (!(floor_[nch_ + i] > 0.0)) break;
-            int worst = -1;
-            double worst_gain = 0.5;
-            for (int c = 0; c < n_cand; ++c) {
-                const double b2 = beta[P + c];
-                const double gain = b2 * b2 * floor_ref[cand[c]] / floor_[nch_ + i];
-                if (gain > worst_gain) worst_gain = gain, worst = c;
-            }
+            const int worst = costliest_column(beta + P, cand, n_cand, floor_ref, floor_[nch_ + i]);
             if (worst < 0) break;
             for (int c = worst; c + 1 < n_cand; ++c) cand[c] = cand[c + 1];
             --n_cand;

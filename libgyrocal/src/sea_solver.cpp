@@ -295,15 +295,10 @@ bool SeaSolver::kept(double f, const double *lines, int n_lines, int skip) const
     return true;
 }
 
-// The final fit of a channel's design (the first P columns, with the inverse), its residual
-// and the noise at f0 from batch projections of it (docs/estimators.md, "Result and sigma").
-gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, int P, int64_t nb, int64_t B,
-                                         SeaChannel &ch, ErrorSlot &slot) {
+// e = y - X beta over the first P columns (beta_), 0 for dropped blocks.
+void SeaSolver::residual(const SeaRecord &rec, const double *y, int P, double *e) const {
     const size_t n = static_cast<size_t>(cap_);
-    double *beta = beta_.data();
-    double *e = e_.data();
-    const gyrocal_status st = wls(P, y, beta, true, slot);
-    if (st != GYROCAL_OK) return st;
+    const double *beta = beta_.data();
     for (int64_t b = 0; b < n_; ++b) {
         if (!rec.good[static_cast<size_t>(b)]) {
             e[b] = 0.0;
@@ -313,6 +308,32 @@ gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, 
         for (int p = 0; p < P; ++p) fit += X_[static_cast<size_t>(p) * n + b] * beta[p];
         e[b] = y[b] - fit;
     }
+}
+
+// The errors-in-variables rule (docs/estimators.md, "Kinematic regressors"): of the columns
+// whose coefficients are beta[0..n_cand), column c costing beta^2 floors[cand[c]] /
+// channel_floor of the channel's own white noise, the first costliest one above 1/2, or -1.
+int SeaSolver::costliest_column(const double *beta, const int *cand, int n_cand, const double *floors,
+                                double channel_floor) {
+    int worst = -1;
+    double worst_gain = 0.5;
+    for (int c = 0; c < n_cand; ++c) {
+        const double gain = beta[c] * beta[c] * floors[cand[c]] / channel_floor;
+        if (gain > worst_gain) worst_gain = gain, worst = c;
+    }
+    return worst;
+}
+
+// The final fit of a channel's design (the first P columns, with the inverse), its residual
+// and the noise at f0 from batch projections of it (docs/estimators.md, "Result and sigma").
+gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, int P, int64_t nb, int64_t B,
+                                         SeaChannel &ch, ErrorSlot &slot) {
+    const size_t n = static_cast<size_t>(cap_);
+    double *beta = beta_.data();
+    double *e = e_.data();
+    const gyrocal_status st = wls(P, y, beta, true, slot);
+    if (st != GYROCAL_OK) return st;
+    residual(rec, y, P, e);
     const size_t ld = static_cast<size_t>(kMaxDesignColumns);
     // cov_unit[0..3][0..3] = (G X' diag(v^2/L) X G) via r_j = X G[:, j].
     double *r4 = tmp2_.data();
@@ -546,13 +567,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
                 if (n_cand == 0 || !(floor_[nch_ + i] > 0.0)) break;
                 st = wls(Pb, y, beta, false, slot);
                 if (st != GYROCAL_OK) return st;
-                int worst = -1;
-                double worst_gain = 0.5;
-                for (int c2 = 0; c2 < n_cand; ++c2) {
-                    const double b2 = beta[pc_ + c2];
-                    const double gain = b2 * b2 * floor_[cand[c2]] / floor_[nch_ + i];
-                    if (gain > worst_gain) worst_gain = gain, worst = c2;
-                }
+                const int worst = costliest_column(beta + pc_, cand, n_cand, floor_, floor_[nch_ + i]);
                 if (worst < 0) break;
                 for (int c2 = worst; c2 + 1 < n_cand; ++c2) cand[c2] = cand[c2 + 1];
                 --n_cand;
@@ -615,15 +630,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
             }
             if (st != GYROCAL_OK) return st;
             just_added = false;
-            for (int64_t b = 0; b < n_; ++b) {
-                if (!rec.good[static_cast<size_t>(b)]) {
-                    e[b] = 0.0;
-                    continue;
-                }
-                double fit = 0.0;
-                for (int p = 0; p < P; ++p) fit += X_[static_cast<size_t>(p) * n + b] * beta[p];
-                e[b] = y[b] - fit;
-            }
+            residual(rec, y, P, e);
             if (n_lines - n_declared >= cfg.max_lines || P + kLineColumns > kMaxSeaRegressors) break;
             for (size_t q = 0; q < nfft_; ++q) spec_[q] = 0.0;
             for (int64_t b = 0; b < n_; ++b) {

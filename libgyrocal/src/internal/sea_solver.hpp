@@ -79,6 +79,9 @@ private:
     // fit keeps its first-stage result.
     gyrocal_status references(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out);
     int rebuild_design(int i);
+    void residual(const SeaRecord &rec, const double *y, int P, double *e) const;
+    static int costliest_column(const double *beta, const int *cand, int n_cand, const double *floors,
+                                double channel_floor);
     void fill_dropped(const double *x, double *f) const;
     gyrocal_status wls(int P, const double *y, double *beta, bool inverse, ErrorSlot &slot);
     void set_column_products(int first, int count, int P);
