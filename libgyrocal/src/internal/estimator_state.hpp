@@ -43,7 +43,7 @@ size_t state_config_bytes();
 // Sizes (bytes, x86-64 Linux) of the structures as their save()/load() know them: static
 // asserts compare them, so adding a field without saving it fails the build (a missed field
 // would break bitwise resumption silently).
-constexpr size_t kSavedHandleSize = 121664;
+constexpr size_t kSavedHandleSize = 121792;
 constexpr size_t kSavedRegressionSize = 115040;
 constexpr size_t kSavedLockInSize = 1536;
 constexpr size_t kSavedSpikeFilterSize = 736;
