@@ -27,6 +27,7 @@ from ._names import ANGLE_NAMES, ARCSEC_PER_RAD, AXES, GIMBAL_AXES, METHODS
 # The plan's 1-sigma bounds on misalignment (rad) and scale factor (-) that calibrate() turns
 # into the ls estimator's coupling priors (defined with the other shared constants).
 from ._names import PRIOR_MISALIGNMENT_RAD, PRIOR_SCALE_FACTOR
+from ._prior_report import prior_text
 from .files import calibration_file as _cf
 from .files.errors import FileFormatError
 from .files.logs import DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, data_line, iter_log_chunks
@@ -491,6 +492,8 @@ class Calibration:
             out.append(f"  {e.name:<10s} axis {_axis_text(e.dither_axis)} psi {e.psi_used_deg:g} deg, "
                        f"{e.periods} periods, amplitude {math.degrees(e.dither_amplitude_rad):.4f} deg, "
                        f"f {e.dither_frequency_hz:.6g} Hz, flags {flags}")
+            # what the estimator was told before the data: a prior changes the couplings
+            out.append(f"  {'':<10s} {prior_text(e.method, e.coupling_prior, e.coupling_prior_std)}")
         unmeasured = self.solver.get("unmeasured") or {}
         by_plan = [n for n in self.unobservable if n not in unmeasured]
         if by_plan:
