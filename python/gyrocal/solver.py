@@ -73,17 +73,26 @@ class Solver:
     -----
     One solver serves one thread at a time; a call made while another thread is inside a
     call of the same solver raises :class:`~gyrocal.ConcurrentUseError` and does nothing.
+
+    A solver pickles (multiprocessing, Dask) with the experiments it holds: the copy solves
+    to bitwise the same solution.
     """
 
     def __init__(self) -> None:
         self._core = _core.Solver()
+        # The experiments the C solver holds, as the exact doubles it was given: the C handle
+        # cannot be pickled, so pickling (multiprocessing, Dask) adds them again to a new one.
+        self._added: list[tuple[NDArray[np.float64], float, NDArray[np.float64], NDArray[np.float64]]] = []
 
     def add(self, dither_axis: str | ArrayLike, psi_rad: float, coupling: ArrayLike,
             coupling_std: ArrayLike) -> None:
         """Add one experiment: dither axis in G, azimuth lock angle (rad), the three gyros'
         couplings and their 1-sigma (NaN std: that gyro was not measured)."""
-        self._core.add(gimbal_axis(dither_axis), float(psi_rad),
-                       np.asarray(coupling, dtype=float), np.asarray(coupling_std, dtype=float))
+        # Copies: the caller may change its arrays after the call.
+        entry = (np.array(gimbal_axis(dither_axis), dtype=float), float(psi_rad),
+                 np.array(coupling, dtype=float), np.array(coupling_std, dtype=float))
+        self._core.add(*entry)
+        self._added.append(entry)  # only what the C solver accepted
 
     def solve(self) -> Solution:
         """Solve; raises UnobservableError, InsufficientDataError or InvalidInputError."""
@@ -105,6 +114,13 @@ class Solver:
     def reset(self) -> None:
         """Remove every experiment."""
         self._core.reset()
+        self._added.clear()
+
+    def __reduce__(self):
+        # A new solver given the same experiments in the same order: solve() then gives
+        # bitwise the same solution. Attributes set on the object travel too.
+        attributes = {k: v for k, v in self.__dict__.items() if k not in ("_core", "_added")}
+        return (_rebuild, (type(self), list(self._added), attributes))
 
     def __repr__(self) -> str:
         return f"Solver(experiments={self.experiments})"
@@ -113,3 +129,13 @@ class Solver:
     def experiments(self) -> int:
         """Number of experiments added."""
         return int(self._core.experiments)
+
+
+def _rebuild(cls: type, added: list, attributes: dict) -> Solver:
+    """Unpickle a :class:`Solver`: a new one given the pickled experiments again."""
+    solver = cls.__new__(cls)
+    Solver.__init__(solver)
+    for entry in added:
+        Solver.add(solver, *entry)  # not an override: the same checks and record as the original
+    solver.__dict__.update(attributes)
+    return solver

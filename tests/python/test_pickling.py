@@ -1,5 +1,5 @@
 """Pickling for process-based engines (multiprocessing, Dask, Spark): a Compensator, a
-Calibration and a DitherEstimator travel whole and give bit-identical results; an estimator
+Calibration, a Solver and a DitherEstimator travel whole and give bit-identical results; an estimator
 pickled mid-record resumes bitwise, in this process or another one (docs/estimators.md
 "Pickling"), and a damaged pickle is refused with InvalidInputError."""
 from __future__ import annotations
@@ -190,3 +190,89 @@ def test_a_damaged_pickle_is_refused_with_a_message():
                        (b"XXXX" + state[4:], "magic"), (b"", "shorter")]:
         with pytest.raises(gyrocal.InvalidInputError, match=match):
             _restore(DitherEstimator, bad, {})
+
+
+# ------------------------------------------------------------------------ Solver
+
+def _plan():
+    """Five experiments (the paper's three, a y dither and an oblique one) with the couplings
+    c = M d of a known model M, plus noise: the solve has degrees of freedom left."""
+    from gyrocal.plausibility import dither_direction
+    from gyrocal.solver import gimbal_axis
+    rng = np.random.default_rng(17)
+    m = _model()
+    plan = [(e["dither_axis"], e["psi_rad"]) for e in gyrocal.plan_paper()]
+    plan += [("y", np.radians(30.0)), ([1.0, 0.0, 1.0], np.radians(-45.0))]
+    out = []
+    for axis, psi in plan:
+        a = gimbal_axis(axis)
+        d = dither_direction(a / np.linalg.norm(a), np.degrees(psi))
+        std = np.full(3, 2e-6)
+        out.append((axis, psi, m @ d + rng.normal(scale=2e-6, size=3), std, d))
+    return m, out
+
+
+def _same_solution(a, b):
+    for name in ("M", "C", "row_covariance", "residuals"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for name in ("misalignment_rad", "misalignment_std_rad", "scale_factor", "scale_factor_std",
+                 "observable", "dof"):
+        assert getattr(a, name) == getattr(b, name), name
+    assert a.chi2 == b.chi2 or (np.isnan(a.chi2) and np.isnan(b.chi2))
+
+
+def test_solver_pickles_with_bitwise_identical_solutions():
+    m, plan = _plan()
+    solver = gyrocal.Solver()
+    for axis, psi, c, sd, _ in plan[:4]:
+        solver.add(axis, psi, c, sd)
+    solver.note = "kept"
+    copy = pickle.loads(pickle.dumps(solver))
+    assert type(copy) is gyrocal.Solver and copy.note == "kept" and copy.experiments == 4
+    _same_solution(solver.solve(), copy.solve())
+    # both go on the same way after the round trip
+    for s in (solver, copy):
+        s.add(*plan[4][:4])
+    a, b = solver.solve(), copy.solve()
+    _same_solution(a, b)
+    # ... and the solution is the model's, not two equal NaNs: it explains every coupling
+    assert b.dof > 0 and all(b.observable.values())
+    for axis, psi, c, sd, d in plan:
+        np.testing.assert_allclose(b.M @ d, c, rtol=0, atol=2e-5)
+    np.testing.assert_allclose(b.M, m, rtol=0, atol=2e-5)
+
+
+def test_solver_pickle_holds_only_what_was_accepted_and_follows_reset():
+    _, plan = _plan()
+    solver = gyrocal.Solver()
+    assert pickle.loads(pickle.dumps(solver)).experiments == 0
+    for axis, psi, c, sd, _ in plan[:3]:
+        solver.add(axis, psi, c, sd)
+    with pytest.raises(gyrocal.InvalidInputError):
+        solver.add([0.0, 0.0, 0.0], 0.0, [1.0, 0.0, 0.0], np.full(3, 1e-6))  # refused by C
+    assert solver.experiments == 3
+    copy = pickle.loads(pickle.dumps(solver))
+    assert copy.experiments == 3
+    _same_solution(solver.solve(), copy.solve())
+    # the caller's arrays changing after add() changes neither
+    axis, psi, c, sd, _ = plan[3]
+    c = c.copy()
+    solver.add(axis, psi, c, sd)
+    c[:] = 0.0
+    _same_solution(solver.solve(), pickle.loads(pickle.dumps(solver)).solve())
+    solver.reset()
+    assert pickle.loads(pickle.dumps(solver)).experiments == 0
+
+
+def _solve_in_child(solver):
+    return solver.solve()
+
+
+def test_solver_in_a_process_pool():
+    _, plan = _plan()
+    solver = gyrocal.Solver()
+    for axis, psi, c, sd, _ in plan:
+        solver.add(axis, psi, c, sd)
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        got = pool.apply(_solve_in_child, (solver,))
+    _same_solution(solver.solve(), got)
