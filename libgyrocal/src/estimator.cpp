@@ -4,6 +4,7 @@
 #include <cmath>
 #include <complex>
 #include <cstring>
+#include <memory>
 #include <new>
 
 #include "internal/block_lanes.hpp"
@@ -203,24 +204,32 @@ gyrocal_status gyrocal_estimator_create(const gyrocal_estimator_config *cfg, gyr
         if (!out) return slot.set(GYROCAL_E_NULL, "gyrocal_estimator_create: out is NULL");
         *out = nullptr;
         if (!cfg) return slot.set(GYROCAL_E_NULL, "gyrocal_estimator_create: cfg is NULL");
-        auto *e = new (std::nothrow) gyrocal_estimator();
+        // Owned until handed out: an allocation that fails below frees what was made.
+        std::unique_ptr<gyrocal_estimator> e(new (std::nothrow) gyrocal_estimator());
         if (!e) return slot.set(GYROCAL_E_NO_MEMORY, "gyrocal_estimator_create: out of memory");
         const gyrocal_status st = gyrocal::make_setup(*cfg, e->setup, slot);
-        if (st != GYROCAL_OK) {
-            delete e;
-            return st;
-        }
+        if (st != GYROCAL_OK) return st;
         e->paper = e->setup.cfg.method == GYROCAL_METHOD_PAPER;
-        // The regression always measures the dither angle; ls regresses the gyros too.
-        e->regression.configure(e->setup, e->paper ? 1 : 1 + e->setup.cfg.channels, !e->paper);
-        if (e->paper) e->lockin.configure(e->setup);
-        e->spikes.configure(1 + e->setup.cfg.channels);
-        if (e->setup.sea) {
-            e->sea_record.configure(e->setup.cfg.channels, gyrocal::SeaSolver::capacity_blocks(e->setup));
-            e->sea.configure(e->setup, e->setup.cfg.channels);
+        try {
+            // The regression always measures the dither angle; ls regresses the gyros too.
+            e->regression.configure(e->setup, e->paper ? 1 : 1 + e->setup.cfg.channels, !e->paper);
+            if (e->paper) e->lockin.configure(e->setup);
+            e->spikes.configure(1 + e->setup.cfg.channels);
+            if (e->setup.sea) {
+                e->sea_record.configure(e->setup.cfg.channels, gyrocal::SeaSolver::capacity_blocks(e->setup));
+                e->sea.configure(e->setup, e->setup.cfg.channels);
+            }
+        } catch (const std::bad_alloc &) {
+            // Name what was asked for: the sea record is the only part that can be large.
+            if (!e->setup.sea) return slot.set(GYROCAL_E_NO_MEMORY, "gyrocal_estimator_create: out of memory");
+            return slot.set(GYROCAL_E_NO_MEMORY,
+                            "gyrocal_estimator_create: out of memory allocating the ls at sea record "
+                            "(config.max_record_s %g s: %lld blocks)",
+                            e->setup.cfg.max_record_s,
+                            static_cast<long long>(gyrocal::SeaSolver::capacity_blocks(e->setup)));
         }
         estimator_reset(*e);
-        *out = e;
+        *out = e.release();
         slot.clear();
         return GYROCAL_OK;
     });

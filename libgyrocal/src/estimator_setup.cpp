@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "internal/estimator_setup.hpp"
+#include "internal/sea_solver.hpp"  // SeaSolver::capacity_blocks: the allocation bounded here
 
 namespace gyrocal {
 
@@ -96,10 +97,17 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
     if (!(c.line_false_alarm > 0.0 && c.line_false_alarm < 1.0))
         return slot.set(GYROCAL_E_INVALID_ARG, "config.line_false_alarm %g is outside (0, 1)",
                         c.line_false_alarm);
-    if (!(positive(c.max_record_s) && c.max_record_s * c.sample_rate_hz <= 1e9))
+    // The sea stage's workspace is sized from max_record_s at create (and at state load, from
+    // the blob): a bound here keeps a mistyped config or a crafted blob from asking for more
+    // memory than any calibration record needs.
+    if (!(positive(c.max_record_s) && c.max_record_s <= GYROCAL_MAX_RECORD_S))
         return slot.set(GYROCAL_E_INVALID_ARG,
-                        "config.max_record_s %g s is not positive or beyond 1e9 samples",
-                        c.max_record_s);
+                        "config.max_record_s %g s is outside (0, %g] s (GYROCAL_MAX_RECORD_S)",
+                        c.max_record_s, GYROCAL_MAX_RECORD_S);
+    if (!(c.max_record_s * c.sample_rate_hz <= 1e9))
+        return slot.set(GYROCAL_E_INVALID_ARG,
+                        "config.max_record_s %g s is %g samples at %g Hz; at most 1e9",
+                        c.max_record_s, c.max_record_s * c.sample_rate_hz, c.sample_rate_hz);
     for (int j = 0; j < GYROCAL_MAX_CHANNELS; ++j) {
         if (!std::isfinite(c.coupling_prior[j]))
             return slot.set(GYROCAL_E_INVALID_ARG, "config.coupling_prior[%d] %g is not finite", j,
@@ -175,6 +183,16 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
                         "no disturbance line this high",
                         blocks_per_period, s.block_length, c.dither_period_s, c.sample_rate_hz, f_max,
                         kMaxBlocksPerPeriod);
+    if (s.sea) {
+        const int64_t blocks = SeaSolver::capacity_blocks(s);  // what create will allocate
+        if (blocks > GYROCAL_MAX_RECORD_BLOCKS)
+            return slot.set(GYROCAL_E_INVALID_ARG,
+                            "config.max_record_s %g s needs a sea record of %lld blocks of %d "
+                            "samples; at most %d (GYROCAL_MAX_RECORD_BLOCKS, about 1.1 GB): use a "
+                            "shorter max_record_s",
+                            c.max_record_s, static_cast<long long>(blocks), s.block_length,
+                            GYROCAL_MAX_RECORD_BLOCKS);
+    }
     return GYROCAL_OK;
 }
 

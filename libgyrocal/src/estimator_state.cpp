@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <memory>
 
 #include "internal/cpu_dispatch.hpp"  // GYROCAL_HAVE_DISPATCH, part of the layout hash
 #include "internal/crc32.hpp"
@@ -372,19 +373,18 @@ gyrocal_status gyrocal_estimator_state_load(const void *buf, size_t size, gyroca
             return slot.set(created == GYROCAL_E_NO_MEMORY ? GYROCAL_E_NO_MEMORY : GYROCAL_E_INVALID_ARG,
                             "%s: the saved configuration is refused: %s", fn, why);
         }
+        // Owned until handed out: whatever fails (or throws) below destroys it.
+        std::unique_ptr<gyrocal_estimator, void (*)(gyrocal_estimator *)> owned(e, gyrocal_estimator_destroy);
         const EstimatorParts parts = estimator_parts(*e);
         // The configuration as create resolved it (defaults filled in) must be the saved one,
         // which save writes resolved: so a loaded state saves back to the same bytes.
-        if (!same_config(parts.setup->cfg, cfg)) {
-            gyrocal_estimator_destroy(e);
+        if (!same_config(parts.setup->cfg, cfg))
             return slot.set(GYROCAL_E_INVALID_ARG, "%s: the saved configuration is not in resolved form", fn);
-        }
         if (!load_payload(parts, r) || !r.at_end()) {
             const char *why = r.ok() ? "bytes left after the state" : r.error();
-            gyrocal_estimator_destroy(e);
             return slot.set(GYROCAL_E_INVALID_ARG, "%s: invalid state: %s", fn, why);
         }
-        *out = e;
+        *out = owned.release();
         slot.clear();
         return GYROCAL_OK;
     });

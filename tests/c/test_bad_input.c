@@ -381,6 +381,48 @@ static void test_invalid_configs(void) {
     gyrocal_estimator_destroy(e);
 }
 
+/* max_record_s sizes the ls at sea workspace at create: beyond GYROCAL_MAX_RECORD_S, or a
+ * record of more than GYROCAL_MAX_RECORD_BLOCKS blocks, is refused naming the field and the
+ * limit, before anything is allocated (the old code tried: 1e6 s at 100 Hz is 10^7 blocks,
+ * about 20 GB). */
+static void test_record_limits(void) {
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+    gyrocal_estimator *e = NULL;
+    const double too_long[] = {GYROCAL_MAX_RECORD_S * (1.0 + 1e-12), 86400.0, 1e6, 1e300, INFINITY,
+                               0.0, -1.0, NAN};
+    for (size_t i = 0; i < sizeof too_long / sizeof too_long[0]; ++i) {
+        cfg.max_record_s = too_long[i];
+        e = (gyrocal_estimator *)&cfg;
+        CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_E_INVALID_ARG);
+        CHECK(e == NULL, "no handle");
+        CHECK(contains(gyrocal_create_error(), "config.max_record_s"), gyrocal_create_error());
+        CHECK(contains(gyrocal_create_error(), "43200"), "the message gives the limit");
+    }
+    /* 10 min at 1 kHz in 1 ms blocks (block_length 1): 32 periods of 20001 + 2 blocks, 640096
+     * blocks, above 2^19 although far inside the seconds limit. */
+    cfg = signal_config(GYROCAL_METHOD_LS);
+    cfg.sample_rate_hz = 1000.0;
+    cfg.block_s = 0.001;
+    cfg.max_record_s = 600.0;
+    e = (gyrocal_estimator *)&cfg;
+    CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_E_INVALID_ARG);
+    CHECK(e == NULL, "no handle");
+    CHECK(contains(gyrocal_create_error(), "config.max_record_s 600 s needs a sea record of 640096 blocks"),
+          gyrocal_create_error());
+    CHECK(contains(gyrocal_create_error(), "at most 524288"), "the message gives the limit");
+    /* without the sea stage nothing is sized from max_record_s: the same config is fine */
+    cfg.kinematic_regressors = 0;
+    cfg.max_lines = 0;
+    CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_OK);
+    gyrocal_estimator_destroy(e);
+    /* the largest record at the default block rate is accepted (without allocating it here:
+     * see test_estimator_no_memory.c), and a short one runs */
+    cfg = signal_config(GYROCAL_METHOD_LS);
+    cfg.max_record_s = 60.0;
+    CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_OK);
+    gyrocal_estimator_destroy(e);
+}
+
 /* A caller built against the header before the references (coupling priors) were added
  * passes the shorter struct: it is accepted, nothing past its struct_size is read (the copy
  * below is exactly that long, so ASan would see a read beyond it), and the priors are 0. */
@@ -746,6 +788,7 @@ int main(void) {
     test_too_little_data();
     test_dither_off_nominal();
     test_invalid_configs();
+    test_record_limits();
     test_pre_references_config_is_accepted();
     test_solver_inputs();
     test_compensator_inputs();

@@ -20,26 +20,6 @@
 static const double ARCSEC = M_PI / 180.0 / 3600.0;
 enum { kChunk = 977 }; /* push chunk size: not a divisor of any block or period */
 
-/* Reference CRC-32 (zlib) from its bitwise definition, tabulated once per byte value. */
-static uint32_t ref_crc32(const unsigned char *p, size_t n) {
-    static uint32_t table[256];
-    if (table[1] == 0)
-        for (uint32_t i = 0; i < 256; ++i) {
-            uint32_t c = i;
-            for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
-            table[i] = c;
-        }
-    uint32_t c = 0xFFFFFFFFu;
-    for (size_t i = 0; i < n; ++i) c = table[(c ^ p[i]) & 0xFFu] ^ (c >> 8);
-    return ~c;
-}
-
-/* The blob's trailer: CRC-32 of every byte before it, host byte order. */
-static void restamp(unsigned char *blob, size_t size) {
-    const uint32_t c = ref_crc32(blob, size - 4);
-    memcpy(blob + size - 4, &c, 4);
-}
-
 static gyrocal_status push_range(gyrocal_estimator *e, const signal_data *d, size_t from, size_t to) {
     gyrocal_status st = GYROCAL_OK;
     for (size_t i = from; i < to && st == GYROCAL_OK; i += kChunk) {
@@ -312,19 +292,19 @@ static void test_bad_blobs(void) {
         /* The header's checks, each with its own message. */
         memcpy(bad, blob, size);
         bad[0] = 'X';
-        restamp(bad, size);
+        gyrocal_test_restamp(bad, size);
         CHECK(refused(bad, size) && strstr(gyrocal_create_error(), "magic") != NULL, "wrong magic");
         memcpy(bad, blob, size);
         bad[4] ^= 1; /* blob layout version */
-        restamp(bad, size);
+        gyrocal_test_restamp(bad, size);
         CHECK(refused(bad, size) && strstr(gyrocal_create_error(), "version") != NULL, "wrong blob version");
         memcpy(bad, blob, size);
         bad[8] ^= 1; /* library version */
-        restamp(bad, size);
+        gyrocal_test_restamp(bad, size);
         CHECK(refused(bad, size) && strstr(gyrocal_create_error(), "version") != NULL, "wrong library version");
         memcpy(bad, blob, size);
         bad[20] ^= 1; /* layout hash */
-        restamp(bad, size);
+        gyrocal_test_restamp(bad, size);
         CHECK(refused(bad, size) && strstr(gyrocal_create_error(), "build") != NULL, "another build");
         memcpy(bad, blob, size);
         bad[size - 1] ^= 1;
@@ -337,7 +317,7 @@ static void test_bad_blobs(void) {
         for (int j = 0; j < 4; ++j) {
             memcpy(bad, blob, size);
             memcpy(bad + edits[j], &values[j], sizeof(int));
-            restamp(bad, size);
+            gyrocal_test_restamp(bad, size);
             CHECK(refused(bad, size) && strstr(gyrocal_create_error(), "invalid state") != NULL,
                   "a state under another configuration is refused");
         }
@@ -351,7 +331,7 @@ static void test_bad_blobs(void) {
             for (int flip = 0; flip < 2; ++flip) {
                 memcpy(bad, blob, size);
                 bad[i] ^= flip ? 0x80 : 0x01;
-                restamp(bad, size);
+                gyrocal_test_restamp(bad, size);
                 e = NULL;
                 const gyrocal_status st = gyrocal_estimator_state_load(bad, size, &e);
                 if (st != GYROCAL_OK) {
@@ -388,10 +368,44 @@ static void test_bad_blobs(void) {
     }
 }
 
+/* A blob (CRC re-stamped) whose configuration asks for a sea record beyond the documented
+ * maximum is refused, naming the field and the limit, before create tries to allocate it (the
+ * old code allocated 2 KB per block: 10^7 blocks, about 20 GB, for 1e6 s at 10 Hz). */
+static void test_blob_asking_for_a_huge_record(void) {
+    size_t size = 0;
+    signal_data d;
+    unsigned char *blob = small_blob(GYROCAL_METHOD_LS, 1, &size, &d);
+    CHECK(blob != NULL, "small blob");
+    if (!blob) return;
+    const size_t at = kConfigEnd - CFG_SIZE(max_record_s);
+    double saved;
+    memcpy(&saved, blob + at, sizeof saved);
+    CHECK(saved == 32.0, "the offset is the saved max_record_s");
+    const double huge[] = {1e6, 2.0 * GYROCAL_MAX_RECORD_S, 1e300};
+    for (size_t k = 0; k < sizeof huge / sizeof huge[0]; ++k) {
+        memcpy(blob + at, &huge[k], sizeof huge[k]);
+        gyrocal_test_restamp(blob, size);
+        gyrocal_estimator *e = (gyrocal_estimator *)&e;
+        CHECK_STATUS(gyrocal_estimator_state_load(blob, size, &e), GYROCAL_E_INVALID_ARG);
+        CHECK(e == NULL, "no handle");
+        const char *msg = gyrocal_create_error();
+        CHECK(strstr(msg, "gyrocal_estimator_state_load") != NULL, msg);
+        CHECK(strstr(msg, "config.max_record_s") != NULL && strstr(msg, "43200") != NULL, msg);
+    }
+    /* the same blob with its own value back loads */
+    memcpy(blob + at, &saved, sizeof saved);
+    gyrocal_test_restamp(blob, size);
+    gyrocal_estimator *e = NULL;
+    CHECK_STATUS(gyrocal_estimator_state_load(blob, size, &e), GYROCAL_OK);
+    gyrocal_estimator_destroy(e);
+    free(blob);
+    signal_free(&d);
+}
+
 static void test_null_arguments(void) {
     gyrocal_estimator *e = NULL;
     unsigned char buf[64] = {0};
-    CHECK(ref_crc32((const unsigned char *)"123456789", 9) == 0xCBF43926u, "reference CRC-32");
+    CHECK(gyrocal_test_crc32((const unsigned char *)"123456789", 9) == 0xCBF43926u, "reference CRC-32");
     CHECK(gyrocal_estimator_state_size(NULL) == 0, "size of NULL");
     CHECK_STATUS(gyrocal_estimator_state_save(NULL, buf, sizeof buf), GYROCAL_E_NULL);
     CHECK_STATUS(gyrocal_estimator_state_load(NULL, 10, &e), GYROCAL_E_NULL);
@@ -412,6 +426,7 @@ static void test_null_arguments(void) {
 int main(void) {
     test_null_arguments();
     test_bad_blobs();
+    test_blob_asking_for_a_huge_record();
     test_resume_every_method();
     return gyrocal_test_finish("test_estimator_state");
 }

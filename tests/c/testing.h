@@ -4,6 +4,8 @@
 #ifndef GYROCAL_TESTING_H
 #define GYROCAL_TESTING_H
 
+#include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 
 extern int gyrocal_test_failures;
@@ -13,6 +15,10 @@ void gyrocal_test_check(int ok, const char *file, int line, const char *expr, co
 void gyrocal_test_close(double actual, double expected, double rtol, double atol,
                         const char *file, int line, const char *what);
 int gyrocal_test_finish(const char *name);
+/* CRC-32 (zlib's) from its bitwise definition: the trailer of an estimator state blob. */
+uint32_t gyrocal_test_crc32(const unsigned char *p, size_t n);
+/* Re-stamps the CRC-32 trailer of a state blob of size bytes after an edit (host byte order). */
+void gyrocal_test_restamp(unsigned char *blob, size_t size);
 
 #define CHECK(cond, what) gyrocal_test_check((cond) ? 1 : 0, __FILE__, __LINE__, #cond, (what))
 #define CHECK_STATUS(call, expected) \

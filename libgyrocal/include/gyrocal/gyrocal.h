@@ -163,6 +163,13 @@ typedef enum gyrocal_method {
 /** Lines the ls line search finds at most per channel (gyrocal_estimator_config.max_lines). */
 #define GYROCAL_MAX_FOUND_LINES 16
 
+/** Largest gyrocal_estimator_config.max_record_s, s (12 h). */
+#define GYROCAL_MAX_RECORD_S 43200.0
+/** Most blocks the ls at sea record may hold at max_record_s (2^19, about 1.1 GB of workspace;
+    14.5 h at the default 10 blocks/s, so GYROCAL_MAX_RECORD_S binds first unless blocks are
+    shorter than 0.08 s: a short block_s or dither period, or a high disturbance line). */
+#define GYROCAL_MAX_RECORD_BLOCKS 524288
+
 /** Estimator configuration. Always fill with gyrocal_estimator_config_init() first. */
 typedef struct gyrocal_estimator_config {
     size_t struct_size;          /**< sizeof(gyrocal_estimator_config), set by _init */
@@ -198,9 +205,12 @@ typedef struct gyrocal_estimator_config {
     double line_false_alarm;     /**< ls: probability that one search step adds a line to
                                       white noise, (0, 1) (default 0.01) */
     double max_record_s;         /**< ls: longest record of whole periods the sea stage keeps,
-                                      s, > 0 (default 1800); create allocates about
-                                      2 KB per block (10 blocks/s by default: about
-                                      36 MB at 1800 s) for it */
+                                      s, in (0, GYROCAL_MAX_RECORD_S = 43200] (default 1800);
+                                      create allocates about 2 KB per block (10 blocks/s by
+                                      default: about 36 MB at 1800 s) for it, at most
+                                      GYROCAL_MAX_RECORD_BLOCKS blocks. Beyond either limit
+                                      create and state_load give GYROCAL_E_INVALID_ARG
+                                      naming it, and allocate nothing */
     /* ls at sea, references (docs/estimators.md, "References"): what the experiment plan says
        of each channel's coupling before the data. A channel whose own coupling the data
        determine worse than this prior (the vertical gyro in swell, whose heading motion at
