@@ -188,7 +188,7 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
         if (blocks > GYROCAL_MAX_RECORD_BLOCKS)
             return slot.set(GYROCAL_E_INVALID_ARG,
                             "config.max_record_s %g s needs a sea record of %lld blocks of %d "
-                            "samples; at most %d (GYROCAL_MAX_RECORD_BLOCKS, about 1.1 GB): use a "
+                            "samples; at most %d (GYROCAL_MAX_RECORD_BLOCKS, about 1 GB): use a "
                             "shorter max_record_s",
                             c.max_record_s, static_cast<long long>(blocks), s.block_length,
                             GYROCAL_MAX_RECORD_BLOCKS);

@@ -129,7 +129,7 @@ class DitherEstimator:
         per channel (default 16; 0 = no search), the search's false-alarm probability per step
         (0.01), and the longest record (s) the sea stage holds (1800; longer records get the
         plain ``ls`` fit and the ``SEA_OFF`` flag). ``max_record_s`` is at most 43200 s and at
-        most 2^19 blocks of the sea record (about 1.1 GB, allocated at construction):
+        most 2^19 blocks of the sea record (about 1 GB, allocated at construction):
         :class:`~gyrocal.InvalidInputError` beyond either.
     coupling_prior, coupling_prior_std : array_like of ``channels`` floats, optional
         ``ls`` at sea, references (docs/estimators.md "References"): what the experiment

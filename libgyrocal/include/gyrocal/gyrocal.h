@@ -163,9 +163,10 @@ typedef enum gyrocal_method {
 /** Lines the ls line search finds at most per channel (gyrocal_estimator_config.max_lines). */
 #define GYROCAL_MAX_FOUND_LINES 16
 
-/** Largest gyrocal_estimator_config.max_record_s, s (12 h). */
+/** Largest gyrocal_estimator_config.max_record_s, s (12 h; create then allocates about
+    770 MB at the default 10 blocks/s, measured at 100 Hz, T0 = 20 s). */
 #define GYROCAL_MAX_RECORD_S 43200.0
-/** Most blocks the ls at sea record may hold at max_record_s (2^19, about 1.1 GB of workspace;
+/** Most blocks the ls at sea record may hold at max_record_s (2^19, about 1 GB of workspace;
     14.5 h at the default 10 blocks/s, so GYROCAL_MAX_RECORD_S binds first unless blocks are
     shorter than 0.08 s: a short block_s or dither period, or a high disturbance line). */
 #define GYROCAL_MAX_RECORD_BLOCKS 524288
