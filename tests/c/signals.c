@@ -63,6 +63,25 @@ signal_data signal_make(const signal_spec *s) {
     return d;
 }
 
+void signal_tones_make(signal_tones *tones, int n, double f_lo_hz, double ratio, double jitter,
+                       double amp_rad_s, double phase_div, unsigned seed) {
+    if (n > SIGNAL_MAX_TONES) n = SIGNAL_MAX_TONES;
+    tones->n = n;
+    unsigned state = seed;
+    for (int j = 0; j < n; ++j) {
+        tones->f_hz[j] = f_lo_hz * pow(ratio, (double)(j + 0.5) / n) * (1.0 + jitter * signal_gauss(&state));
+        tones->amp_rad_s[j] = amp_rad_s * signal_gauss(&state);
+        tones->phase_rad[j] = 2.0 * M_PI * (double)j / phase_div;
+    }
+}
+
+double signal_tones_at(const signal_tones *tones, double t_s, double base) {
+    double w = base;
+    for (int j = 0; j < tones->n; ++j)
+        w += tones->amp_rad_s[j] * sin(2.0 * M_PI * tones->f_hz[j] * t_s + tones->phase_rad[j]);
+    return w;
+}
+
 void signal_free(signal_data *d) {
     free(d->t);
     free(d->dither);

@@ -34,6 +34,18 @@ gyrocal_estimator_config signal_config(gyrocal_method method);
 signal_data signal_make(const signal_spec *spec);
 void signal_free(signal_data *data);
 double signal_gauss(unsigned *state);
+/* A broadband rate (rad/s) as a sum of n random tones: frequency j of
+ * f_lo_hz * ratio^((j + 0.5) / n) * (1 + jitter * g), amplitude amp_rad_s * g' (g, g' drawn by
+ * signal_gauss() from seed, in that order per tone) and phase 2 pi j / phase_div (rad). */
+enum { SIGNAL_MAX_TONES = 512 };
+typedef struct signal_tones {
+    int n;
+    double f_hz[SIGNAL_MAX_TONES], amp_rad_s[SIGNAL_MAX_TONES], phase_rad[SIGNAL_MAX_TONES];
+} signal_tones;
+void signal_tones_make(signal_tones *tones, int n, double f_lo_hz, double ratio, double jitter,
+                       double amp_rad_s, double phase_div, unsigned seed);
+/* base + the tones' sum at t_s (s), added tone by tone in order. */
+double signal_tones_at(const signal_tones *tones, double t_s, double base);
 /* Creates an estimator from cfg, pushes the whole record, reads the result, destroys it;
  * prints the library's message on failure. */
 gyrocal_status signal_run(const gyrocal_estimator_config *cfg, const signal_data *data,

@@ -41,17 +41,10 @@ static void test_vertical_rate_at_f0_reaches_the_horizontal_gyro_through_its_mis
     s.seed = 21;
     signal_data d = signal_make(&s);
     /* a continuous spectrum of 300 tones over 0.02-0.4 Hz, dither band included */
-    unsigned state = 777;
-    enum { TONES = 300 };
-    double f[TONES], a[TONES], ph[TONES];
-    for (int j = 0; j < TONES; ++j) {
-        f[j] = 0.02 * pow(20.0, (double)(j + 0.5) / TONES) * (1.0 + 0.005 * signal_gauss(&state));
-        a[j] = 2e-4 * signal_gauss(&state);
-        ph[j] = 2.0 * M_PI * (double)j / 11.0;
-    }
+    static signal_tones tones;
+    signal_tones_make(&tones, 300, 0.02, 20.0, 0.005, 2e-4, 11.0, 777);
     for (size_t i = 0; i < d.n; ++i) {
-        double wv = 0.0;
-        for (int j = 0; j < TONES; ++j) wv += a[j] * sin(2.0 * M_PI * f[j] * d.t[i] + ph[j]);
+        const double wv = signal_tones_at(&tones, d.t[i], 0.0);
         const double th = s.theta0 * sin(w0 * d.t[i]);
         d.gyro[3 * i + 0] += wv * sin(th) + m_0z * wv * cos(th);
         d.gyro[3 * i + 2] += wv * cos(th);

@@ -139,17 +139,10 @@ static void test_kinematic_product_removes_the_tilted_vertical_rate(void) {
     }
     s.seed = 11;
     signal_data d = signal_make(&s);
-    unsigned state = 12345;
-    enum { TONES = 200 };
-    double f[TONES], a[TONES], ph[TONES];
-    for (int j = 0; j < TONES; ++j) {
-        f[j] = 0.01 * pow(100.0, (double)(j + 0.5) / TONES) * (1.0 + 0.01 * signal_gauss(&state));
-        a[j] = 2e-3 * signal_gauss(&state);
-        ph[j] = 2.0 * M_PI * (double)j / 7.0;
-    }
+    static signal_tones tones;
+    signal_tones_make(&tones, 200, 0.01, 100.0, 0.01, 2e-3, 7.0, 12345);
     for (size_t i = 0; i < d.n; ++i) {
-        double wv = 5.7e-5;
-        for (int j = 0; j < TONES; ++j) wv += a[j] * sin(2.0 * M_PI * f[j] * d.t[i] + ph[j]);
+        const double wv = signal_tones_at(&tones, d.t[i], 5.7e-5);  /* + the earth's rate */
         const double th = s.theta0 * sin(w0 * d.t[i]);
         d.gyro[3 * i + 0] += wv * sin(th);
         d.gyro[3 * i + 2] += wv * cos(th);
