@@ -7,7 +7,9 @@
 #include <new>
 
 #include "internal/block_lanes.hpp"
-#include "internal/block_regression.hpp"
+#include "internal/period_clock.hpp"
+#include "internal/push_feeders.hpp"
+#include "internal/regression.hpp"
 #include "internal/cpu_dispatch.hpp"
 #include "internal/error.hpp"
 #include "internal/estimator_setup.hpp"
@@ -24,7 +26,9 @@
 struct gyrocal_estimator {
     gyrocal::ErrorSlot error;
     gyrocal::EstimatorSetup setup;
-    gyrocal::BlockRegression regression;
+    // The one period clock both feeders (ls, paper) advance, and the regression they feed.
+    gyrocal::PeriodClock clock;
+    gyrocal::Regression regression;
     gyrocal::LockIn lockin;
     gyrocal::SpikeFilter spikes;  // isolated bad cells, skipped like non-finite samples
     // ls at sea: the decimated record, its solver and the solution of the last result().
@@ -49,7 +53,8 @@ using gyrocal::kMaxSeries;
 using cplx = std::complex<double>;
 
 void estimator_reset(gyrocal_estimator &e) {
-    e.regression.reset();
+    e.clock.reset();
+    e.regression.reset(e.clock);
     if (e.paper) e.lockin.reset();
     e.sea_record.reset();
     e.lanes.reset();
@@ -212,6 +217,7 @@ gyrocal_status gyrocal_estimator_create(const gyrocal_estimator_config *cfg, gyr
         }
         e->paper = e->setup.cfg.method == GYROCAL_METHOD_PAPER;
         // The regression always measures the dither angle; ls regresses the gyros too.
+        e->clock.configure(e->setup);
         e->regression.configure(e->setup, e->paper ? 1 : 1 + e->setup.cfg.channels, !e->paper);
         if (e->paper) e->lockin.configure(e->setup);
         e->spikes.configure(1 + e->setup.cfg.channels);
@@ -269,7 +275,6 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
     gyrocal_status status = GYROCAL_OK;
     int64_t bad_index = -1;
     double bad_time = 0.0;
-    gyrocal::BlockRegression &reg = e->regression;
     // Every array contiguous (t and dither stride 1, gyro rows of nch values: numpy's and most
     // loggers' layout): the AVX2 checks, and the caller's arrays are read in place.
 #if GYROCAL_HAVE_DISPATCH
@@ -297,7 +302,7 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
         // (paper). paper: a run never crosses a period end; the lock-in takes it whole and the
         // dither-angle block sums are formed from the staged values afterwards, in the same
         // sample order. ls: a run may span blocks and periods.
-        const int64_t room = paper ? reg.period_room() : static_cast<int64_t>(kRun);
+        const int64_t room = paper ? e->clock.period_room() : static_cast<int64_t>(kRun);
         const int run = static_cast<int>(std::min(std::min(static_cast<int64_t>(n - i), room), static_cast<int64_t>(kRun)));
         GatherResult g;
 #if GYROCAL_HAVE_DISPATCH
@@ -325,69 +330,16 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
         }
         const bool any_bad = g.nonfinite + g.saturated + spikes > 0;  // else bad[] is all 0
         if (!paper) {
-            // In batches of blocks inside one period (so every block but the batch's first is
-            // D samples, or shorter at the period's end): the lane kernel adds the batch and
-            // returns the sums of the blocks it completed, which are then closed in order. A
-            // block with a bad sample is dropped whole (its sums are formed but never read).
-            constexpr int kBatch = 32;
-            int len[kBatch];
-            double block_sums[kBatch][gyrocal::kLaneSeries];
-            const int D = reg.block_length();
-            for (int j = 0; j < done;) {
-                const int avail = static_cast<int>(std::min<int64_t>(done - j, reg.period_room()));
-                int n_pieces = 0, taken = 0;
-                const int64_t period_room = reg.period_room();
-                int64_t block_room = reg.block_room();
-                bool last_open = false;
-                while (taken < avail && n_pieces < kBatch) {
-                    const int piece = static_cast<int>(std::min<int64_t>(avail - taken, block_room));
-                    len[n_pieces++] = piece;
-                    taken += piece;
-                    last_open = piece < block_room;
-                    // the next block: D samples, or up to the period's end
-                    block_room = std::min<int64_t>(D, period_room - taken);
-                }
-                gyrocal::add_pieces_to_lanes(e->lanes, nch, s.sea, direct, theta_in + static_cast<ptrdiff_t>(j) * dither_stride,
-                                             dither_stride, gyro_in + static_cast<ptrdiff_t>(j) * gyro_row_stride,
-                                             gyro_row_stride, gyro_channel_stride, len, n_pieces, last_open,
-                                             reg.block_count(), block_sums);
-                for (int k = 0; k < n_pieces; ++k) {
-                    bool piece_bad = false;
-                    if (any_bad)
-                        for (int q = j; q < j + len[k]; ++q) piece_bad |= bad[q] != 0;
-                    j += len[k];
-                    if (k == n_pieces - 1 && last_open) {
-                        // The block goes on in the next run or push: its sums stay in the lanes.
-                        reg.add_run(reg.block_sums(), len[k], piece_bad);
-                        break;
-                    }
-                    reg.add_run(block_sums[k], len[k], piece_bad);
-                    if (s.sea)
-                        e->sea_record.append(reg.block_start(), reg.block_count(), reg.block_bad(),
-                                             block_sums[k], block_sums[k] + kMaxSeries);
-                    reg.close_block();
-                }
-            }
+            gyrocal::feed_ls(s, e->clock, e->regression, e->lanes, e->sea_record,
+                             {done, theta_in, dither_stride, gyro_in, gyro_row_stride, gyro_channel_stride,
+                              bad, any_bad, direct});
         } else if (done > 0) {
-            // Where the lock-in and the sums read: the caller's arrays or the staged copies.
-            const double *gyro_rows = direct ? gyro_in : staged;
-            const double *theta_run = direct ? theta_in : staged_theta;
-            const int row = direct ? nch : GYROCAL_MAX_CHANNELS;  // staged rows are 3 wide, 0-padded
-            e->lockin.run(done, gyro_rows, row, row, bad);
-            for (int j = 0; j < done;) {
-                const int piece = static_cast<int>(std::min<int64_t>(done - j, reg.block_room()));
-                double theta_sum[kMaxSeries];
-                for (int k = 0; k < kMaxSeries; ++k) theta_sum[k] = reg.block_sums()[k];
-                bool piece_bad = false;
-                for (int q = j; q < j + piece; ++q) {
-                    theta_sum[0] += theta_run[q];
-                    piece_bad |= bad[q] != 0;
-                }
-                reg.add_run(theta_sum, piece, piece_bad);
-                j += piece;
-                if (reg.block_full() && reg.close_block())
-                    e->lockin.close_period(reg.periods(), reg.used_samples());
-            }
+            // Where the lock-in and the sums read: the caller's arrays or the staged copies
+            // (rows of GYROCAL_MAX_CHANNELS values, 0-padded).
+            const int row = direct ? nch : GYROCAL_MAX_CHANNELS;
+            gyrocal::feed_paper(e->clock, e->regression, e->lockin,
+                                {done, direct ? theta_in : staged_theta, 1, direct ? gyro_in : staged, row, 1, bad,
+                                 any_bad, direct});
         }
         n_total += done;
         i += static_cast<size_t>(done);
@@ -559,6 +511,6 @@ gyrocal::EstimatorParts gyrocal::estimator_parts(gyrocal_estimator &e) {
                   "gyrocal_estimator changed: save/load the new field (estimator_state.cpp), then "
                   "update kSavedHandleSize");
 #endif
-    return {&e.error, &e.setup,   &e.regression, &e.lockin,      &e.spikes,      &e.sea_record, &e.lanes,
+    return {&e.error, &e.setup,   &e.clock, &e.regression, &e.lockin,      &e.spikes,      &e.sea_record, &e.lanes,
             &e.n_total, &e.t_first,    &e.t_start,     &e.n_nonfinite, &e.n_saturated, &e.n_spikes};
 }

@@ -21,6 +21,7 @@
 #include "internal/crc32.hpp"
 #include "internal/error.hpp"
 #include "internal/estimator_state.hpp"
+#include "internal/regression_state.hpp"
 #include "internal/state_io.hpp"
 
 namespace gyrocal {
@@ -30,7 +31,8 @@ namespace {
 #if defined(__x86_64__) && defined(__linux__)
 // The reminder that every field is saved: a field added to one of these classes changes its
 // size, and then save()/load() of that class need it too (then update the number here).
-static_assert(sizeof(BlockRegression) == kSavedRegressionSize, "BlockRegression changed: save/load the new field");
+static_assert(sizeof(Regression) == kSavedRegressionSize, "Regression changed: save/load the new field (regression_state.cpp)");
+static_assert(sizeof(PeriodClock) == kSavedClockSize, "PeriodClock changed: save/load the new field (regression_state.cpp)");
 static_assert(sizeof(LockIn) == kSavedLockInSize, "LockIn changed: save/load the new field");
 static_assert(sizeof(SpikeFilter) == kSavedSpikeFilterSize, "SpikeFilter changed: save/load the new field");
 static_assert(sizeof(SeaRecord) == kSavedSeaRecordSize, "SeaRecord changed: save/load the new field");
@@ -74,7 +76,7 @@ std::uint64_t layout_hash() {
     h.number("long", sizeof(long));
     h.number("config", sizeof(gyrocal_estimator_config));
     h.number("setup", sizeof(EstimatorSetup));
-    h.number("regression", sizeof(BlockRegression));
+    h.number("regression", kBlobRegressionLayout);
     h.number("lockin", sizeof(LockIn));
     h.number("spikes", sizeof(SpikeFilter));
     h.number("sea_record", sizeof(SeaRecord));
@@ -167,7 +169,7 @@ void save_payload(const EstimatorParts &p, StateWriter &w) {
     w.put(*p.n_saturated);
     w.put(*p.n_spikes);
     w.put_array(&p.lanes->s[0][0], static_cast<size_t>(kLaneSeries) * kLanes);
-    p.regression->save(w);
+    RegressionState::save(*p.regression, *p.clock, w);
     if (cfg.method == GYROCAL_METHOD_PAPER) p.lockin->save(w);
     p.spikes->save(w);
     if (p.setup->sea) p.sea_record->save(w);
@@ -175,7 +177,7 @@ void save_payload(const EstimatorParts &p, StateWriter &w) {
 
 // The sea record's blocks lie on the regression's block grid: one per closed block, in
 // order, each inside one period (what append() receives from the push loop).
-bool check_sea_layout(const SeaRecord &rec, const EstimatorSetup &s, const BlockRegression &reg, StateReader &r) {
+bool check_sea_layout(const SeaRecord &rec, const EstimatorSetup &s, const PeriodClock &clock, StateReader &r) {
     const double n0 = s.samples_per_period;
     const int64_t D = s.block_length;
     int64_t k = 0, p_end = round_half_away(n0), m = 0;
@@ -191,7 +193,7 @@ bool check_sea_layout(const SeaRecord &rec, const EstimatorSetup &s, const Block
         m += len;
     }
     // Every closed block is recorded until the record is full.
-    if (m > reg.block_start() || (!rec.overflow && m != reg.block_start()))
+    if (m > clock.block_start() || (!rec.overflow && m != clock.block_start()))
         return r.fail("sea record: its blocks disagree with the regression's closed blocks");
     return true;
 }
@@ -219,16 +221,16 @@ bool load_payload(const EstimatorParts &p, StateReader &r) {
         *p.n_nonfinite > used || *p.n_saturated > used - *p.n_nonfinite ||
         *p.n_spikes > used - *p.n_nonfinite - *p.n_saturated)
         return r.fail("skipped-sample counts out of range");
-    if (!p.regression->load(r)) return false;
-    if (p.regression->used_samples() != used)
+    if (!RegressionState::load(*p.regression, *p.clock, r)) return false;
+    if (p.clock->used_samples() != used)
         return r.fail("regression: used samples disagree with the sample count");
     const bool paper = s.cfg.method == GYROCAL_METHOD_PAPER;
-    if (paper && !p.lockin->load(r, p.regression->period_index(), p.regression->period_start(), used))
+    if (paper && !p.lockin->load(r, p.clock->period_index(), p.clock->period_start(), used))
         return false;
     if (!p.spikes->load(r, used)) return false;
     if (s.sea) {
         if (!p.sea_record->load(r)) return false;
-        if (!check_sea_layout(*p.sea_record, s, *p.regression, r)) return false;
+        if (!check_sea_layout(*p.sea_record, s, *p.clock, r)) return false;
     }
     return r.ok();
 }

@@ -8,7 +8,8 @@
 
 #include "gyrocal/gyrocal.h"
 #include "internal/block_lanes.hpp"
-#include "internal/block_regression.hpp"
+#include "internal/period_clock.hpp"
+#include "internal/regression.hpp"
 #include "internal/error.hpp"
 #include "internal/estimator_setup.hpp"
 #include "internal/lockin.hpp"
@@ -23,7 +24,8 @@ namespace gyrocal {
 struct EstimatorParts {
     ErrorSlot *error;        // the handle's message (not state)
     const EstimatorSetup *setup;
-    BlockRegression *regression;
+    PeriodClock *clock;      // the period clock both feeders advance
+    Regression *regression;
     LockIn *lockin;          // used with the paper method only
     SpikeFilter *spikes;
     SeaRecord *sea_record;   // used when setup->sea only
@@ -43,8 +45,15 @@ size_t state_config_bytes();
 // Sizes (bytes, x86-64 Linux) of the structures as their save()/load() know them: static
 // asserts compare them, so adding a field without saving it fails the build (a missed field
 // would break bitwise resumption silently).
-constexpr size_t kSavedHandleSize = 121664;
-constexpr size_t kSavedRegressionSize = 115040;
+constexpr size_t kSavedHandleSize = 121728;
+constexpr size_t kSavedRegressionSize = 115064;
+constexpr size_t kSavedClockSize = 88;
+// The regression's part of the blob (regression_state.cpp) as the layout hash names it: the
+// size of the one class that held the regression and its clock when blob version 1 was laid
+// out. The units it was split into (regression.hpp, period_clock.hpp) save the same fields in
+// the same order, so the number, the hash and every saved blob stay valid; change it when
+// regression_state.cpp writes something else.
+constexpr size_t kBlobRegressionLayout = 115040;
 constexpr size_t kSavedLockInSize = 1536;
 constexpr size_t kSavedSpikeFilterSize = 736;
 constexpr size_t kSavedSeaRecordSize = 296;
