@@ -265,7 +265,7 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
     // Saturation and non-finite values are caught by one comparison per value: |x| < limit is
     // false for NaN, for infinities and for |x| >= saturation.
     const double limit = sat > 0.0 ? sat : INFINITY;
-    constexpr int kRun = 256;
+    constexpr int kRun = gyrocal::kMaxFeedRun;
     double staged[kRun * GYROCAL_MAX_CHANNELS];
     double staged_theta[kRun];
     unsigned char bad[kRun];

@@ -93,7 +93,7 @@ GYROCAL_ALWAYS_INLINE void LockIn::advance_reference(int64_t count, double sc, d
 // registers; lanes are innermost so it vectorises across them.
 template <int Sections>
 GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, int row_stride, int row_values,
-                                           const unsigned char *bad) {
+                                           const unsigned char *bad, const AngleSums &angle) {
     // The six used lanes only: the pad lanes of the state stay 0 (the SIMD paths keep them so).
     constexpr int kLanes = kLockInLanes;
     constexpr int kCh = GYROCAL_MAX_CHANNELS;
@@ -123,7 +123,18 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, int row_s
     const double sc = step_cos_, ss = step_sin_;
     int64_t count = period_count_;
     const bool window = window_active_;
+    double tacc = angle.open;
+    int left = angle.first_room;
+    double *tsum = angle.sums;
+    const double *th = angle.theta;
+    const int block = angle.block;
     for (int i = 0; i < n; ++i) {
+        tacc += th[i];
+        if (--left == 0) {
+            *tsum++ = tacc;
+            tacc = 0.0;
+            left = block;
+        }
         const double *g = gyro + static_cast<ptrdiff_t>(row_stride) * i;
         if (bad[i]) {
             for (int l = 0; l < kLanes; ++l) x[l] = held[l];
@@ -173,12 +184,13 @@ GYROCAL_ALWAYS_INLINE void LockIn::run_body(int n, const double *gyro, int row_s
     ref_cos_ = rc;
     ref_sin_ = rs;
     period_count_ = count;
+    if (left != block) *tsum = tacc;  // the block goes on in the next run
 }
 
 template <int Sections>
 void LockIn::run_sections(int n, const double *gyro, int row_stride, int row_values,
-                          const unsigned char *bad) {
-    run_body<Sections>(n, gyro, row_stride, row_values, bad);
+                          const unsigned char *bad, const AngleSums &angle) {
+    run_body<Sections>(n, gyro, row_stride, row_values, bad, angle);
 }
 
 #if GYROCAL_HAVE_DISPATCH
@@ -190,7 +202,7 @@ void LockIn::run_sections(int n, const double *gyro, int row_stride, int row_val
 template <int Sections>
 __attribute__((target("avx2,fma"))) void LockIn::run_sections_avx2(int n, const double *gyro,
                                                                int row_stride, int row_values,
-                                                               const unsigned char *bad) {
+                                                               const unsigned char *bad, const AngleSums &angle) {
     __m256d B0[Sections], B1[Sections], B2[Sections], A1[Sections], A2[Sections];
     __m256d Ylo[Sections], Yhi[Sections], Plo[Sections], Phi[Sections], Zlo[Sections], Zhi[Sections];
     for (int s = 0; s < Sections; ++s) {
@@ -216,7 +228,18 @@ __attribute__((target("avx2,fma"))) void LockIn::run_sections_avx2(int n, const 
     const double sc = step_cos_, ss = step_sin_;
     int64_t count = period_count_;
     const bool window = window_active_;
+    double tacc = angle.open;
+    int left = angle.first_room;
+    double *tsum = angle.sums;
+    const double *th = angle.theta;
+    const int block = angle.block;
     for (int i = 0; i < n; ++i) {
+        tacc += th[i];
+        if (--left == 0) {
+            *tsum++ = tacc;
+            tacc = 0.0;
+            left = block;
+        }
         const __m256d row = _mm256_maskload_pd(gyro + static_cast<ptrdiff_t>(row_stride) * i, row_mask);  // [g0 g1 g2 0]
         const __m256d g_lo = _mm256_permute4x64_pd(row, 0x24);              // [g0 g1 g2 g0]
         const __m256d g_hi = _mm256_permute4x64_pd(row, 0xF9);              // [g1 g2 0 0]
@@ -277,6 +300,7 @@ __attribute__((target("avx2,fma"))) void LockIn::run_sections_avx2(int n, const 
     ref_cos_ = rc;
     ref_sin_ = rs;
     period_count_ = count;
+    if (left != block) *tsum = tacc;  // the block goes on in the next run
 }
 
 // AVX-512: the eight lanes [I0 I1 I2 Q0 Q1 Q2 0 0] are one register, so the whole state (three
@@ -286,7 +310,7 @@ __attribute__((target("avx2,fma"))) void LockIn::run_sections_avx2(int n, const 
 template <int Sections, bool Odd>
 __attribute__((target("avx512f"))) void LockIn::run_sections_avx512(int n, const double *gyro,
                                                                  int row_stride, int row_values,
-                                                                 const unsigned char *bad) {
+                                                                 const unsigned char *bad, const AngleSums &angle) {
     __m512d B0[Sections], B1[Sections], B2[Sections], A1[Sections], A2[Sections];
     __m512d Y[Sections], Pv[Sections], Z2[Sections];
     for (int s = 0; s < Sections; ++s) {
@@ -315,7 +339,18 @@ __attribute__((target("avx512f"))) void LockIn::run_sections_avx512(int n, const
     __m512d ref = _mm512_set_pd(0, 0, s0, s0, s0, c0, c0, c0);
     int64_t count = period_count_;
     const bool window = window_active_;
+    double tacc = angle.open;
+    int left = angle.first_room;
+    double *tsum = angle.sums;
+    const double *th = angle.theta;
+    const int block = angle.block;
     for (int i = 0; i < n; ++i) {
+        tacc += th[i];
+        if (--left == 0) {
+            *tsum++ = tacc;
+            tacc = 0.0;
+            left = block;
+        }
         const __m512d g = _mm512_maskz_permutexvar_pd(0xFF, spread, _mm512_maskz_loadu_pd(row_mask, gyro + static_cast<ptrdiff_t>(row_stride) * i));
         __m512d x = _mm512_mul_pd(g, ref);
         if (bad[i]) x = held;  // rare: a branch costs less than a blend every sample
@@ -363,39 +398,41 @@ __attribute__((target("avx512f"))) void LockIn::run_sections_avx512(int n, const
     ref_cos_ = r[0];
     ref_sin_ = r[3];
     period_count_ = count;
+    if (left != block) *tsum = tacc;  // the block goes on in the next run
 }
 
 #endif
 
-void LockIn::run(int n, const double *gyro, int row_stride, int row_values, const unsigned char *bad) {
+void LockIn::run(int n, const double *gyro, int row_stride, int row_values, const unsigned char *bad,
+                 const AngleSums &angle) {
 #if GYROCAL_HAVE_DISPATCH
     const Isa isa = dispatch_isa();
     if (isa == Isa::avx512) {
         switch (sections_ * 2 + (odd_ ? 1 : 0)) {
-        case 2: run_sections_avx512<1, false>(n, gyro, row_stride, row_values, bad); return;
-        case 3: run_sections_avx512<1, true>(n, gyro, row_stride, row_values, bad); return;
-        case 4: run_sections_avx512<2, false>(n, gyro, row_stride, row_values, bad); return;
-        case 5: run_sections_avx512<2, true>(n, gyro, row_stride, row_values, bad); return;
-        case 6: run_sections_avx512<3, false>(n, gyro, row_stride, row_values, bad); return;
-        case 7: run_sections_avx512<3, true>(n, gyro, row_stride, row_values, bad); return;
-        case 9: run_sections_avx512<4, true>(n, gyro, row_stride, row_values, bad); return;
-        default: run_sections_avx512<4, false>(n, gyro, row_stride, row_values, bad); return;
+        case 2: run_sections_avx512<1, false>(n, gyro, row_stride, row_values, bad, angle); return;
+        case 3: run_sections_avx512<1, true>(n, gyro, row_stride, row_values, bad, angle); return;
+        case 4: run_sections_avx512<2, false>(n, gyro, row_stride, row_values, bad, angle); return;
+        case 5: run_sections_avx512<2, true>(n, gyro, row_stride, row_values, bad, angle); return;
+        case 6: run_sections_avx512<3, false>(n, gyro, row_stride, row_values, bad, angle); return;
+        case 7: run_sections_avx512<3, true>(n, gyro, row_stride, row_values, bad, angle); return;
+        case 9: run_sections_avx512<4, true>(n, gyro, row_stride, row_values, bad, angle); return;
+        default: run_sections_avx512<4, false>(n, gyro, row_stride, row_values, bad, angle); return;
         }
     }
     if (isa == Isa::avx2) {
         switch (sections_) {
-        case 1: run_sections_avx2<1>(n, gyro, row_stride, row_values, bad); return;
-        case 2: run_sections_avx2<2>(n, gyro, row_stride, row_values, bad); return;
-        case 3: run_sections_avx2<3>(n, gyro, row_stride, row_values, bad); return;
-        default: run_sections_avx2<4>(n, gyro, row_stride, row_values, bad); return;
+        case 1: run_sections_avx2<1>(n, gyro, row_stride, row_values, bad, angle); return;
+        case 2: run_sections_avx2<2>(n, gyro, row_stride, row_values, bad, angle); return;
+        case 3: run_sections_avx2<3>(n, gyro, row_stride, row_values, bad, angle); return;
+        default: run_sections_avx2<4>(n, gyro, row_stride, row_values, bad, angle); return;
         }
     }
 #endif
     switch (sections_) {
-    case 1: run_sections<1>(n, gyro, row_stride, row_values, bad); break;
-    case 2: run_sections<2>(n, gyro, row_stride, row_values, bad); break;
-    case 3: run_sections<3>(n, gyro, row_stride, row_values, bad); break;
-    default: run_sections<4>(n, gyro, row_stride, row_values, bad); break;
+    case 1: run_sections<1>(n, gyro, row_stride, row_values, bad, angle); break;
+    case 2: run_sections<2>(n, gyro, row_stride, row_values, bad, angle); break;
+    case 3: run_sections<3>(n, gyro, row_stride, row_values, bad, angle); break;
+    default: run_sections<4>(n, gyro, row_stride, row_values, bad, angle); break;
     }
 }
 

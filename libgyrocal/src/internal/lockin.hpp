@@ -28,10 +28,24 @@ public:
     void configure(const EstimatorSetup &setup);
     void reset();
 
+    // The dither angle's block sums, formed in the same loop as the filter (their add chain
+    // then runs beside the filter's instead of in a pass of its own), in sample order: the
+    // first block goes on from `open` for first_room samples, every later one starts from 0.0
+    // and has `block` samples (the run never crosses a period end, where a block is cut).
+    // sums[b] receives block b's sum, the last one's partial sum when the run ends inside it.
+    struct AngleSums {
+        const double *theta;  // the run's n angles, contiguous (rad)
+        double open;          // the open block's sum so far (rad)
+        int first_room;       // 1..block
+        int block;            // D
+        double *sums;         // room for n / block + 2 sums (rad)
+    };
+
     // Hot path: n used samples; row i of the gyro values starts at gyro + row_stride i and
     // holds row_values (1 to 3) consecutive channel values (missing channels count as 0);
     // bad[i] != 0 for samples to hold over. The caller never lets a run cross a period end.
-    void run(int n, const double *gyro, int row_stride, int row_values, const unsigned char *bad);
+    void run(int n, const double *gyro, int row_stride, int row_values, const unsigned char *bad,
+             const AngleSums &angle);
 
     // The owner calls this when a period ends; next_start_m is the first used-sample index of
     // the next period and next_index that period's number.
@@ -58,17 +72,17 @@ public:
 private:
     template <int Sections>
     void run_body(int n, const double *gyro, int row_stride, int row_values,
-                  const unsigned char *bad);
+                  const unsigned char *bad, const AngleSums &angle);
     template <int Sections>
     void run_sections(int n, const double *gyro, int row_stride, int row_values,
-                  const unsigned char *bad);
+                  const unsigned char *bad, const AngleSums &angle);
 #if GYROCAL_HAVE_DISPATCH
     template <int Sections>
     void run_sections_avx2(int n, const double *gyro, int row_stride, int row_values,
-                  const unsigned char *bad);
+                  const unsigned char *bad, const AngleSums &angle);
     template <int Sections, bool Odd>
     void run_sections_avx512(int n, const double *gyro, int row_stride, int row_values,
-                  const unsigned char *bad);
+                  const unsigned char *bad, const AngleSums &angle);
 #endif
     double reference_phase(int64_t count) const;
     void advance_reference(int64_t count, double sc, double ss, double &rc, double &rs) const;
