@@ -45,8 +45,8 @@ size_t state_config_bytes();
 // Sizes (bytes, x86-64 Linux) of the structures as their save()/load() know them: static
 // asserts compare them, so adding a field without saving it fails the build (a missed field
 // would break bitwise resumption silently).
-constexpr size_t kSavedHandleSize = 121728;
-constexpr size_t kSavedRegressionSize = 115064;
+constexpr size_t kSavedHandleSize = 121984;
+constexpr size_t kSavedRegressionSize = 115264;
 constexpr size_t kSavedClockSize = 88;
 // The regression's part of the blob (regression_state.cpp) as the layout hash names it: the
 // size of the one class that held the regression and its clock when blob version 1 was laid

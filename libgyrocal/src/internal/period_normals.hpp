@@ -68,12 +68,12 @@ private:
     int64_t period_samples_ = 0;
     int period_dropped_ = 0;      // dropped blocks in the current period
     // close_period's scratch: T_k A_loc (block upper triangle).
-    double scratch_[kMaxRegressors * kMaxRegressors];
+    alignas(64) double scratch_[kMaxRegressors * kMaxRegressors];
 
     // Complete periods.
     int64_t periods_ = 0;
     int64_t samples_committed_ = 0;
-    double a_[kMaxRegressors * kMaxRegressors];  // P x P, block upper triangle (the rest unused)
+    alignas(64) double a_[kMaxRegressors * kMaxRegressors];  // P x P, block upper triangle (the rest unused)
     double b_[kMaxSeries][kMaxRegressors];
 };
 
