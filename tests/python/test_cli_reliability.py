@@ -23,7 +23,7 @@ from gyrocal.files import read_log, write_log
 # starts so that a delay can be measured from there (the package import before it is not
 # main()'s to guard)
 _LAUNCH = ("import os, sys; import gyrocal.cli as c; os.write(1, b'R'); "
-           "sys.exit(c.main(sys.argv[1:]))")
+           "c.console_main(sys.argv[1:])")
 
 
 def run(capsys, *argv):
@@ -235,11 +235,11 @@ def test_interrupt_during_start_up_prints_no_traceback(lab, tmp_path):
 
 
 def test_console_script_import_is_light_so_main_sees_every_interrupt():
-    """The console script runs ``from gyrocal.cli import main`` before main() can catch
+    """The console script runs ``from gyrocal.cli import console_main`` before main() can catch
     anything: an interrupt there printed a traceback, and that import took ~0.4 s (the package
     imported numpy, the extension module and every submodule). Now the package is lazy, so the
     heavy imports run inside main(), where the interrupt tests above send their signals."""
-    code = ("import sys; from gyrocal.cli import main; "
+    code = ("import sys; from gyrocal.cli import console_main; "
             "print(' '.join(m for m in ('numpy', 'scipy', 'gyrocal._core', 'gyrocal.estimator') "
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -292,6 +292,27 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGINT, previous_int)
 
 
+def console_main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``gyrocal`` console script and of ``python -m gyrocal.cli``: exits
+    the process with :func:`main`'s code.
+
+    After an interrupt (130, 143) the process ends at once, stdout and stderr flushed
+    (``os._exit``): a signal that lands in an extension module's import can leave C++ state
+    whose teardown at interpreter exit aborts ("terminate called without an active
+    exception", a core dump with status -6; seen once in 40 SIGTERMs within 0.6 s of start-up
+    on a loaded machine). Everything main() owns (temporary files, a half-written output) is
+    cleaned up before it returns, so nothing is left to the interpreter's exit."""
+    code = main(argv)
+    if code in (128 + int(signal.SIGINT), 128 + int(signal.SIGTERM)):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
+    sys.exit(code)
+
+
 def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
     """The KeyboardInterrupt (SIGINT, or SIGTERM as :class:`_Terminated`) in ``exc``'s chain.
 
