@@ -45,7 +45,7 @@ int SeaSolver::rebuild_design(int i) {
 
 gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out) {
     const auto &cfg = setup_->cfg;
-    const double T0 = cfg.dither_period_s;
+    const double T0 = cfg.dither_period_s, dt = setup_->dt;
     if (!(std::abs(out.theta) > 0.0)) return GYROCAL_OK;
     const double f_m = 1.0 / T0 + (out.theta_slope / out.theta).imag() / (2.0 * M_PI * T0);
     const std::complex<double> kappa = 1.0 / (std::complex<double>(0.0, 2.0 * M_PI * f_m) * out.theta);
@@ -55,7 +55,7 @@ gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B
         const SeaChannel &c = out.ch[j];
         const double sd =
             std::sqrt(std::fmax(kr * kr * c.cov[0][0] + 2.0 * kr * ki * c.cov[0][1] + ki * ki * c.cov[1][1], 0.0));
-        if (cfg.coupling_prior_std[j] > 0.0 && ch_floor_[j] > 0.0 && sd > cfg.coupling_prior_std[j])
+        if (cfg.coupling_prior_std[j] > 0.0 && floor_[nch_ + j] > 0.0 && sd > cfg.coupling_prior_std[j])
             refs[n_refs++] = j;
     }
     if (n_refs == 0) return GYROCAL_OK;
@@ -72,12 +72,18 @@ gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B
         double *rate = ref_.data() + static_cast<size_t>(2 * r) * n;
         double *angle = rate + n;
         const double *g = rec.g[j].data(), *dj = design_[j].dither;
+        double *filled = y_.data();
+        fill_dropped(g, filled);
+        double sum = 0.0;
         for (int64_t b = 0; b < n_; ++b) {
+            const bool good = rec_good_[static_cast<size_t>(b)] != 0;
             double line = 0.0;
             for (int p = 0; p < 4; ++p) line += Xc_[static_cast<size_t>(p) * n + b] * dj[p];
-            rate[b] = rec_good_[static_cast<size_t>(b)] ? g[b] - line : 0.0;
+            rate[b] = good ? g[b] - line : 0.0;
+            const double step = filled[b] * L_[b] * dt;  // the block's rotation, rad
+            sum += step;
+            angle[b] = good ? sum - 0.5 * step : 0.0;
         }
-        angle_of(rec, j, angle);
         if (wls(pc_, angle, beta, false, quiet) != GYROCAL_OK) return GYROCAL_OK;
         for (int64_t b = 0; b < n_; ++b) {
             if (!rec_good_[static_cast<size_t>(b)]) continue;
@@ -87,7 +93,7 @@ gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B
         }
         ang_pc[r] = beta[0] + beta[2] * ubar_;
         ang_ps[r] = beta[1] + beta[3] * ubar_;
-        floor_ref[2 * r] = ch_floor_[refs[r]];
+        floor_ref[2 * r] = floor_[nch_ + refs[r]];
         floor_ref[2 * r + 1] = noise_floor(angle);
     }
 
@@ -111,8 +117,8 @@ gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B
                 n_cand = 0;  // not separable: the channel keeps its first-stage fit
                 break;
             }
-            if (!(ch_floor_[i] > 0.0)) break;
-            const int worst = costliest_column(beta + P, cand, n_cand, floor_ref, ch_floor_[i]);
+            if (!(floor_[nch_ + i] > 0.0)) break;
+            const int worst = costliest_column(beta + P, cand, n_cand, floor_ref, floor_[nch_ + i]);
             if (worst < 0) break;
             for (int c = worst; c + 1 < n_cand; ++c) cand[c] = cand[c + 1];
             --n_cand;

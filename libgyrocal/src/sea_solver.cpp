@@ -51,10 +51,7 @@ void SeaSolver::configure(const EstimatorSetup &setup, int channels) {
     rec_good_.assign(cap, 0);
     X_.assign(cap * kMaxDesignColumns, 0.0);
     ref_.assign(cap * 2 * static_cast<size_t>(channels), 0.0);
-    const bool tilt = channels == GYROCAL_MAX_CHANNELS;
-    kin_.assign(cap * static_cast<size_t>(tilt ? kMaxKinColumns : channels), 0.0);
-    kin_rate_.assign(tilt ? cap : 0, 0.0);
-    kin_angle_.assign(tilt ? cap * kVertical : 0, 0.0);
+    kin_.assign(cap * static_cast<size_t>(channels), 0.0);
     pc_ = 4 + 2 * (setup.cfg.harmonics - 1) + setup.cfg.drift_order + 1;
     Xc_.assign(cap * static_cast<size_t>(pc_), 0.0);
     const size_t PP = static_cast<size_t>(kMaxDesignColumns) * kMaxDesignColumns;
@@ -415,87 +412,6 @@ gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, 
     return GYROCAL_OK;
 }
 
-void SeaSolver::angle_of(const SeaRecord &rec, int j, double *angle) {
-    const double dt = setup_->dt;
-    double *filled = y_.data();
-    fill_dropped(rec.g[j].data(), filled);
-    double sum = 0.0;
-    for (int64_t b = 0; b < n_; ++b) {
-        const double step = filled[b] * L_[b] * dt;  // the block's rotation, rad
-        sum += step;
-        angle[b] = rec_good_[static_cast<size_t>(b)] ? sum - 0.5 * step : 0.0;
-    }
-}
-
-// Kinematic columns (docs/estimators.md, "Kinematic regressors"), from the common columns'
-// fit of every channel:
-// - every channel's rate * tan(dither angle). The gyro that is horizontal and perpendicular
-//   to the dither axis senses the vertical rate through the dither tilt, omega_v sin(theta),
-//   while the vertical gyro reads omega_v cos(theta): their ratio is tan(theta). A dither
-//   response times tan(theta) lies at 0 and 2 f0, never at f0, so these columns cannot take
-//   the coupling along. The channel's own bias and drift (its polynomial) are taken out of
-//   the product first: times tan(theta) they would lie at f0.
-// - with all three gyros, the vertical gyro's rate (z, channel 2) times the angle of each
-//   horizontal one, each less its common fit, offered to the other horizontal gyro: the yaw
-//   rate K' seen through the platform's residual tilt (gimbal x senses p' - r K', y senses
-//   r' + p K', and the horizontal gyros measure p' and r'). Its lines lie at every heading
-//   frequency plus and minus every tilt frequency; one within half a Rayleigh bin of f0 no
-//   line search can separate, but the column predicts it from the lines it puts elsewhere.
-//   The rate loses its dither line and polynomial, the angle its dither line, harmonics and
-//   polynomial: the rate's dither line times the angle's slow part, or the rate times the
-//   angle's constant (the rate as a column, which the docs explain is no regressor), would
-//   lie at f0.
-// The rates themselves are no columns (docs: why).
-gyrocal_status SeaSolver::kinematic_columns(const SeaRecord &rec, ErrorSlot &slot) {
-    const int po = 4 + 2 * (setup_->cfg.harmonics - 1);
-    const size_t n = static_cast<size_t>(cap_);
-    double *beta = beta_.data();
-    const bool tilt = nch_ == GYROCAL_MAX_CHANNELS;  // the yaw through the tilt needs x, y and z
-    for (int j = 0; j < nch_; ++j) {
-        gyrocal_status st = wls(pc_, rec.g[j].data(), beta, false, slot);
-        if (st != GYROCAL_OK) return st;
-        double *col = kin_.data() + static_cast<size_t>(j) * n;
-        for (int64_t b = 0; b < n_; ++b) {
-            double poly = 0.0;
-            for (int p = po; p < pc_; ++p) poly += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
-            col[b] = rec.gt[j][static_cast<size_t>(b)] - poly * rec.tan_theta[static_cast<size_t>(b)];
-        }
-        kin_src_[j][0] = kin_src_[j][1] = j;
-        if (!tilt) continue;
-        if (j == kVertical) {
-            double *rate = kin_rate_.data();
-            for (int64_t b = 0; b < n_; ++b) {
-                double fit = 0.0;
-                for (int p = 0; p < 4; ++p) fit += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
-                for (int p = po; p < pc_; ++p) fit += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
-                rate[b] = rec_good_[static_cast<size_t>(b)] ? rec.g[j][static_cast<size_t>(b)] - fit : 0.0;
-            }
-            continue;
-        }
-        double *angle = kin_angle_.data() + static_cast<size_t>(j) * n;
-        angle_of(rec, j, angle);
-        st = wls(pc_, angle, beta, false, slot);
-        if (st != GYROCAL_OK) return st;
-        for (int64_t b = 0; b < n_; ++b) {
-            if (!rec_good_[static_cast<size_t>(b)]) continue;
-            double fit = 0.0;
-            for (int p = 0; p < pc_; ++p) fit += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
-            angle[b] -= fit;
-        }
-    }
-    n_kin_ = nch_;
-    if (!tilt) return GYROCAL_OK;
-    for (int j = 0; j < kVertical; ++j) {
-        const double *rate = kin_rate_.data(), *angle = kin_angle_.data() + static_cast<size_t>(j) * n;
-        double *col = kin_.data() + static_cast<size_t>(n_kin_) * n;
-        for (int64_t b = 0; b < n_; ++b) col[b] = rate[b] * angle[b];
-        kin_src_[n_kin_][0] = kVertical;
-        kin_src_[n_kin_][1] = j;
-        ++n_kin_;
-    }
-    return GYROCAL_OK;
-}
-
 gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &out, ErrorSlot &slot) {
     const auto &cfg = setup_->cfg;
     const double n0 = setup_->samples_per_period, dt = setup_->dt, T0 = cfg.dither_period_s;
@@ -558,11 +474,31 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     out.theta = std::complex<double>(beta[0] + beta[2] * ubar_, -(beta[1] + beta[3] * ubar_));
     out.theta_slope = std::complex<double>(beta[2], -beta[3]);
 
+    // Kinematic columns (docs/estimators.md): every channel's rate * tan(dither angle). The
+    // gyro that is horizontal and perpendicular to the dither axis senses the vertical rate
+    // through the dither tilt, omega_v sin(theta), while the vertical gyro reads
+    // omega_v cos(theta): their ratio is tan(theta). A dither response times tan(theta) lies
+    // at 0 and 2 f0, never at f0, so these columns cannot take the coupling along. The rates
+    // themselves are no columns: as they are, each carries its own channel's dither response
+    // into the coupling (all of it where the sea turns the platform about the dither axis);
+    // projected off the dither columns, they could not change the coupling at all
+    // (Frisch-Waugh) and would only hide from the residual, and so from sigma, the motion
+    // they leave in it.
+    // The channel's own bias and drift (its polynomial on the common columns) are taken out of
+    // the product first: times tan(theta) they would lie at f0.
     const bool kin = cfg.kinematic_regressors != 0;
-    n_kin_ = 0;
     if (kin) {
-        st = kinematic_columns(rec, slot);
-        if (st != GYROCAL_OK) return st;
+        const int po = 4 + 2 * (H - 1);
+        for (int j = 0; j < nch_; ++j) {
+            st = wls(pc_, rec.g[j].data(), beta, false, slot);
+            if (st != GYROCAL_OK) return st;
+            double *col = kin_.data() + static_cast<size_t>(j) * n;
+            for (int64_t b = 0; b < n_; ++b) {
+                double poly = 0.0;
+                for (int p = po; p < pc_; ++p) poly += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
+                col[b] = rec.gt[j][static_cast<size_t>(b)] - poly * rec.tan_theta[static_cast<size_t>(b)];
+            }
+        }
     }
 
     // The periodogram's grid and its searchable bins.
@@ -597,9 +533,10 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     // where ship motion has no energy) of every kinematic column, then of every channel.
     bool priors = false;
     for (int j = 0; j < nch_; ++j) priors = priors || cfg.coupling_prior_std[j] > 0.0;
-    for (int c = 0; c < n_kin_; ++c) kin_floor_[c] = noise_floor(kin_.data() + static_cast<size_t>(c) * n);
-    for (int j = 0; j < nch_; ++j)
-        if (kin || priors) ch_floor_[j] = noise_floor(rec.g[j].data());
+    for (int j = 0; j < nch_; ++j) {
+        if (kin) floor_[j] = noise_floor(kin_.data() + static_cast<size_t>(j) * n);
+        if (kin || priors) floor_[nch_ + j] = noise_floor(rec.g[j].data());
+    }
 
     // Batches for the noise (as the plain ls): B = 2^l periods, >= 8 complete batches.
     int level = 0;
@@ -614,11 +551,11 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         // any that would add more white noise to this channel than half its own (a noisy,
         // scaled copy of a disturbance is no regressor: errors in variables, docs).
         int Pb = pc_;
-        int kin_used[kMaxKinColumns] = {0};  // the kinematic columns kept
+        int kin_used[GYROCAL_MAX_CHANNELS] = {0};  // the kinematic columns kept, by channel
         if (kin) {
             int *cand = kin_used, n_cand = 0;
-            for (int c = 0; c < n_kin_; ++c)  // (a dead channel offers nothing)
-                if (kin_src_[c][0] != i && kin_src_[c][1] != i && kin_floor_[c] > 0.0) cand[n_cand++] = c;
+            for (int j = 0; j < nch_; ++j)
+                if (j != i && floor_[j] > 0.0) cand[n_cand++] = j;  // (a dead channel offers nothing)
             for (;;) {
                 Pb = pc_;
                 for (int c2 = 0; c2 < n_cand; ++c2, ++Pb)
@@ -627,10 +564,10 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
                                 sizeof(double) * static_cast<size_t>(n_));
                 set_column_products(pc_, Pb - pc_, Pb);
                 // (noise-free channel: nothing to amplify, every column stays)
-                if (n_cand == 0 || !(ch_floor_[i] > 0.0)) break;
+                if (n_cand == 0 || !(floor_[nch_ + i] > 0.0)) break;
                 st = wls(Pb, y, beta, false, slot);
                 if (st != GYROCAL_OK) return st;
-                const int worst = costliest_column(beta + pc_, cand, n_cand, kin_floor_, ch_floor_[i]);
+                const int worst = costliest_column(beta + pc_, cand, n_cand, floor_, floor_[nch_ + i]);
                 if (worst < 0) break;
                 for (int c2 = worst; c2 + 1 < n_cand; ++c2) cand[c2] = cand[c2 + 1];
                 --n_cand;

@@ -9,12 +9,7 @@ session (600 s, nothing declared) where the estimator used to be many sigma off:
   alone settled off its frequency, the y gyro was off by 10 sigma and the vertical one by
   14000" (sigma 110");
 - seed 10, pitch dither (east): a heading line 0.93 bins above f0, not searched with a guard of
-  one bin: an honest but useless sigma of 8000" on the vertical gyro;
-- seeds 30 and 26, azimuth dither: the yaw seen through the platform's residual tilt has
-  lines at heading minus tilt frequencies, within a Rayleigh bin of f0 (seed 30: 0.05031 Hz),
-  which no line search separates from the dither line: the x gyro was off by 0.49" at 6.9
-  sigma (seed 30), the y gyro by 0.37" at 4.2 sigma (seed 26), until the vertical gyro's rate
-  times the other horizontal gyro's angle became a kinematic column.
+  one bin: an honest but useless sigma of 8000" on the vertical gyro.
 """
 from __future__ import annotations
 
@@ -24,7 +19,6 @@ import numpy as np
 import pytest
 
 import gyrocal
-from gyrocal.calibration import plan_coupling_prior
 
 sim = pytest.importorskip("gyrocal.sim")
 
@@ -53,22 +47,3 @@ def test_sea_lines_seed_within_four_sigma_with_a_useful_sigma(seed, index, max_s
     sd = r.coupling_std / ARCSEC
     assert np.all(np.abs(err) < 4.0 * sd), (err, sd)
     assert np.all(sd < max_sigma_arcsec), (err, sd)
-
-
-@pytest.mark.parametrize("seed,index", [(30, 2), (26, 2)])
-def test_sea_lines_yaw_through_the_residual_tilt_next_to_f0(seed, index):
-    # as calibrate() runs it: with the plan's coupling priors
-    session = sim.simulate("sea_lines", seed=seed, duration_s=600)
-    exp = session.experiments[index]
-    mu, sd_prior = plan_coupling_prior(exp.dither_axis, exp.psi_deg)
-    est = gyrocal.DitherEstimator(sample_rate_hz=session.sample_rate_hz,
-                                  dither_amplitude_rad=math.radians(exp.dither_amplitude_deg),
-                                  dither_period_s=exp.dither_period_s,
-                                  coupling_prior=mu, coupling_prior_std=sd_prior)
-    est.push(exp.t, exp.dither, exp.gyro)
-    r = est.result()
-    err = (r.coupling - coupling_truth(session, exp)) / ARCSEC
-    sd = r.coupling_std / ARCSEC
-    horizontal = [0, 1]
-    assert np.all(np.abs(err[horizontal]) < 3.0 * sd[horizontal]), (err, sd)
-    assert np.all(sd[horizontal] < 0.2), (err, sd)

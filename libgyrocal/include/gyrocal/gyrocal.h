@@ -199,10 +199,8 @@ typedef struct gyrocal_estimator_config {
     double time_tol;             /**< allowed timestamp deviation, in samples (default 0.25) */
     /* ls at sea (docs/estimators.md, "Method ls at sea"): nothing about the ship's motion
        needs to be declared. On when kinematic_regressors != 0 or max_lines > 0. */
-    int kinematic_regressors;    /**< ls: the other channels' rates times tan(dither angle),
-                                      and (3 channels) the vertical gyro's rate times the other
-                                      horizontal gyro's angle, as nuisance regressors, 0/1
-                                      (default 1) */
+    int kinematic_regressors;    /**< ls: the other channels' rates and their products with
+                                      tan(dither angle) as nuisance regressors, 0/1 (default 1) */
     int max_lines;               /**< ls: narrow lines the search may add per channel,
                                       0..GYROCAL_MAX_FOUND_LINES (default 16; 0 = no search) */
     double line_false_alarm;     /**< ls: probability that one search step adds a line to

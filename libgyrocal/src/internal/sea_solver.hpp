@@ -1,7 +1,6 @@
 // The ls estimator at sea (docs/estimators.md, "Method ls at sea"): over the decimated record
 // of the complete periods, per channel, a weighted least-squares fit with kinematic regressors
-// (the other channels' rates times tan(dither angle), and the vertical gyro's rate times the
-// other horizontal gyro's angle: the yaw seen through the residual tilt), narrow lines found in the residual and
+// (the other channels' rates times tan(dither angle)), narrow lines found in the residual and
 // added one at a time, and the noise at the dither frequency from batch projections of the
 // residual; then the references (sea_references.cpp): a channel the plan knows better than
 // its data lends the others its rate and angle. Every buffer is allocated by configure();
@@ -27,10 +26,6 @@ constexpr int kZeroPad = 4;
 // A reference channel lends two columns (its rate and its angle) to each other channel.
 constexpr int kMaxReferenceColumns = 2 * (GYROCAL_MAX_CHANNELS - 1);
 constexpr int kMaxDesignColumns = kMaxSeaRegressors + kMaxReferenceColumns;
-// Kinematic columns: one rate * tan(theta) per channel, then, with all three gyros, the
-// vertical gyro's rate times each horizontal gyro's angle.
-constexpr int kVertical = 2;  // gyro z, nominally along the azimuth axis, up (docs/conventions.md)
-constexpr int kMaxKinColumns = GYROCAL_MAX_CHANNELS + kVertical;
 
 struct SeaChannel {
     double pc = 0.0, ps = 0.0;  // centre phasor of the dither line, X = pc - i ps
@@ -73,7 +68,7 @@ private:
     // A channel's final design of the first stage, to rebuild it for the references.
     struct ChannelDesign {
         int n_kin = 0;
-        int kin[kMaxKinColumns] = {0};  // the kinematic columns it kept (indices into kin_)
+        int kin[GYROCAL_MAX_CHANNELS] = {0};  // the channels whose kinematic columns it kept
         int n_lines = 0;                      // declared and found
         double lines[GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES] = {0};
         double dither[4] = {0};               // its dither line's coefficients
@@ -92,10 +87,6 @@ private:
     void set_column_products(int first, int count, int P);
     void line_columns(int col, double f);
     void common_columns();
-    gyrocal_status kinematic_columns(const SeaRecord &rec, ErrorSlot &slot);
-    // Channel j's angle (rad): the running sum of its block rotations (dropped blocks filled)
-    // at each block centre, 0 on dropped blocks.
-    void angle_of(const SeaRecord &rec, int j, double *angle);
     double golden_max(const double *s, double lo, double hi) const;
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
     // lines[0..n_lines) other than lines[skip].
@@ -114,16 +105,10 @@ private:
     std::vector<unsigned char> rec_good_;  // the record's good flags of the current solve
     std::vector<int64_t> period_, grid_;
     // Design matrix (column-major, cap_ rows, kMaxDesignColumns columns) and common columns.
-    std::vector<double> X_, Xc_, kin_;  // kin_: the kinematic columns (n_kin_ of them)
-    // Kinematic column c involves channels kin_src_[c][0] and [1] (the same one for a
-    // rate * tan(theta) column): a channel is never offered a column of its own data.
-    int n_kin_ = 0;
-    int kin_src_[kMaxKinColumns][2] = {{0, 0}};
-    std::vector<double> kin_rate_, kin_angle_;  // the vertical rate, the horizontal angles, less their common fits
+    std::vector<double> X_, Xc_, kin_;  // kin_: each channel's rate * tan(theta)
     std::vector<double> ref_;           // (rate, angle) columns of each reference channel
     ChannelDesign design_[GYROCAL_MAX_CHANNELS];
-    double kin_floor_[kMaxKinColumns] = {0};        // white-noise floors of the kinematic columns
-    double ch_floor_[GYROCAL_MAX_CHANNELS] = {0};   // and of the channels
+    double floor_[2 * GYROCAL_MAX_CHANNELS] = {0};  // white-noise floors: the columns, then the channels
     // Normal matrix of the current design and the Cholesky / inverse workspaces (P x P).
     std::vector<double> A_, Ae_, chol_, inv_, d_, rhs_, tmp_, beta_, tmp2_;
     // Periodogram.

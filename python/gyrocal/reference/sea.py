@@ -26,9 +26,6 @@ GOLDEN_STEPS = 20
 ZERO_PAD = 4
 #: Passes of the joint line-frequency refinement after each new line.
 REFINE_PASSES = 10
-#: The vertical gyro (z, nominally along the azimuth axis): its rate times a horizontal gyro's
-#: angle is the yaw seen through the residual tilt.
-VERTICAL = 2
 RCOND_MIN = 1e-12
 _LN2 = math.log(2.0)
 _GOLD = (math.sqrt(5.0) - 1.0) / 2.0
@@ -249,39 +246,12 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     Theta = (beta_th[0] + beta_th[2] * ubar) - 1j * (beta_th[1] + beta_th[3] * ubar)
     X1 = beta_th[2] - 1j * beta_th[3]
 
-    kept_idx = np.flatnonzero(bt.good)
-
-    def filled(x):
-        # dropped blocks by linear interpolation in block index between the nearest kept
-        # ones (the nearest one at an end), so that the floor's window has no notch (docs)
-        if kept_idx.size == 0:
-            return np.zeros_like(x)
-        return np.interp(np.arange(len(x), dtype=float), kept_idx.astype(float), x[kept_idx])
-
-    def angle_of(j):
-        # the running sum of channel j's block rotations at each block centre, rad
-        step = filled(bt.g[:, j]) * Lf * dt
-        return np.where(bt.good, np.cumsum(step) - 0.5 * step, 0.0)
-
-    # kinematic columns (docs, "Kinematic regressors"): every channel's rate * tan(dither
-    # angle), less the channel's own polynomial times tan(theta) (which would lie at f0); then,
-    # with all three gyros, the vertical gyro's rate (less its dither line and polynomial)
-    # times each horizontal gyro's angle (less its common fit): the yaw seen through the
-    # residual tilt. kin_src[c]: the channels column c involves (never offered to them).
+    # kinematic columns: every channel's rate * tan(dither angle), as it is (docs: why the
+    # rates themselves are no columns)
+    # (less the channel's own polynomial times tan(theta), which would lie at f0)
     poly = slice(4 + 2 * (config.harmonics - 1), Pc)
-    kin, kin_src = [], []
-    if config.kinematic_regressors:
-        fits = [common.solve(bt.g[:, j]) for j in range(nch)]
-        for j in range(nch):
-            kin.append(bt.gt[:, j] - (Xc[:, poly] @ fits[j][poly]) * bt.tt)
-            kin_src.append((j, j))
-        if nch == 3:
-            line_poly = list(range(4)) + list(range(poly.start, Pc))
-            rate = np.where(bt.good, bt.g[:, VERTICAL] - Xc[:, line_poly] @ fits[VERTICAL][line_poly], 0.0)
-            for j in range(VERTICAL):
-                ang = angle_of(j)
-                kin.append(rate * np.where(bt.good, ang - Xc @ common.solve(ang), 0.0))
-                kin_src.append((VERTICAL, j))
+    kin = [bt.gt[:, j] - (Xc[:, poly] @ common.solve(bt.g[:, j])[poly]) * bt.tt
+           for j in range(nch)] if config.kinematic_regressors else []
 
     # noise batches (as plain ls): B = 2^l periods, the largest l leaving >= 8 batches
     level = max([l for l in range(24) if K // 2 ** l >= 8] or [0])
@@ -313,6 +283,15 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         spec = np.zeros(nfft)
         np.add.at(spec, grid, weight * x)
         return np.abs(np.fft.rfft(spec)) ** 2
+
+    kept_idx = np.flatnonzero(bt.good)
+
+    def filled(x):
+        # dropped blocks by linear interpolation in block index between the nearest kept
+        # ones (the nearest one at an end), so that the floor's window has no notch (docs)
+        if kept_idx.size == 0:
+            return np.zeros_like(x)
+        return np.interp(np.arange(len(x), dtype=float), kept_idx.astype(float), x[kept_idx])
 
     # white-noise floors: the median periodogram over the upper half of the block-rate band,
     # of the filled series, every block weighing w_b L_b
@@ -355,7 +334,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         y = bt.g[:, i]
         # kinematic columns of the other channels, less any that would add more white noise
         # to this channel than half its own (errors in variables, docs)
-        cand = [c for c in range(len(kin)) if i not in kin_src[c] and floor_kin[c] > 0]
+        cand = [j for j in range(len(kin)) if j != i and floor_kin[j] > 0] if config.kinematic_regressors else []
         while True:
             Xb = np.column_stack([Xc] + [kin[j] for j in cand])
             if not cand or not floor_ch[i] > 0:   # noise-free channel: nothing to amplify
@@ -491,7 +470,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     ref_cols = {}
     for j in refs:
         rate = np.where(bt.good, bt.g[:, j] - Xc[:, 0:4] @ finals[j][2][0:4], 0.0)
-        angle = angle_of(j)
+        step = filled(bt.g[:, j]) * Lf * dt          # the rotation of each block, rad
+        angle = np.where(bt.good, np.cumsum(step) - 0.5 * step, 0.0)
         gamma = common.solve(angle)[0:4]
         angle = np.where(bt.good, angle - Xc[:, 0:4] @ gamma, 0.0)
         ang_phasor = complex((gamma[0] + gamma[2] * ubar) - 1j * (gamma[1] + gamma[3] * ubar))
