@@ -1,13 +1,14 @@
-"""``gyrocal montecarlo``: repeat simulate + calibrate over seeds; per angle and method the
-bias, RMS error, the largest error of any run, Cramer-Rao bound, RMS/CRB and the coverage of
-the 95 % intervals.
+"""``gyrocal montecarlo``: repeat simulate + calibrate over seeds; per angle, scale factor and
+method the bias, RMS error, the largest error of any run, Cramer-Rao bound, RMS/CRB and the
+coverage of the 95 % intervals, and why the runs that gave no calibration failed.
 
 The CRB is the white-noise least-squares bound of the coupling: with per-sample noise
 ``sigma = arw sqrt(fs)`` (the simulator's angle random walk), ``N`` samples in whole dither
 periods after the settle time and dither amplitude ``theta0`` at ``w0``,
 ``var(c) = 2 sigma^2 / (N (theta0 w0)^2)`` -- the variance of the in-phase amplitude of a
 sinusoid of amplitude ``theta0 w0`` in white noise.  It is propagated to the angles through
-the same :class:`gyrocal.Solver` (couplings predicted from the true M, std = the CRB).  It
+the same :class:`gyrocal.Solver` (couplings predicted from the true M, std = the CRB), and
+so are the scale factors' (the solver's ``scale_factor_std``: ``k_i = |M_i| - 1``).  It
 ignores the other noise sources of the simulator (bias drift, lock error, quantisation), so
 it is a lower bound.
 """
@@ -19,12 +20,14 @@ import sys
 
 import numpy as np
 
-from .._names import ANGLE_NAMES
+from .._names import ANGLE_NAMES, AXES
 from .progress import ProgressBar
 
-__all__ = ["run", "coupling_crb", "angle_crb", "summarise", "format_table", "ANGLES"]
+__all__ = ["run", "coupling_crb", "angle_crb", "scale_factor_crb", "summarise",
+           "summarise_scale_factors", "format_table", "format_footer", "ANGLES", "SCALES"]
 
 ANGLES = ANGLE_NAMES
+SCALES = AXES
 Z95 = 1.959963984540054
 
 
@@ -62,63 +65,152 @@ def _direction(axis, psi_rad: float) -> np.ndarray:
     return np.array([c * a[0] + s * a[1], -s * a[0] + c * a[1], a[2]])   # Rz(psi)^T a
 
 
-def angle_crb(session) -> dict:
-    """CRB (arcsec) of each misalignment angle for this session's plan; NaN if unobservable
-    or without white noise."""
+def _crb_solution(session):
+    """The solver's solution for couplings predicted from the true M with std = their CRB;
+    None without white noise (no finite positive CRB)."""
     from .. import Solver
-    from ..calibration import ARCSEC_PER_RAD
 
     crb = coupling_crb(session)
     if not all(np.isfinite(crb)) or not all(c > 0 for c in crb):
-        return {k: math.nan for k in ANGLES}
+        return None
     s = Solver()
     M = np.asarray(session.truth.M, float)
     for e, sd in zip(session.experiments, crb):
         psi = math.radians(e.psi_deg)
         s.add(e.dither_axis, psi, M @ _direction(e.dither_axis, psi), np.full(3, sd))
-    sol = s.solve()
+    return s.solve()
+
+
+def angle_crb(session) -> dict:
+    """CRB (arcsec) of each misalignment angle for this session's plan; NaN if unobservable
+    or without white noise."""
+    from ..calibration import ARCSEC_PER_RAD
+
+    sol = _crb_solution(session)
+    if sol is None:
+        return {k: math.nan for k in ANGLES}
     return {k: sol.misalignment_std_rad[k] * ARCSEC_PER_RAD for k in ANGLES}
 
 
-def summarise(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict) -> list:
-    """Table rows from per-method lists of per-run error and sigma dicts (arcsec)."""
+def scale_factor_crb(session) -> dict:
+    """CRB (ppm) of each scale-factor error ``k_x, k_y, k_z`` for this session's plan, by the
+    same propagation as :func:`angle_crb`; NaN if unobservable or without white noise."""
+    sol = _crb_solution(session)
+    if sol is None:
+        return {a: math.nan for a in SCALES}
+    return {a: sol.scale_factor_std[a] * 1e6 if sol.observable[f"scale_{a}"] else math.nan
+            for a in SCALES}
+
+
+def _stats(err: np.ndarray, sig: np.ndarray, c: float) -> dict:
+    """Bias, RMS, max|e|, mean sigma, RMS/CRB, coverage over the runs with a finite error
+    (an unobservable scale factor has none)."""
+    have = np.isfinite(err)
+    err, sig = err[have], sig[have]
+    n = int(err.size)
+    rms = float(np.sqrt(np.mean(err ** 2))) if n else math.nan
+    ok = np.isfinite(sig)
+    return {
+        "runs": n,
+        "bias": float(np.mean(err)) if n else math.nan,
+        "rms": rms,
+        # the worst run: RMS hides a single bad one, and targets say "every run within"
+        "max_abs": float(np.max(np.abs(err))) if n else math.nan,
+        "mean_sigma": float(np.mean(sig[ok])) if ok.any() else math.nan,
+        "crb": float(c),
+        "rms_over_crb": rms / c if (c > 0 and math.isfinite(c)) else math.nan,
+        "coverage95": float(np.mean(np.abs(err[ok]) <= Z95 * sig[ok])) if ok.any() else math.nan,
+    }
+
+
+def _rows(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict, implausible: dict,
+          names, label: str, prefix: str, unit: str) -> list:
     rows = []
     for method in errors:
-        for k in ANGLES:
-            err = np.array([e[k] for e in errors[method]], float)
-            sig = np.array([s[k] for s in sigmas[method]], float)
-            n = int(err.size)
-            rms = float(np.sqrt(np.mean(err ** 2))) if n else math.nan
-            c = crb.get(k, math.nan)
-            ok = np.isfinite(sig)
+        for k in names:
+            err = np.array([_value(e[k]) for e in errors[method]], float)
+            sig = np.array([_value(s[k]) for s in sigmas[method]], float)
+            st = _stats(err, sig, crb.get(k, math.nan))
+            # the key order is the CSV's column order: old columns first, new ones appended
             rows.append({
-                "method": method, "angle": f"m_{k}", "true_arcsec": float(truth[k]), "runs": n,
-                "failed": int(failed.get(method, 0)),
-                "bias_arcsec": float(np.mean(err)) if n else math.nan,
-                "rms_arcsec": rms,
-                # the worst run: RMS hides a single bad one, and targets say "every run within"
-                "max_abs_arcsec": float(np.max(np.abs(err))) if n else math.nan,
-                "mean_sigma_arcsec": float(np.mean(sig[ok])) if ok.any() else math.nan,
-                "crb_arcsec": float(c),
-                "rms_over_crb": rms / c if (c > 0 and math.isfinite(c)) else math.nan,
-                "coverage95": float(np.mean(np.abs(err[ok]) <= Z95 * sig[ok])) if ok.any() else math.nan,
+                "method": method, label: f"{prefix}{k}", f"true_{unit}": float(truth[k]),
+                "runs": st["runs"], "failed": int(failed.get(method, 0)),
+                f"bias_{unit}": st["bias"], f"rms_{unit}": st["rms"],
+                f"max_abs_{unit}": st["max_abs"], f"mean_sigma_{unit}": st["mean_sigma"],
+                f"crb_{unit}": st["crb"], "rms_over_crb": st["rms_over_crb"],
+                "coverage95": st["coverage95"],
+                "implausible": int(implausible.get(method, 0)),
             })
     return rows
 
 
-def format_table(rows: list) -> str:
+def _value(v) -> float:
+    return math.nan if v is None else float(v)
+
+
+def summarise(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict,
+              implausible: dict | None = None) -> list:
+    """Table rows from per-method lists of per-run error and sigma dicts (arcsec).
+
+    ``failed`` and ``implausible`` count per method the runs without a calibration: refused
+    by the plausibility check (``implausible``) or failed for any other reason."""
+    return _rows(errors, sigmas, crb, truth, failed, implausible or {}, ANGLES, "angle", "m_",
+                 "arcsec")
+
+
+def summarise_scale_factors(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict,
+                            implausible: dict | None = None) -> list:
+    """As :func:`summarise` for the scale-factor errors ``k_x, k_y, k_z`` (ppm; a None value,
+    unobservable, is left out of the statistics and of ``runs``)."""
+    return _rows(errors, sigmas, crb, truth, failed, implausible or {}, SCALES, "scale_factor",
+                 "k_", "ppm")
+
+
+def format_table(rows: list, scale_rows: list | None = None) -> str:
+    """The angle table (arcsec) and, if given, the scale-factor table (ppm) below it, in the
+    same columns."""
     q = '"'
-    head = (f"{'method':<6} {'angle':<5} {'true[' + q + ']':>8} {'bias[' + q + ']':>9} "
-            f"{'RMS[' + q + ']':>8} {'max|e|' + q:>8} {'CRB[' + q + ']':>8} {'RMS/CRB':>8} {'cover95':>8} "
-            f"{'runs':>5}")
+    out = _block(rows, "angle", "arcsec", "angle", q)
+    if scale_rows:
+        out += ["", *_block(scale_rows, "scale_factor", "ppm", "scale", "ppm")]
+    return "\n".join(out)
+
+
+def _block(rows: list, label: str, unit: str, name: str, u: str) -> list:
+    # widths as the angle table always had; the ppm headers drop the brackets to fit
+    arcsec = u == '"'
+
+    def h(word: str) -> str:
+        return f"{word}[{u}]" if arcsec else f"{word}/{u}"
+    head = (f"{'method':<6} {name:<5} {h('true'):>8} {h('bias'):>9} "
+            f"{h('RMS'):>8} {'max|e|' + (u if arcsec else ''):>8} {h('CRB'):>8} "
+            f"{'RMS/CRB':>8} {'cover95':>8} {'runs':>5} {'implausible':>11}")
     out = [head, "-" * len(head)]
     for r in rows:
         cover = r["coverage95"]
         cover = f"{100 * cover:7.1f}%" if math.isfinite(cover) else f"{'n/a':>8}"
-        out.append(f"{r['method']:<6} {r['angle']:<5} {r['true_arcsec']:8.2f} "
-                   f"{_num(r['bias_arcsec'], 9, 4, '+')} {_num(r['rms_arcsec'], 8, 4)} "
-                   f"{_num(r['max_abs_arcsec'], 8, 4)} {_num(r['crb_arcsec'], 8, 4)} {_num(r['rms_over_crb'], 8, 2)} {cover} "
-                   f"{r['runs']:5d}" + (f"  ({r['failed']} failed)" if r["failed"] else ""))
+        out.append(f"{r['method']:<6} {r[label]:<5} {r['true_' + unit]:8.2f} "
+                   f"{_num(r['bias_' + unit], 9, 4, '+')} {_num(r['rms_' + unit], 8, 4)} "
+                   f"{_num(r['max_abs_' + unit], 8, 4)} {_num(r['crb_' + unit], 8, 4)} "
+                   f"{_num(r['rms_over_crb'], 8, 2)} {cover} {r['runs']:5d} "
+                   f"{r['implausible']:11d}" + (f"  ({r['failed']} failed)" if r["failed"] else ""))
+    return out
+
+
+def format_footer(runs: int, calibrated: dict, implausible: dict, reasons: dict) -> str:
+    """One line per method: how many of ``runs`` gave a calibration, and why the others did
+    not (refused as implausible; failed, counted per error class)."""
+    out = []
+    for m, n in calibrated.items():
+        line = f"{m}: {n} of {runs} runs calibrated"
+        if implausible.get(m):
+            line += (f"; {implausible[m]} implausible (refused by the plausibility check, "
+                     f"as gyrocal calibrate without --allow-implausible)")
+        why = reasons.get(m) or {}
+        if why:
+            line += (f"; {sum(why.values())} failed: "
+                     + ", ".join(f"{c} {name}" for name, c in sorted(why.items())))
+        out.append(line)
     return "\n".join(out)
 
 
@@ -145,6 +237,7 @@ def run(args) -> int:
     from .._errors import GyrocalError
     from ..calibration import calibrate
     from ..files import check_writable
+    from ..plausibility import ImplausibleModelError
     from .simulate import overrides_from_args, simulate_session
     from ._priors import prior_arguments
     from ._usage import UsageError
@@ -157,43 +250,71 @@ def run(args) -> int:
     priors = prior_arguments(args)
     errors = {m: [] for m in methods}
     sigmas = {m: [] for m in methods}
+    k_errors = {m: [] for m in methods}
+    k_sigmas = {m: [] for m in methods}
     failed = {m: 0 for m in methods}
+    implausible = {m: 0 for m in methods}
+    reasons = {m: {} for m in methods}      # error class name -> runs, of the failed ones
     first_failure = {}
-    crb = None
-    truth = None
+    first_implausible = {}
+    crb = k_crb = None
+    truth = k_truth = None
     bar = ProgressBar(args.runs, label="montecarlo", enabled=not args.no_progress)
     with bar:
         for i in range(args.runs):
             session = simulate_session(args.scenario, args.seed + i, args.duration, args.overrides)
             if crb is None:
                 crb = angle_crb(session)
+                k_crb = scale_factor_crb(session)
                 truth = dict(session.truth.misalignment_arcsec)
+                k_truth = dict(session.truth.scale_factor_ppm)
             for m in methods:
                 try:
                     cal = calibrate(session, method=m, **priors)
+                except ImplausibleModelError as err:
+                    # a model no INS could have (exit 3 in calibrate): not a failure of the
+                    # estimator to produce a number, so counted apart
+                    implausible[m] += 1
+                    first_implausible.setdefault(m, f"seed {args.seed + i}: {err}")
+                    continue
                 except GyrocalError as err:
                     failed[m] += 1
+                    name = type(err).__name__
+                    reasons[m][name] = reasons[m].get(name, 0) + 1
                     first_failure.setdefault(m, f"seed {args.seed + i}: {err}")
                     continue
                 errors[m].append({k: cal.misalignment_arcsec[k] - truth[k] for k in ANGLES})
                 sigmas[m].append(dict(cal.misalignment_sigma_arcsec))
+                k_errors[m].append({a: None if cal.scale_factor_ppm[a] is None
+                                    else cal.scale_factor_ppm[a] - k_truth[a] for a in SCALES})
+                k_sigmas[m].append(dict(cal.scale_factor_sigma_ppm))
             bar.update(i + 1)
-    rows = summarise(errors, sigmas, crb, truth, failed)
+    rows = summarise(errors, sigmas, crb, truth, failed, implausible)
+    k_rows = summarise_scale_factors(k_errors, k_sigmas, k_crb, k_truth, failed, implausible)
+    calibrated = {m: len(errors[m]) for m in methods}
     dur = f"{args.duration:g} s" if args.duration is not None else "the scenario's dither time"
     print(f"montecarlo: scenario {args.scenario}, {args.runs} runs (seeds {args.seed}.."
           f"{args.seed + args.runs - 1}), {dur} per experiment")
-    print(format_table(rows))
+    print(format_table(rows, k_rows))
+    print(format_footer(args.runs, calibrated, implausible, reasons))
     for m, msg in first_failure.items():
         print(f"{m}: {failed[m]} run(s) failed, first: {msg}", file=sys.stderr)
+    for m, msg in first_implausible.items():
+        print(f"{m}: {implausible[m]} run(s) implausible, first: {msg}", file=sys.stderr)
     if args.output:
         doc = {"schema": "gyrocal.montecarlo/1", "scenario": args.scenario, "runs": args.runs,
                "seed": args.seed, "duration_s": args.duration,
                "overrides": overrides_from_args(args.overrides), "methods": methods,
                "prior_misalignment_arcsec": args.prior_misalignment_arcsec,
                "prior_scale_factor_ppm": args.prior_scale_factor_ppm,
-               "crb_arcsec": crb, "rows": rows}
+               "crb_arcsec": crb, "rows": rows,
+               # added after the first readers: "rows" stays the six angles per method
+               "crb_ppm": k_crb, "scale_factor_rows": k_rows,
+               "outcomes": {m: {"calibrated": calibrated[m], "implausible": implausible[m],
+                                "failed": failed[m], "failed_by_error": dict(reasons[m])}
+                            for m in methods}}
         _write(args.output, doc, rows, args.force)
         print(f"wrote {args.output}")
-    if all(failed[m] == args.runs for m in methods):
+    if all(calibrated[m] == 0 for m in methods):
         return 3    # no method produced a single calibration: the data cannot support it
     return 0
