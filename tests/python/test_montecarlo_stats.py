@@ -166,3 +166,22 @@ def test_failures_are_counted_per_reason(monkeypatch, capsys, tmp_path):
     cal = real(simulate("lab", seed=4, duration_s=60), method="ls")
     kx = next(r for r in doc["scale_factor_rows"] if r["scale_factor"] == "k_x")
     assert kx["bias_ppm"] == pytest.approx(cal.scale_factor_ppm["x"] - LAB_K_PPM["x"], rel=1e-12)
+
+
+def test_implausible_count_matches_calibrate_run_by_run(capsys, tmp_path):
+    # m_xy 1" beyond the 3600" limit: a run is refused when its estimate exceeds the limit by
+    # more than 5 of its own sigmas (~0.2" here), so noise decides, run by run
+    over = {"misalignment_arcsec.xy": 3601.0}
+    refused = 0
+    for seed in range(6):
+        try:
+            calibrate(simulate("lab", seed=seed, duration_s=60, overrides=over), method="ls")
+        except ImplausibleModelError:
+            refused += 1
+    assert 0 < refused < 6                  # the case is mixed, else it tests nothing new
+    code, out, err, doc = mc(capsys, tmp_path, "--runs", 6, "--duration", 60,
+                             "--set", "misalignment_arcsec.xy=3601")
+    assert code == 0
+    assert doc["outcomes"]["ls"] == {"calibrated": 6 - refused, "implausible": refused,
+                                     "failed": 0, "failed_by_error": {}}
+    assert f"ls: {6 - refused} of 6 runs calibrated; {refused} implausible" in out
