@@ -17,11 +17,15 @@ from __future__ import annotations
 import json
 import math
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._names import ANGLE_NAMES, AXES
 from .progress import ProgressBar
+
+if TYPE_CHECKING:
+    from ..solver import Solution
 
 __all__ = ["run", "coupling_crb", "angle_crb", "scale_factor_crb", "summarise",
            "summarise_scale_factors", "format_table", "format_footer", "ANGLES", "SCALES"]
@@ -65,7 +69,7 @@ def _direction(axis, psi_rad: float) -> np.ndarray:
     return np.array([c * a[0] + s * a[1], -s * a[0] + c * a[1], a[2]])   # Rz(psi)^T a
 
 
-def _crb_solution(session):
+def _crb_solution(session) -> "Solution | None":
     """The solver's solution for couplings predicted from the true M with std = their CRB;
     None without white noise (no finite positive CRB)."""
     from .. import Solver
@@ -124,7 +128,8 @@ def _stats(err: np.ndarray, sig: np.ndarray, c: float) -> dict:
 
 
 def _rows(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict, implausible: dict,
-          names, label: str, prefix: str, unit: str) -> list:
+          names: tuple, label: str, prefix: str, unit: str) -> list:
+    """Rows of the named parameters (``label`` = ``prefix`` + name, values in ``unit``)."""
     rows = []
     for method in errors:
         for k in names:
@@ -144,7 +149,7 @@ def _rows(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict, impl
     return rows
 
 
-def _value(v) -> float:
+def _value(v: float | None) -> float:
     return math.nan if v is None else float(v)
 
 
