@@ -285,11 +285,23 @@ double SeaSolver::noise_floor(const double *x) {
     return median_of(scratch_.data(), m);
 }
 
+// Every harmonic h f0 below f_top is guarded, not only the modelled h <= H: a line there cannot
+// be told from the dither's own harmonic, and its sideband columns times the dither angle's
+// harmonics reach f0 (a noise-free record took the 4th harmonic, 1e-10 rad/s, as a sea line and
+// moved the dither-axis coupling by 12.8"). Leaving it out costs nothing: over whole periods a
+// line at h f0 is orthogonal to the dither line.
+bool SeaSolver::near_harmonic(double f, double f0) const {
+    if (!(f >= guard_dc_)) return true;
+    const double h = std::nearbyint(f / f0);
+    for (double k = std::fmax(1.0, h - 1.0); k <= h + 1.0; k += 1.0)
+        if (!(std::fabs(f - k * f0) >= guard_)) return true;
+    return false;
+}
+
 bool SeaSolver::kept(double f, const double *lines, int n_lines, int skip) const {
     const double f0 = 1.0 / setup_->cfg.dither_period_s;
     if (!(f > 0.0 && f < f_top_)) return false;
-    for (int h = 0; h <= setup_->cfg.harmonics; ++h)
-        if (!(std::fabs(f - h * f0) >= (h == 0 ? guard_dc_ : guard_))) return false;
+    if (near_harmonic(f, f0)) return false;
     for (int l = 0; l < n_lines; ++l)
         if (l != skip && std::fabs(f - lines[l]) < excl_) return false;
     return true;
@@ -521,10 +533,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     for (size_t q = 0; q < nbins; ++q) {
         const double f = static_cast<double>(q) / (static_cast<double>(nfft_ * static_cast<size_t>(D)) * dt);
         freqs_[q] = f;
-        bool ok = f > 0.0 && f < f_top_;
-        for (int h = 0; h <= H && ok; ++h)
-            if (!(std::fabs(f - h * f0) >= (h == 0 ? guard_dc_ : guard_))) ok = false;
-        base_mask_[q] = ok ? 1 : 0;
+        base_mask_[q] = (f > 0.0 && f < f_top_ && !near_harmonic(f, f0)) ? 1 : 0;
     }
     const double ln2 = std::log(2.0);
     const double near_w = std::fmax(0.25 * f0, 16.0 / T_rec_), near_min = 2.0 / T_rec_;

@@ -47,3 +47,34 @@ def test_sea_lines_seed_within_four_sigma_with_a_useful_sigma(seed, index, max_s
     sd = r.coupling_std / ARCSEC
     assert np.all(np.abs(err) < 4.0 * sd), (err, sd)
     assert np.all(sd < max_sigma_arcsec), (err, sd)
+
+
+def test_noise_free_record_finds_no_line_on_a_dither_harmonic_above_H():
+    # A noise-free static record (lab, no white noise, no quantisation, no gyro lag): the
+    # vertical gyro under azimuth dither senses the dither rate plus the earth rate seen through
+    # the dither rotation, whose 4th harmonic is ~1e-10 rad/s. With nothing else in the
+    # residual, the line search used to take that harmonic (0.2 Hz = 4 f0, above the modelled
+    # H = 3) as a sea line; the line's dither-sideband columns times the dither angle's own
+    # 3rd harmonic reach f0, and the dither-axis coupling moved by 12.8" with its quadrature off
+    # by 0.1 rad. No sea line can be told from a dither harmonic, modelled or not.
+    session = sim.simulate("lab", seed=0, duration_s=600,
+                           overrides={"noise": False, "gyro_lsb_rad_s": 0.0,
+                                      "encoder_lsb_arcsec": 0.0, "ff_lag_s": 0.0})
+    f0 = 1.0 / session.experiments[0].dither_period_s
+    for exp in session.experiments:
+        est = gyrocal.DitherEstimator(sample_rate_hz=session.sample_rate_hz,
+                                      dither_amplitude_rad=math.radians(exp.dither_amplitude_deg),
+                                      dither_period_s=exp.dither_period_s)
+        est.push(exp.t, exp.dither, exp.gyro)
+        r = est.result()
+        T = r.periods * exp.dither_period_s
+        for lines in r.lines_hz:
+            for f in lines:
+                h = round(f / f0)
+                assert abs(f - h * f0) >= 0.5 / T, (exp.name, f, h)
+        err = (r.coupling - coupling_truth(session, exp)) / ARCSEC
+        # what is left is the interval mean's sinc(w0 dt / 2): 4e-7 of the coupling, 0.085"
+        assert np.all(np.abs(err) < 0.2), (exp.name, err)
+        if exp.dither_axis == "z":
+            # no lag and centred samples: the vertical gyro's response is in phase
+            assert abs(r.quadrature[2]) / ARCSEC < 1.0, r.quadrature / ARCSEC

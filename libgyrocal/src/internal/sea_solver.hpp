@@ -91,6 +91,8 @@ private:
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
     // lines[0..n_lines) other than lines[skip].
     bool kept(double f, const double *lines, int n_lines, int skip = -1) const;
+    // f within guard_dc_ of 0 Hz or guard_ of any harmonic h f0 (h >= 1), Hz
+    bool near_harmonic(double f, double f0) const;
     double noise_floor(const double *x);
 
     const EstimatorSetup *setup_ = nullptr;
