@@ -81,7 +81,7 @@ def test_scale_factor_rows_against_simulator_truth(capsys, tmp_path):
     # the angle rows keep their format (new key appended), the scale factors come apart
     assert [r["angle"] for r in doc["rows"]] == [f"m_{k}" for k in ("xy", "xz", "yx", "yz", "zx", "zy")]
     for r in doc["rows"]:
-        assert list(r) == OLD_ANGLE_KEYS + ["implausible"]
+        assert list(r) == OLD_ANGLE_KEYS + ["implausible", "crb_sea_arcsec", "rms_over_crb_sea"]
     rows = {r["scale_factor"]: r for r in doc["scale_factor_rows"]}
     assert list(rows) == ["k_x", "k_y", "k_z"]
     # the same runs, calibrated here: error = estimate - the simulator's truth

@@ -11,6 +11,12 @@ the same :class:`gyrocal.Solver` (couplings predicted from the true M, std = the
 so are the scale factors' (the solver's ``scale_factor_std``: ``k_i = |M_i| - 1``).  It
 ignores the other noise sources of the simulator (bias drift, lock error, quantisation), so
 it is a lower bound.
+
+Where the sea has a continuous spectrum (``swell``), a gyro also senses at the dither frequency
+rates no other gyro measures (the platform's residual tilt, the heading): noise to every
+estimator.  The table then adds ``CRBsea``, the same bound with that density added
+(:mod:`.sea_bound`), and ``RMS/CRBsea``; for every other scenario the two bounds are equal and
+the columns are left out.
 """
 from __future__ import annotations
 
@@ -23,6 +29,7 @@ import numpy as np
 
 from .._names import ANGLE_NAMES, AXES
 from .progress import ProgressBar
+from .sea_bound import sea_coupling_crb
 
 if TYPE_CHECKING:
     from ..solver import Solution
@@ -69,44 +76,46 @@ def _direction(axis, psi_rad: float) -> np.ndarray:
     return np.array([c * a[0] + s * a[1], -s * a[0] + c * a[1], a[2]])   # Rz(psi)^T a
 
 
-def _crb_solution(session) -> "Solution | None":
-    """The solver's solution for couplings predicted from the true M with std = their CRB;
-    None without white noise (no finite positive CRB)."""
+def _crb_solution(session, coupling_std=None) -> "Solution | None":
+    """The solver's solution for couplings predicted from the true M with std = their CRB
+    (``coupling_std``: per experiment a scalar or a ``(3,)`` per channel; default the white-noise
+    :func:`coupling_crb`); None without a finite positive CRB (no white noise)."""
     from .. import Solver
 
-    crb = coupling_crb(session)
-    if not all(np.isfinite(crb)) or not all(c > 0 for c in crb):
+    crb = coupling_crb(session) if coupling_std is None else coupling_std
+    crb = [np.broadcast_to(np.asarray(sd, float), (3,)) for sd in crb]
+    if not all(np.all(np.isfinite(sd)) and np.all(sd > 0) for sd in crb):
         return None
     s = Solver()
     M = np.asarray(session.truth.M, float)
     for e, sd in zip(session.experiments, crb):
         psi = math.radians(e.psi_deg)
-        s.add(e.dither_axis, psi, M @ _direction(e.dither_axis, psi), np.full(3, sd))
+        s.add(e.dither_axis, psi, M @ _direction(e.dither_axis, psi), np.array(sd))
     return s.solve()
 
 
-def angle_crb(session) -> dict:
+def angle_crb(session, coupling_std=None) -> dict:
     """CRB (arcsec) of each misalignment angle for this session's plan; NaN if unobservable
-    or without white noise."""
+    or without white noise.  ``coupling_std`` as in :func:`_crb_solution`."""
     from ..calibration import ARCSEC_PER_RAD
 
-    sol = _crb_solution(session)
+    sol = _crb_solution(session, coupling_std)
     if sol is None:
         return {k: math.nan for k in ANGLES}
     return {k: sol.misalignment_std_rad[k] * ARCSEC_PER_RAD for k in ANGLES}
 
 
-def scale_factor_crb(session) -> dict:
+def scale_factor_crb(session, coupling_std=None) -> dict:
     """CRB (ppm) of each scale-factor error ``k_x, k_y, k_z`` for this session's plan, by the
     same propagation as :func:`angle_crb`; NaN if unobservable or without white noise."""
-    sol = _crb_solution(session)
+    sol = _crb_solution(session, coupling_std)
     if sol is None:
         return {a: math.nan for a in SCALES}
     return {a: sol.scale_factor_std[a] * 1e6 if sol.observable[f"scale_{a}"] else math.nan
             for a in SCALES}
 
 
-def _stats(err: np.ndarray, sig: np.ndarray, c: float) -> dict:
+def _stats(err: np.ndarray, sig: np.ndarray, c: float, c_sea: float = math.nan) -> dict:
     """Bias, RMS, max|e|, mean sigma, RMS/CRB, coverage over the runs with a finite error
     (an unobservable scale factor has none)."""
     have = np.isfinite(err)
@@ -123,19 +132,23 @@ def _stats(err: np.ndarray, sig: np.ndarray, c: float) -> dict:
         "mean_sigma": float(np.mean(sig[ok])) if ok.any() else math.nan,
         "crb": float(c),
         "rms_over_crb": rms / c if (c > 0 and math.isfinite(c)) else math.nan,
+        "crb_sea": float(c_sea),
+        "rms_over_crb_sea": rms / c_sea if (c_sea > 0 and math.isfinite(c_sea)) else math.nan,
         "coverage95": float(np.mean(np.abs(err[ok]) <= Z95 * sig[ok])) if ok.any() else math.nan,
     }
 
 
 def _rows(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict, implausible: dict,
-          names: tuple, label: str, prefix: str, unit: str) -> list:
-    """Rows of the named parameters (``label`` = ``prefix`` + name, values in ``unit``)."""
+          names: tuple, label: str, prefix: str, unit: str, crb_sea: dict | None = None) -> list:
+    """Rows of the named parameters (``label`` = ``prefix`` + name, values in ``unit``);
+    ``crb_sea`` the bounds with the unmeasured sea (:mod:`.sea_bound`), default ``crb``."""
+    crb_sea = crb if crb_sea is None else crb_sea
     rows = []
     for method in errors:
         for k in names:
             err = np.array([_value(e[k]) for e in errors[method]], float)
             sig = np.array([_value(s[k]) for s in sigmas[method]], float)
-            st = _stats(err, sig, crb.get(k, math.nan))
+            st = _stats(err, sig, crb.get(k, math.nan), crb_sea.get(k, math.nan))
             # the key order is the CSV's column order: old columns first, new ones appended
             rows.append({
                 "method": method, label: f"{prefix}{k}", f"true_{unit}": float(truth[k]),
@@ -145,6 +158,7 @@ def _rows(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict, impl
                 f"crb_{unit}": st["crb"], "rms_over_crb": st["rms_over_crb"],
                 "coverage95": st["coverage95"],
                 "implausible": int(implausible.get(method, 0)),
+                f"crb_sea_{unit}": st["crb_sea"], "rms_over_crb_sea": st["rms_over_crb_sea"],
             })
     return rows
 
@@ -154,21 +168,21 @@ def _value(v: float | None) -> float:
 
 
 def summarise(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict,
-              implausible: dict | None = None) -> list:
+              implausible: dict | None = None, crb_sea: dict | None = None) -> list:
     """Table rows from per-method lists of per-run error and sigma dicts (arcsec).
 
     ``failed`` and ``implausible`` count per method the runs without a calibration: refused
     by the plausibility check (``implausible``) or failed for any other reason."""
     return _rows(errors, sigmas, crb, truth, failed, implausible or {}, ANGLES, "angle", "m_",
-                 "arcsec")
+                 "arcsec", crb_sea)
 
 
 def summarise_scale_factors(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict,
-                            implausible: dict | None = None) -> list:
+                            implausible: dict | None = None, crb_sea: dict | None = None) -> list:
     """As :func:`summarise` for the scale-factor errors ``k_x, k_y, k_z`` (ppm; a None value,
     unobservable, is left out of the statistics and of ``runs``)."""
     return _rows(errors, sigmas, crb, truth, failed, implausible or {}, SCALES, "scale_factor",
-                 "k_", "ppm")
+                 "k_", "ppm", crb_sea)
 
 
 def format_table(rows: list, scale_rows: list | None = None) -> str:
@@ -187,9 +201,14 @@ def _block(rows: list, label: str, unit: str, name: str, u: str) -> list:
 
     def h(word: str) -> str:
         return f"{word}[{u}]" if arcsec else f"{word}/{u}"
+    # the sea bound only where some sea is noise to every estimator (swell), so the tables
+    # of every other scenario read as they always did
+    sea = any(_differs(r["crb_" + unit], r["crb_sea_" + unit]) for r in rows)
     head = (f"{'method':<6} {name:<5} {h('true'):>8} {h('bias'):>9} "
             f"{h('RMS'):>8} {'max|e|' + (u if arcsec else ''):>8} {h('CRB'):>8} "
             f"{'RMS/CRB':>8} {'cover95':>8} {'runs':>5} {'implausible':>11}")
+    if sea:
+        head += f" {h('CRBsea'):>10} {'RMS/CRBsea':>10}"
     out = [head, "-" * len(head)]
     for r in rows:
         cover = r["coverage95"]
@@ -198,8 +217,17 @@ def _block(rows: list, label: str, unit: str, name: str, u: str) -> list:
                    f"{_num(r['bias_' + unit], 9, 4, '+')} {_num(r['rms_' + unit], 8, 4)} "
                    f"{_num(r['max_abs_' + unit], 8, 4)} {_num(r['crb_' + unit], 8, 4)} "
                    f"{_num(r['rms_over_crb'], 8, 2)} {cover} {r['runs']:5d} "
-                   f"{r['implausible']:11d}" + (f"  ({r['failed']} failed)" if r["failed"] else ""))
+                   f"{r['implausible']:11d}"
+                   + (f" {_num(r['crb_sea_' + unit], 10, 4)} {_num(r['rms_over_crb_sea'], 10, 2)}"
+                      if sea else "")
+                   + (f"  ({r['failed']} failed)" if r["failed"] else ""))
     return out
+
+
+def _differs(a: float, b: float) -> bool:
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.isfinite(a) != math.isfinite(b)
+    return abs(a - b) > 1e-9 * max(abs(a), abs(b))
 
 
 def format_footer(runs: int, calibrated: dict, implausible: dict, reasons: dict) -> str:
@@ -262,7 +290,7 @@ def run(args) -> int:
     reasons = {m: {} for m in methods}      # error class name -> runs, of the failed ones
     first_failure = {}
     first_implausible = {}
-    crb = k_crb = None
+    crb = k_crb = crb_sea = k_crb_sea = None
     truth = k_truth = None
     bar = ProgressBar(args.runs, label="montecarlo", enabled=not args.no_progress)
     with bar:
@@ -271,6 +299,9 @@ def run(args) -> int:
             if crb is None:
                 crb = angle_crb(session)
                 k_crb = scale_factor_crb(session)
+                sea_std = sea_coupling_crb(session, _used_samples)
+                crb_sea = angle_crb(session, sea_std)
+                k_crb_sea = scale_factor_crb(session, sea_std)
                 truth = dict(session.truth.misalignment_arcsec)
                 k_truth = dict(session.truth.scale_factor_ppm)
             for m in methods:
@@ -294,13 +325,17 @@ def run(args) -> int:
                                     else cal.scale_factor_ppm[a] - k_truth[a] for a in SCALES})
                 k_sigmas[m].append(dict(cal.scale_factor_sigma_ppm))
             bar.update(i + 1)
-    rows = summarise(errors, sigmas, crb, truth, failed, implausible)
-    k_rows = summarise_scale_factors(k_errors, k_sigmas, k_crb, k_truth, failed, implausible)
+    rows = summarise(errors, sigmas, crb, truth, failed, implausible, crb_sea)
+    k_rows = summarise_scale_factors(k_errors, k_sigmas, k_crb, k_truth, failed, implausible,
+                                     k_crb_sea)
     calibrated = {m: len(errors[m]) for m in methods}
     dur = f"{args.duration:g} s" if args.duration is not None else "the scenario's dither time"
     print(f"montecarlo: scenario {args.scenario}, {args.runs} runs (seeds {args.seed}.."
           f"{args.seed + args.runs - 1}), {dur} per experiment")
     print(format_table(rows, k_rows))
+    if any(_differs(crb[k], crb_sea[k]) for k in ANGLES):
+        print("CRBsea: the bound with the sea no other gyro measures at the dither frequency "
+              "(residual tilt, heading), docs/accuracy.md")
     print(format_footer(args.runs, calibrated, implausible, reasons))
     for m, msg in first_failure.items():
         print(f"{m}: {failed[m]} run(s) failed, first: {msg}", file=sys.stderr)
@@ -315,6 +350,7 @@ def run(args) -> int:
                "crb_arcsec": crb, "rows": rows,
                # added after the first readers: "rows" stays the six angles per method
                "crb_ppm": k_crb, "scale_factor_rows": k_rows,
+               "crb_sea_arcsec": crb_sea, "crb_sea_ppm": k_crb_sea,
                "outcomes": {m: {"calibrated": calibrated[m], "implausible": implausible[m],
                                 "failed": failed[m], "failed_by_error": dict(reasons[m])}
                             for m in methods}}
