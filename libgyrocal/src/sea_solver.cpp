@@ -285,15 +285,18 @@ double SeaSolver::noise_floor(const double *x) {
     return median_of(scratch_.data(), m);
 }
 
-// Every harmonic h f0 below f_top is guarded, not only the modelled h <= H: a line there cannot
-// be told from the dither's own harmonic, and its sideband columns times the dither angle's
-// harmonics reach f0 (a noise-free record took the 4th harmonic, 1e-10 rad/s, as a sea line and
-// moved the dither-axis coupling by 12.8"). Leaving it out costs nothing: over whole periods a
-// line at h f0 is orthogonal to the dither line.
+// The harmonics h f0 up to H + 2 are guarded, not only the modelled h <= H: a line at (H+1) f0
+// or (H+2) f0 has dither-sideband columns (times theta, theta^2) on the modelled harmonics, and
+// through the dither angle's own harmonics on f0 (a noise-free record took the earth rate's 4th
+// harmonic, 1e-10 rad/s, as a sea line and moved the dither-axis coupling by 12.8"). Leaving such
+// a line out costs nothing: over whole periods it is orthogonal to the dither line. Higher
+// harmonics stay searchable: a line found there has no column near f0 or the harmonics, and
+// guarding them made the search stop early on their leakage (docs, "Line search").
 bool SeaSolver::near_harmonic(double f, double f0) const {
     if (!(f >= guard_dc_)) return true;
+    const double top = setup_->cfg.harmonics + 2.0;
     const double h = std::nearbyint(f / f0);
-    for (double k = std::fmax(1.0, h - 1.0); k <= h + 1.0; k += 1.0)
+    for (double k = std::fmax(1.0, h - 1.0); k <= std::fmin(h + 1.0, top); k += 1.0)
         if (!(std::fabs(f - k * f0) >= guard_)) return true;
     return false;
 }

@@ -56,7 +56,7 @@ def test_noise_free_record_finds_no_line_on_a_dither_harmonic_above_H():
     # residual, the line search used to take that harmonic (0.2 Hz = 4 f0, above the modelled
     # H = 3) as a sea line; the line's dither-sideband columns times the dither angle's own
     # 3rd harmonic reach f0, and the dither-axis coupling moved by 12.8" with its quadrature off
-    # by 0.1 rad. No sea line can be told from a dither harmonic, modelled or not.
+    # by 0.1 rad. No sea line can be told from a dither harmonic.
     session = sim.simulate("lab", seed=0, duration_s=600,
                            overrides={"noise": False, "gyro_lsb_rad_s": 0.0,
                                       "encoder_lsb_arcsec": 0.0, "ff_lag_s": 0.0})
@@ -70,8 +70,10 @@ def test_noise_free_record_finds_no_line_on_a_dither_harmonic_above_H():
         T = r.periods * exp.dither_period_s
         for lines in r.lines_hz:
             for f in lines:
+                # the default H = 3: harmonics up to H + 2 are guarded (their line columns
+                # reach the modelled harmonics and f0), higher ones stay searchable
                 h = round(f / f0)
-                assert abs(f - h * f0) >= 0.5 / T, (exp.name, f, h)
+                assert h > 5 or abs(f - h * f0) >= 0.5 / T, (exp.name, f, h)
         err = (r.coupling - coupling_truth(session, exp)) / ARCSEC
         # what is left is the interval mean's sinc(w0 dt / 2): 4e-7 of the coupling, 0.085"
         assert np.all(np.abs(err) < 0.2), (exp.name, err)

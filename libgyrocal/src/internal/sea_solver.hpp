@@ -91,7 +91,7 @@ private:
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
     // lines[0..n_lines) other than lines[skip].
     bool kept(double f, const double *lines, int n_lines, int skip = -1) const;
-    // f within guard_dc_ of 0 Hz or guard_ of any harmonic h f0 (h >= 1), Hz
+    // f within guard_dc_ of 0 Hz or guard_ of a harmonic h f0, 1 <= h <= H + 2, Hz
     bool near_harmonic(double f, double f0) const;
     double noise_floor(const double *x);
 

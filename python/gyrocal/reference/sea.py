@@ -184,25 +184,26 @@ def _collides(f, g: float, excl: float):
     return np.abs(np.asarray(f, dtype=float) - g) < excl
 
 
-def _near_harmonic(f, f0: float, guard: float, guard_dc: float):
-    """True where f is within guard_dc of 0 Hz or within guard of any harmonic h f0, h >= 1:
-    every harmonic below f_top, not only the modelled ones (docs, "Line search")."""
+def _near_harmonic(f, f0: float, guard: float, guard_dc: float, harmonics: int):
+    """True where f is within guard_dc of 0 Hz or within guard of a harmonic h f0 with
+    1 <= h <= H + 2: the modelled ones and the two whose line columns reach them (docs,
+    "Line search")."""
     f = np.asarray(f, dtype=float)
     h = np.rint(f / f0)
     near = ~(f >= guard_dc)
     for dk in (-1.0, 0.0, 1.0):
         k = h + dk
-        near |= (k >= 1.0) & ~(np.abs(f - k * f0) >= guard)
+        near |= (k >= 1.0) & (k <= harmonics + 2.0) & ~(np.abs(f - k * f0) >= guard)
     return near
 
 
 def _kept(f: float, config: EstimatorConfig, f_top: float, lines: list[float], excl: float,
           guard: float, guard_dc: float, skip: int = -1) -> bool:
     """The spacing rule (docs): inside (0, f_top), at least guard (guard_dc at 0 Hz) from every
-    harmonic h f0, h >= 0, and at least excl from every line but lines[skip]."""
+    harmonic h f0, h = 0..H+2, and at least excl from every line but lines[skip]."""
     if not (0.0 < f < f_top):
         return False
-    if bool(_near_harmonic(f, config.f0, guard, guard_dc)):
+    if bool(_near_harmonic(f, config.f0, guard, guard_dc, config.harmonics)):
         return False
     return not any(bool(_collides(f, g, excl)) for k, g in enumerate(lines) if k != skip)
 
@@ -286,7 +287,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     guard_dc = max(0.05 * f0, 2.0 / T_rec)
     guard = 0.5 / T_rec
     excl = max(0.01 * f0, 1.0 / T_rec)
-    base_mask = (freqs > 0) & (freqs < f_top) & ~_near_harmonic(freqs, f0, guard, guard_dc)
+    base_mask = (freqs > 0) & (freqs < f_top) & ~_near_harmonic(freqs, f0, guard, guard_dc, config.harmonics)
 
     def periodogram(x, weight=v):
         spec = np.zeros(nfft)
