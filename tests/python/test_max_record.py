@@ -43,3 +43,16 @@ def test_a_pickle_asking_for_a_huge_record_is_refused():
     # the untouched pickle loads, and runs as the original
     back = pickle.loads(blob)
     assert back.config["max_record_s"] == 32.0
+
+
+@pytest.mark.parametrize("value", [43200.000001, 86400.0, math.inf])
+def test_reference_refuses_what_the_c_library_refuses(value):
+    # the pure-numpy reference mirrors the C configuration checks, this limit included
+    from gyrocal.reference.common import MAX_RECORD_S, EstimatorConfig
+
+    assert MAX_RECORD_S == 43200.0
+    EstimatorConfig(**BASE, max_record_s=43200.0)   # the limit itself is allowed
+    with pytest.raises(ValueError, match="max_record_s"):
+        EstimatorConfig(**BASE, max_record_s=value)
+    with pytest.raises(gyrocal.InvalidInputError, match="max_record_s"):
+        DitherEstimator(**BASE, max_record_s=value)

@@ -75,6 +75,11 @@ def _is_int(x) -> bool:
     return isinstance(x, (int, np.integer)) and not isinstance(x, bool)
 
 
+#: Longest ``max_record_s``, s: the C header's ``GYROCAL_MAX_RECORD_S`` (12 h), which the C library
+#: checks before allocating the sea record; the reference refuses the same configurations.
+MAX_RECORD_S = 43200.0
+
+
 @dataclass(frozen=True)
 class EstimatorConfig:
     sample_rate_hz: float
@@ -152,6 +157,9 @@ class EstimatorConfig:
         if not (isinstance(self.line_false_alarm, (int, float)) and 0 < self.line_false_alarm < 1):
             raise ValueError(f"line_false_alarm must be in (0, 1), got {self.line_false_alarm!r}")
         positive("max_record_s")
+        if not self.max_record_s <= MAX_RECORD_S:
+            raise ValueError(f"max_record_s {self.max_record_s!r} s is beyond {MAX_RECORD_S} s "
+                             "(GYROCAL_MAX_RECORD_S)")
         positive("block_s")
         if not _is_int(self.min_periods) or self.min_periods < 0:
             raise ValueError(f"min_periods must be an integer >= 0, got {self.min_periods!r}")
