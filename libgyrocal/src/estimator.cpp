@@ -313,24 +313,35 @@ gyrocal_status gyrocal_estimator_push(gyrocal_estimator *e, size_t n, const doub
         // sample order. ls: a run may span blocks and periods.
         const int64_t room = paper ? e->clock.period_room() : static_cast<int64_t>(kRun);
         const int run = static_cast<int>(std::min(std::min(static_cast<int64_t>(n - i), room), static_cast<int64_t>(kRun)));
+        const double *theta_in = dither_rad + static_cast<ptrdiff_t>(i) * dither_stride;
+        const double *gyro_in = gyro_rad_s + static_cast<ptrdiff_t>(i) * gyro_row_stride;
+        // Contiguous input: the run's clean prefix (times on the grid, values finite and
+        // unsaturated, no spike) is checked and spike-tested in one pass; the rest, from the
+        // first sample that is not clean, by the separate check and spike test below.
+        int clean = 0;
         GatherResult g;
 #if GYROCAL_HAVE_DISPATCH
-        if (direct)
-            g = nch == 1   ? check_contiguous_avx2<1>(in, i, run, t_first, n_total, dt, tol, limit, bad)
-                : nch == 2 ? check_contiguous_avx2<2>(in, i, run, t_first, n_total, dt, tol, limit, bad)
-                           : check_contiguous_avx2<3>(in, i, run, t_first, n_total, dt, tol, limit, bad);
-        else
+        if (direct) {
+            const gyrocal::SpikeFilter::TimeGrid grid{t_s + i, t_first, n_total, dt, tol};
+            clean = e->spikes.scan_clean_rows(run, grid, theta_in, gyro_in, limit);
+            std::memset(bad, 0, static_cast<size_t>(clean));
+            const size_t from = i + static_cast<size_t>(clean);
+            const int rest = run - clean;
+            const int64_t m = n_total + clean;
+            g = nch == 1   ? check_contiguous_avx2<1>(in, from, rest, t_first, m, dt, tol, limit, bad + clean)
+                : nch == 2 ? check_contiguous_avx2<2>(in, from, rest, t_first, m, dt, tol, limit, bad + clean)
+                           : check_contiguous_avx2<3>(in, from, rest, t_first, m, dt, tol, limit, bad + clean);
+        } else
 #endif
             g = gather_any(paper, nch, in, i, run, t_first, n_total, dt, tol, limit, staged,
                            staged_theta, bad);
-        const int done = g.done;
+        const int done = clean + g.done;
         e->n_nonfinite += g.nonfinite;
         e->n_saturated += g.saturated;
         // Spikes are marked bad before the regression and the lock-in see the run.
-        const double *theta_in = dither_rad + static_cast<ptrdiff_t>(i) * dither_stride;
-        const double *gyro_in = gyro_rad_s + static_cast<ptrdiff_t>(i) * gyro_row_stride;
-        const int spikes = e->spikes.scan(done, theta_in, dither_stride, gyro_in, gyro_row_stride,
-                                          gyro_channel_stride, limit, bad);
+        const int spikes = e->spikes.scan(g.done, theta_in + static_cast<ptrdiff_t>(clean) * dither_stride,
+                                          dither_stride, gyro_in + static_cast<ptrdiff_t>(clean) * gyro_row_stride,
+                                          gyro_row_stride, gyro_channel_stride, limit, bad + clean);
         e->n_spikes += spikes;
         if (done < run) {
             status = GYROCAL_E_TIME;

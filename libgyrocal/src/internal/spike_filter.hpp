@@ -37,6 +37,7 @@ public:
     static constexpr double kMedianFactor = 6.0;         // ~14 sigma for Gaussian noise
     static constexpr double kQuantumFactor = 16.0;       // |r| of rounding alone is <= 2 q
     static constexpr int kMaxRun = 3;                    // a longer run is a level change
+    static constexpr double kRoundingFloor = 0x1p-36;    // ~1.5e-11, 3e4 x the rounding of r
 
     // n_series: the dither angle followed by the gyro channels (<= kMaxSeries).
     void configure(int n_series);
@@ -49,6 +50,23 @@ public:
     int scan(int count, const double *dither, std::ptrdiff_t dither_stride, const double *gyro,
              std::ptrdiff_t row_stride, std::ptrdiff_t channel_stride, double limit,
              unsigned char *bad);
+
+    // push()'s timestamp test of a run: sample j is on the grid when
+    // |t[j] - (t_first + double(m0 + j) dt)| <= tol.
+    struct TimeGrid {
+        const double *t;  // the run's times, contiguous (s)
+        double t_first;   // s, time of sample 0 of the record
+        int64_t m0;       // the run's first sample, counted from sample 0 of the record
+        double dt, tol;   // s
+    };
+    // Contiguous rows (dither stride 1, rows of exactly n_series - 1 gyro values), AVX2 CPUs:
+    // push()'s time and value checks and the spike test in one pass over the common case.
+    // Scans, exactly as scan() would, the longest prefix of the `count` samples that are on
+    // the time grid, finite, below `limit` and no spike, and returns its length (0 when a
+    // history is not warm or the CPU has no AVX2). The caller checks and scans the rest, from
+    // the first sample that is not clean, the separate way; bad[] of the prefix is all 0.
+    int scan_clean_rows(int count, const TimeGrid &grid, const double *dither, const double *gyro,
+                        double limit);
 
     // Saved state (estimator_state.cpp): every field below but n_series_ (configure's).
     // load() refuses (false, message in r) a state that has not scanned exactly `used`
@@ -67,8 +85,11 @@ private:
     // The same for contiguous input (dither stride 1, rows of exactly NCH values): four
     // samples per step once two samples of the call have passed (their history is then the
     // input itself), single samples around group ends and after a failed group of four.
-    template <int NCH>
-    int run_rows_avx2(int j, int end, const double *dither, const double *gyro, double limit);
+    // Timed (scan_clean_rows): each sample's time is checked too, and the first sample off
+    // the grid ends the call like one that needs the exact step (spike_rows_avx2.cpp).
+    template <int NCH, bool Timed>
+    int run_rows_avx2(int j, int end, const double *dither, const double *gyro, double limit,
+                      const TimeGrid *grid);
     void end_sample();  // advances m_, closes groups and windows
     void close_window();
 
