@@ -59,10 +59,12 @@ target_link_libraries(gyrocal_objects PRIVATE $<BUILD_INTERFACE:Eigen3::Eigen>)
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/src/lockin.cpp
   PROPERTIES COMPILE_OPTIONS "-ffp-contract=fast")
 # The compensator promises bitwise identical results on every path (scalar, SSE2, AVX2,
-# AVX-512, streaming or not), and so do the ls push's lane sums (block_lanes.cpp): no
+# AVX-512, streaming or not), and so do the ls push's lane sums (block_lanes.cpp) and the
+# fused time check (spike_rows_avx2.cpp, t_first + m dt as the scalar check rounds it): no
 # multiply-add may be fused, whatever target or -march.
 set_source_files_properties(
   ${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/src/block_lanes.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/src/spike_rows_avx2.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/src/compensator.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/libgyrocal/src/compensator_kernels.cpp
   PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")

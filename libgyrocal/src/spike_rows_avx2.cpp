@@ -105,18 +105,21 @@ __attribute__((target("avx2"))) int SpikeFilter::run_rows_avx2(int j, int end, c
                 for (int c = 0; c < NCH; ++c)
                     _mm_prefetch(reinterpret_cast<const char *>(g + NCH * kAhead + 8 * c), _MM_HINT_T0);
             }
+            // a <= min(T, DBL_MAX) also says the value is finite (the history is, and x - p is
+            // inf or NaN for a non-finite x), so a value needs no test of its own but the
+            // saturation limit, taken on the largest magnitude (a maximum of finite values is
+            // exact; a non-finite one has failed its a test).
             const __m256d vd = _mm256_loadu_pd(d), d1 = _mm256_loadu_pd(d - 1);
             const __m256d ad = _mm256_and_pd(_mm256_sub_pd(vd, _mm256_sub_pd(_mm256_add_pd(d1, d1), _mm256_loadu_pd(d - 2))), abs_mask);
-            __m256d ok = _mm256_and_pd(_mm256_cmp_pd(_mm256_and_pd(vd, abs_mask), inf, _CMP_LT_OQ),
-                                       _mm256_cmp_pd(ad, thr_d, _CMP_LE_OQ));
-            __m256d vg[NCH], ag[NCH];
+            __m256d ok = _mm256_cmp_pd(ad, thr_d, _CMP_LE_OQ);
+            __m256d ag[NCH], vmax = _mm256_setzero_pd();
             for (int k = 0; k < NCH; ++k) {
-                vg[k] = _mm256_loadu_pd(g + 4 * k);
-                const __m256d g1 = _mm256_loadu_pd(g + 4 * k - NCH);
-                ag[k] = _mm256_and_pd(_mm256_sub_pd(vg[k], _mm256_sub_pd(_mm256_add_pd(g1, g1), _mm256_loadu_pd(g + 4 * k - 2 * NCH))), abs_mask);
-                ok = _mm256_and_pd(ok, _mm256_cmp_pd(_mm256_and_pd(vg[k], abs_mask), lim_g, _CMP_LT_OQ));
+                const __m256d vg = _mm256_loadu_pd(g + 4 * k), g1 = _mm256_loadu_pd(g + 4 * k - NCH);
+                ag[k] = _mm256_and_pd(_mm256_sub_pd(vg, _mm256_sub_pd(_mm256_add_pd(g1, g1), _mm256_loadu_pd(g + 4 * k - 2 * NCH))), abs_mask);
+                vmax = _mm256_max_pd(vmax, _mm256_and_pd(vg, abs_mask));
                 ok = _mm256_and_pd(ok, _mm256_cmp_pd(ag[k], thr_g[k], _CMP_LE_OQ));
             }
+            ok = _mm256_and_pd(ok, _mm256_cmp_pd(vmax, lim_g, _CMP_LT_OQ));
             if (Timed) {
                 const __m256d m = _mm256_add_pd(_mm256_set1_pd(static_cast<double>(m0 + j)), steps);
                 const __m256d dev = _mm256_and_pd(
