@@ -7,7 +7,8 @@
  *   cc -O2 -o compare_builds bench/compare_builds.c -Ilibgyrocal/include -ldl -lm
  *   taskset -c 0 ./compare_builds OLD/libgyrocal.so NEW/libgyrocal.so ls|plain|paper LINES [REPS]
  *
- * The record is bench_estimator.c's (1e6 samples, 3 channels, one push call). FLUSH_MB=N
+ * The record is bench_estimator.c's (1e6 samples, 3 channels, one push call; PUSH_N=N for
+ * another length). FLUSH_MB=N
  * writes N MB between pushes so the record comes from memory, as in bench_python.py, where
  * the numpy+scipy pipeline evicts it (this machine's L3 holds the 40 MB record otherwise).
  * Prints per build the minimum and median ns/sample and the ratios A/B (of the minima, and the
@@ -66,7 +67,8 @@ int main(int argc, char **argv) {
     int reps = argc > 5 ? atoi(argv[5]) : 11;
     if (reps < 1) reps = 1;
     if (reps > MAX_REPS) reps = MAX_REPS;
-    const size_t n = 1000000;
+    /* PUSH_N=N: N samples instead of 1e6 (e.g. 40000, 1.6 MB, to see the push in L2). */
+    const size_t n = getenv("PUSH_N") ? (size_t)atol(getenv("PUSH_N")) : 1000000;
     const double fs = 100.0, period = 20.0, theta0 = 5.0 * M_PI / 180.0, settle = 20.0, t0 = 1000.0;
     const double coupling[3] = {1.0e-4, -6.0e-5, 2.0e-5}, w0 = 2.0 * M_PI / period;
     double *t = malloc(n * sizeof *t), *dither = malloc(n * sizeof *dither);

@@ -194,6 +194,13 @@ void LockIn::run_sections(int n, const double *gyro, int row_stride, int row_val
 }
 
 #if GYROCAL_HAVE_DISPATCH
+// Samples ahead that the SIMD loops prefetch into L2: the push checks a run (reading it from
+// memory, usually) and then hands it to this loop, which computes ~4 ns per sample without
+// touching new lines; fetching the run after next meanwhile overlaps the memory traffic with
+// that arithmetic (-9 to -13 % on the paper push of a record read from memory; the check's own
+// prefetch, one run ahead into L1, then finds it in L2). A prefetch never faults.
+constexpr int kPrefetchAhead = 512;
+
 // AVX2+FMA: the six lanes are [I0 I1 I2 Q0] and [Q1 Q2 0 0]. The recurrence is run_body's,
 // operation for operation, written with vectors held by value: the auto-vectorised run_body
 // keeps its state arrays in memory, so every loop-carried value went through a store and a
@@ -240,6 +247,8 @@ __attribute__((target("avx2,fma"))) void LockIn::run_sections_avx2(int n, const 
             tacc = 0.0;
             left = block;
         }
+        _mm_prefetch(reinterpret_cast<const char *>(gyro + static_cast<ptrdiff_t>(row_stride) * (i + kPrefetchAhead)), _MM_HINT_T1);
+        _mm_prefetch(reinterpret_cast<const char *>(th + i + kPrefetchAhead), _MM_HINT_T1);
         const __m256d row = _mm256_maskload_pd(gyro + static_cast<ptrdiff_t>(row_stride) * i, row_mask);  // [g0 g1 g2 0]
         const __m256d g_lo = _mm256_permute4x64_pd(row, 0x24);              // [g0 g1 g2 g0]
         const __m256d g_hi = _mm256_permute4x64_pd(row, 0xF9);              // [g1 g2 0 0]
@@ -351,6 +360,9 @@ __attribute__((target("avx512f"))) void LockIn::run_sections_avx512(int n, const
             tacc = 0.0;
             left = block;
         }
+        // The run after next into L2 while this loop computes (kPrefetchAhead).
+        _mm_prefetch(reinterpret_cast<const char *>(gyro + static_cast<ptrdiff_t>(row_stride) * (i + kPrefetchAhead)), _MM_HINT_T1);
+        _mm_prefetch(reinterpret_cast<const char *>(th + i + kPrefetchAhead), _MM_HINT_T1);
         const __m512d g = _mm512_maskz_permutexvar_pd(0xFF, spread, _mm512_maskz_loadu_pd(row_mask, gyro + static_cast<ptrdiff_t>(row_stride) * i));
         __m512d x = _mm512_mul_pd(g, ref);
         if (bad[i]) x = held;  // rare: a branch costs less than a blend every sample

@@ -247,9 +247,9 @@ int SpikeFilter::scan(int count, const double *dither, std::ptrdiff_t dither_str
             const int end = static_cast<int>(std::min<int64_t>(count, j + (kWindow - m_ % kWindow)));
             const int from = j;
             if (!rows) j = run_avx2(j, end, dither, dither_stride, gyro, row_stride, channel_stride, limit);
-            else if (ns == 2) j = run_rows_avx2<1, false>(j, end, dither, gyro, limit, nullptr);
-            else if (ns == 3) j = run_rows_avx2<2, false>(j, end, dither, gyro, limit, nullptr);
-            else j = run_rows_avx2<3, false>(j, end, dither, gyro, limit, nullptr);
+            else if (ns == 2) j = run_rows_avx2<1, false, true>(j, end, dither, gyro, limit, nullptr);
+            else if (ns == 3) j = run_rows_avx2<2, false, true>(j, end, dither, gyro, limit, nullptr);
+            else j = run_rows_avx2<3, false, true>(j, end, dither, gyro, limit, nullptr);
             if (j > from && m_ % kWindow == 0) close_window();
             if (j == end) continue;
             // else sample j needs the exact step

@@ -54,7 +54,7 @@ __attribute__((target("avx2"), always_inline)) inline __m256d sample_vector(cons
 }
 }  // namespace
 
-template <int NCH, bool Timed>
+template <int NCH, bool Timed, bool Limited>
 __attribute__((target("avx2"))) int SpikeFilter::run_rows_avx2(int j, int end, const double *dither,
                                                                const double *gyro, double limit,
                                                                const TimeGrid *grid) {
@@ -85,7 +85,9 @@ __attribute__((target("avx2"))) int SpikeFilter::run_rows_avx2(int j, int end, c
     const double tol = Timed ? grid->tol : 0.0;
     const int64_t m0 = Timed ? grid->m0 : 0;
     const __m256d v_t0 = _mm256_set1_pd(t_first), v_dt = _mm256_set1_pd(dt), v_tol = _mm256_set1_pd(tol);
-    const __m256d steps = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
+    // m0 + j + (0, 1, 2, 3), moved with j (integers below 2^53: every sum is exact)
+    __m256d m4 = _mm256_add_pd(_mm256_set1_pd(static_cast<double>(m0 + j)), _mm256_set_pd(3.0, 2.0, 1.0, 0.0));
+    const __m256d four = _mm256_set1_pd(4.0), one = _mm256_set1_pd(1.0);
     const int start = j;
     bool h_stale = false;  // h1, h2 not kept since the last group of four: they are the input
     int singles = 0;       // samples to take singly (after a group of four that failed)
@@ -107,8 +109,8 @@ __attribute__((target("avx2"))) int SpikeFilter::run_rows_avx2(int j, int end, c
             }
             // a <= min(T, DBL_MAX) also says the value is finite (the history is, and x - p is
             // inf or NaN for a non-finite x), so a value needs no test of its own but the
-            // saturation limit, taken on the largest magnitude (a maximum of finite values is
-            // exact; a non-finite one has failed its a test).
+            // saturation limit (Limited: limit < inf), taken on the largest magnitude (a maximum
+            // of finite values is exact; a non-finite one has failed its a test).
             const __m256d vd = _mm256_loadu_pd(d), d1 = _mm256_loadu_pd(d - 1);
             const __m256d ad = _mm256_and_pd(_mm256_sub_pd(vd, _mm256_sub_pd(_mm256_add_pd(d1, d1), _mm256_loadu_pd(d - 2))), abs_mask);
             __m256d ok = _mm256_cmp_pd(ad, thr_d, _CMP_LE_OQ);
@@ -116,14 +118,13 @@ __attribute__((target("avx2"))) int SpikeFilter::run_rows_avx2(int j, int end, c
             for (int k = 0; k < NCH; ++k) {
                 const __m256d vg = _mm256_loadu_pd(g + 4 * k), g1 = _mm256_loadu_pd(g + 4 * k - NCH);
                 ag[k] = _mm256_and_pd(_mm256_sub_pd(vg, _mm256_sub_pd(_mm256_add_pd(g1, g1), _mm256_loadu_pd(g + 4 * k - 2 * NCH))), abs_mask);
-                vmax = _mm256_max_pd(vmax, _mm256_and_pd(vg, abs_mask));
+                if (Limited) vmax = _mm256_max_pd(vmax, _mm256_and_pd(vg, abs_mask));
                 ok = _mm256_and_pd(ok, _mm256_cmp_pd(ag[k], thr_g[k], _CMP_LE_OQ));
             }
-            ok = _mm256_and_pd(ok, _mm256_cmp_pd(vmax, lim_g, _CMP_LT_OQ));
+            if (Limited) ok = _mm256_and_pd(ok, _mm256_cmp_pd(vmax, lim_g, _CMP_LT_OQ));
             if (Timed) {
-                const __m256d m = _mm256_add_pd(_mm256_set1_pd(static_cast<double>(m0 + j)), steps);
                 const __m256d dev = _mm256_and_pd(
-                    _mm256_sub_pd(_mm256_loadu_pd(times + j), _mm256_add_pd(v_t0, _mm256_mul_pd(m, v_dt))), abs_mask);
+                    _mm256_sub_pd(_mm256_loadu_pd(times + j), _mm256_add_pd(v_t0, _mm256_mul_pd(m4, v_dt))), abs_mask);
                 ok = _mm256_and_pd(ok, _mm256_cmp_pd(dev, v_tol, _CMP_LE_OQ));
             }
             if (_mm256_movemask_pd(ok) != 0xF) {
@@ -134,6 +135,7 @@ __attribute__((target("avx2"))) int SpikeFilter::run_rows_avx2(int j, int end, c
             for (int k = 0; k < NCH; ++k) gmax_g[k] = _mm256_max_pd(gmax_g[k], ag[k]);
             h_stale = true;
             j += 4;
+            if (Timed) m4 = _mm256_add_pd(m4, four);
             left -= 4;
             if (left == 0) {
                 // Sample j-1 ended the group: its maxima, and its quantum candidates.
@@ -183,6 +185,7 @@ __attribute__((target("avx2"))) int SpikeFilter::run_rows_avx2(int j, int end, c
         h2 = h1;
         h1 = v;
         ++j;
+        if (Timed) m4 = _mm256_add_pd(m4, one);
     }
     if (h_stale) {
         h1 = sample_vector<NCH>(dither, gyro, j - 1);
@@ -198,9 +201,9 @@ __attribute__((target("avx2"))) int SpikeFilter::run_rows_avx2(int j, int end, c
     return j;
 }
 
-template int SpikeFilter::run_rows_avx2<1, false>(int, int, const double *, const double *, double, const TimeGrid *);
-template int SpikeFilter::run_rows_avx2<2, false>(int, int, const double *, const double *, double, const TimeGrid *);
-template int SpikeFilter::run_rows_avx2<3, false>(int, int, const double *, const double *, double, const TimeGrid *);
+template int SpikeFilter::run_rows_avx2<1, false, true>(int, int, const double *, const double *, double, const TimeGrid *);
+template int SpikeFilter::run_rows_avx2<2, false, true>(int, int, const double *, const double *, double, const TimeGrid *);
+template int SpikeFilter::run_rows_avx2<3, false, true>(int, int, const double *, const double *, double, const TimeGrid *);
 
 int SpikeFilter::scan_clean_rows(int count, const TimeGrid &grid, const double *dither, const double *gyro,
                                  double limit) {
@@ -213,22 +216,27 @@ int SpikeFilter::scan_clean_rows(int count, const TimeGrid &grid, const double *
         // Up to the window's end: the threshold is constant inside a window (as scan()).
         const int end = static_cast<int>(std::min<int64_t>(count, j + (kWindow - m_ % kWindow)));
         const int from = j;
-        if (ns == 2) j = run_rows_avx2<1, true>(j, end, dither, gyro, limit, &grid);
-        else if (ns == 3) j = run_rows_avx2<2, true>(j, end, dither, gyro, limit, &grid);
-        else j = run_rows_avx2<3, true>(j, end, dither, gyro, limit, &grid);
+        // No saturation limit (the default): the a tests alone say that every value is finite.
+        const bool limited = limit < kInf;
+        if (ns == 2) j = limited ? run_rows_avx2<1, true, true>(j, end, dither, gyro, limit, &grid)
+                                 : run_rows_avx2<1, true, false>(j, end, dither, gyro, limit, &grid);
+        else if (ns == 3) j = limited ? run_rows_avx2<2, true, true>(j, end, dither, gyro, limit, &grid)
+                                      : run_rows_avx2<2, true, false>(j, end, dither, gyro, limit, &grid);
+        else j = limited ? run_rows_avx2<3, true, true>(j, end, dither, gyro, limit, &grid)
+                         : run_rows_avx2<3, true, false>(j, end, dither, gyro, limit, &grid);
         if (j > from && m_ % kWindow == 0) close_window();
         if (j < end) break;  // sample j is not clean
     }
     return j;
 }
 #else
-template <int NCH, bool Timed>
+template <int NCH, bool Timed, bool Limited>
 int SpikeFilter::run_rows_avx2(int j, int, const double *, const double *, double, const TimeGrid *) {
     return j;
 }
-template int SpikeFilter::run_rows_avx2<1, false>(int, int, const double *, const double *, double, const TimeGrid *);
-template int SpikeFilter::run_rows_avx2<2, false>(int, int, const double *, const double *, double, const TimeGrid *);
-template int SpikeFilter::run_rows_avx2<3, false>(int, int, const double *, const double *, double, const TimeGrid *);
+template int SpikeFilter::run_rows_avx2<1, false, true>(int, int, const double *, const double *, double, const TimeGrid *);
+template int SpikeFilter::run_rows_avx2<2, false, true>(int, int, const double *, const double *, double, const TimeGrid *);
+template int SpikeFilter::run_rows_avx2<3, false, true>(int, int, const double *, const double *, double, const TimeGrid *);
 
 int SpikeFilter::scan_clean_rows(int, const TimeGrid &, const double *, const double *, double) { return 0; }
 #endif

@@ -87,7 +87,8 @@ private:
     // input itself), single samples around group ends and after a failed group of four.
     // Timed (scan_clean_rows): each sample's time is checked too, and the first sample off
     // the grid ends the call like one that needs the exact step (spike_rows_avx2.cpp).
-    template <int NCH, bool Timed>
+    // Limited: limit < inf, tested in groups of four (else the spike test covers it).
+    template <int NCH, bool Timed, bool Limited>
     int run_rows_avx2(int j, int end, const double *dither, const double *gyro, double limit,
                       const TimeGrid *grid);
     void end_sample();  // advances m_, closes groups and windows
