@@ -6,8 +6,9 @@
  * four and a spike group are cut at every place), must give the same result struct, byte for
  * byte, for ls at sea, ls plain and paper on 1, 2 and 3 channels, with NaN, infinite,
  * saturated and spike cells at every position of a group of four and of a block, with period
- * lengths that are not a multiple of the block length, and with a dither beyond the range of
- * the kinematic tan polynomial (0.1 rad). */
+ * lengths that are not a multiple of the block length, with a dither beyond the range of
+ * the kinematic tan polynomial (0.1 rad), and without a saturation limit (the contiguous
+ * check's groups of four then leave finiteness to the spike test). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -17,7 +18,7 @@
 #include "testing.h"
 
 static const double ARCSEC = M_PI / 180.0 / 3600.0;
-static const double SATURATION = 0.5; /* rad/s */
+#define SATURATION 0.5 /* rad/s */
 
 typedef struct variant {
     const char *name;
@@ -25,6 +26,8 @@ typedef struct variant {
     double period_s;  /* s: 20.003 s is 2000.3 samples, so periods of 2000 and 2001 */
     double block_s;   /* s: 0.07 s is 7 samples, which divides neither */
     int bad_cells;    /* NaN / inf / saturated / spike cells */
+    double saturation_rad_s; /* 0: no limit (the default; the contiguous check then tests no
+                              * magnitude, the cells of 0.9 rad/s are spikes) */
 } variant;
 
 static unsigned next_random(unsigned *state) {
@@ -81,7 +84,7 @@ static gyrocal_estimator_config make_config(gyrocal_method method, int plain, in
     cfg.dither_amplitude_rad = v->theta0;
     cfg.dither_period_s = v->period_s;
     cfg.block_s = v->block_s;
-    cfg.saturation_rad_s = SATURATION;
+    cfg.saturation_rad_s = v->saturation_rad_s;
     if (plain) {
         cfg.kinematic_regressors = 0;
         cfg.max_lines = 0;
@@ -141,7 +144,8 @@ static void check_paths(const variant *v) {
             CHECK(memcmp(&whole, &strided_chunked, sizeof whole) == 0, what);  /* its chunks */
             /* The cells reached the paths under test: counted as the kinds they are. */
             if (v->bad_cells) {
-                CHECK(whole.n_nonfinite > 0 && whole.n_saturated > 0 && whole.n_spikes > 0, what);
+                CHECK(whole.n_nonfinite > 0 && (whole.n_saturated > 0) == (v->saturation_rad_s > 0.0) &&
+                          whole.n_spikes > 0, what);
             } else {
                 CHECK(whole.n_nonfinite == 0 && whole.n_saturated == 0 && whole.n_spikes == 0, what);
             }
@@ -152,10 +156,11 @@ static void check_paths(const variant *v) {
 
 int main(void) {
     static const variant variants[] = {
-        {"clean, paper2003 shape", 5.0 * M_PI / 180.0, 20.0, 0.1, 0},
-        {"bad cells", 5.0 * M_PI / 180.0, 20.0, 0.1, 1},
-        {"bad cells, fractional periods, 7-sample blocks", 5.0 * M_PI / 180.0, 20.003, 0.07, 1},
-        {"dither 0.15 rad (beyond the tan polynomial)", 0.15, 20.0, 0.1, 1},
+        {"clean, paper2003 shape", 5.0 * M_PI / 180.0, 20.0, 0.1, 0, SATURATION},
+        {"bad cells", 5.0 * M_PI / 180.0, 20.0, 0.1, 1, SATURATION},
+        {"bad cells, no saturation limit", 5.0 * M_PI / 180.0, 20.0, 0.1, 1, 0.0},
+        {"bad cells, fractional periods, 7-sample blocks", 5.0 * M_PI / 180.0, 20.003, 0.07, 1, SATURATION},
+        {"dither 0.15 rad (beyond the tan polynomial)", 0.15, 20.0, 0.1, 1, SATURATION},
     };
     for (size_t k = 0; k < sizeof variants / sizeof variants[0]; ++k) check_paths(&variants[k]);
     return gyrocal_test_finish("test_push_paths");
