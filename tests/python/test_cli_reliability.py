@@ -19,11 +19,13 @@ import pytest
 from gyrocal.cli import main
 from gyrocal.files import read_log, write_log
 
-# the command as a user runs it, in a fresh interpreter; it prints one byte when main()
-# starts so that a delay can be measured from there (the package import before it is not
-# main()'s to guard)
-_LAUNCH = ("import os, sys; import gyrocal.cli as c; os.write(1, b'R'); "
-           "c.console_main(sys.argv[1:])")
+# the command as a user runs it, in a fresh interpreter; it prints one byte once main() has
+# its handlers in place (from the work main() guards, _main) so that a delay can be measured
+# from there: the launcher's own lines and the package import before main() are not main()'s
+# to guard (an interrupt there, on a loaded machine, was a traceback of the launcher's line)
+_LAUNCH = ("import os, sys; import gyrocal.cli._main as m; work = m._main; "
+           "m._main = lambda argv: (os.write(1, b'R'), work(argv))[1]; "
+           "import gyrocal.cli as c; c.console_main(sys.argv[1:])")
 
 
 def run(capsys, *argv):

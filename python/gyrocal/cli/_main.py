@@ -268,13 +268,15 @@ def main(argv: list[str] | None = None) -> int:
     global _received
     _received = None
     previous = previous_int = None
+    # the handlers are installed inside the try, so that a Ctrl-C arriving while they are
+    # being installed is caught like any later one
     try:
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
-        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-            previous_int = signal.signal(signal.SIGINT, _on_sigint)
-    except ValueError:   # not the main thread: signals are not ours to handle
-        pass
-    try:
+        try:
+            previous = signal.signal(signal.SIGTERM, _on_sigterm)
+            if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+                previous_int = signal.signal(signal.SIGINT, _on_sigint)
+        except ValueError:   # not the main thread: signals are not ours to handle
+            pass
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
             return _main(argv)
