@@ -19,11 +19,6 @@
 
 namespace gyrocal {
 
-namespace {
-constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kMaxFinite = std::numeric_limits<double>::max();
-}  // namespace
-
 void SpikeFilter::configure(int n_series) {
     n_series_ = std::min(std::max(n_series, 0), kMaxSeries);
     reset();

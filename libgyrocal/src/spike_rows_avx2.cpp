@@ -20,11 +20,6 @@
 
 namespace gyrocal {
 
-namespace {
-constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kMaxFinite = std::numeric_limits<double>::max();
-}  // namespace
-
 #if GYROCAL_HAVE_DISPATCH
 namespace {
 // Folds the four-sample maxima (lane e of the dither vector: series 0; element e of gyro

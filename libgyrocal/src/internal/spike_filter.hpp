@@ -17,6 +17,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 
 #include "internal/estimator_setup.hpp"
 #include "internal/state_io.hpp"
@@ -38,6 +39,9 @@ public:
     static constexpr double kQuantumFactor = 16.0;       // |r| of rounding alone is <= 2 q
     static constexpr int kMaxRun = 3;                    // a longer run is a level change
     static constexpr double kRoundingFloor = 0x1p-36;    // ~1.5e-11, 3e4 x the rounding of r
+    // "no threshold yet" / "no limit", and the largest finite |r| a group maximum takes
+    static constexpr double kInf = std::numeric_limits<double>::infinity();
+    static constexpr double kMaxFinite = std::numeric_limits<double>::max();
 
     // n_series: the dither angle followed by the gyro channels (<= kMaxSeries).
     void configure(int n_series);
