@@ -14,8 +14,7 @@ import math
 import pytest
 
 from gyrocal.cli import main
-from gyrocal.cli.montecarlo import _used_samples, angle_crb, coupling_crb
-from gyrocal.cli.sea_bound import sea_coupling_crb
+from gyrocal.cli.montecarlo import angle_crb, coupling_crb, sea_coupling_crb
 from gyrocal.sim import simulate
 from gyrocal.sim.scenarios import scenario_params
 from gyrocal.sim.sea_models import swell_spectrum
@@ -31,7 +30,7 @@ def test_swell_bound_of_an_azimuth_angle_by_hand():
         * float(swell_spectrum(p)(f0))
     white = 2.0 * s.truth.arw_rad_rts ** 2
     want = angle_crb(s)["xz"] * math.sqrt(1.0 + s_tilt / white)
-    sea = angle_crb(s, sea_coupling_crb(s, _used_samples))
+    sea = angle_crb(s, sea_coupling_crb(s))
     assert sea["xz"] == pytest.approx(want, rel=1e-9)
     # the vertical gyro's angles carry the heading, far above the tilt
     assert sea["zx"] > 100.0 * sea["xz"]
@@ -40,7 +39,7 @@ def test_swell_bound_of_an_azimuth_angle_by_hand():
 @pytest.mark.parametrize("scenario", ["sea_lines", "paper2003"])
 def test_bound_is_the_white_one_where_the_sea_is_lines(scenario):
     s = simulate(scenario, seed=0, duration_s=60)
-    sea = sea_coupling_crb(s, _used_samples)
+    sea = sea_coupling_crb(s)
     for sd, white in zip(sea, coupling_crb(s)):
         assert list(sd) == pytest.approx([white] * 3, rel=1e-12)
 

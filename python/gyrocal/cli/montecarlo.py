@@ -15,7 +15,7 @@ it is a lower bound.
 Where the sea has a continuous spectrum (``swell``), a gyro also senses at the dither frequency
 rates no other gyro measures (the platform's residual tilt, the heading): noise to every
 estimator.  The table then adds ``CRBsea``, the same bound with that density added
-(:mod:`.sea_bound`), and ``RMS/CRBsea``; for every other scenario the two bounds are equal and
+(:func:`sea_coupling_crb`), and ``RMS/CRBsea``; for every other scenario the two bounds are equal and
 the columns are left out.
 """
 from __future__ import annotations
@@ -29,13 +29,13 @@ import numpy as np
 
 from .._names import ANGLE_NAMES, AXES
 from .progress import ProgressBar
-from .sea_bound import sea_coupling_crb
 
 if TYPE_CHECKING:
     from ..solver import Solution
 
-__all__ = ["run", "coupling_crb", "angle_crb", "scale_factor_crb", "summarise",
-           "summarise_scale_factors", "format_table", "format_footer", "ANGLES", "SCALES"]
+__all__ = ["run", "coupling_crb", "sea_coupling_crb", "angle_crb", "scale_factor_crb",
+           "summarise", "summarise_scale_factors", "format_table", "format_footer", "ANGLES",
+           "SCALES"]
 
 ANGLES = ANGLE_NAMES
 SCALES = AXES
@@ -59,13 +59,38 @@ def _round(x: float) -> int:
 
 def coupling_crb(session) -> list:
     """1-sigma CRB of every experiment's couplings (the same for the three channels)."""
+    return [float(sd[0]) for sd in _coupling_bounds(session, sea=False)]
+
+
+def sea_coupling_crb(session) -> list:
+    """Per experiment, the ``(3,)`` 1-sigma coupling bounds with the sea no other gyro measures.
+
+    At sea a gyro also senses, at the dither frequency, rates no other gyro measures (the
+    platform's residual tilt in a horizontal gyro, the heading in the vertical one), of
+    one-sided density ``S(f0)`` (:func:`gyrocal.sim.sea_floor.unmeasured_rate_psd`).  The
+    asymptotic Cramer-Rao bound of the in-phase amplitude in stationary noise gives, per
+    channel, ``var(c) = (2 N^2 + S(f0)) / (T (theta0 w0)^2)`` (``N`` the ARW in rad/sqrt(s),
+    ``T`` the time in whole periods); with ``S = 0`` (every sea of lines, a still ship) it is
+    :func:`coupling_crb` exactly."""
+    return _coupling_bounds(session, sea=True)
+
+
+def _coupling_bounds(session, sea: bool) -> list:
+    """Per experiment the ``(3,)`` bounds: white noise, plus the unmeasured sea if ``sea``."""
     fs = float(session.sample_rate_hz)
     sigma = float(session.truth.arw_rad_rts) * math.sqrt(fs)
     out = []
     for e in session.experiments:
         n = _used_samples(e, fs)
+        if n <= 0:
+            out.append(np.full(3, math.inf))
+            continue
         a = math.radians(e.dither_amplitude_deg) * 2.0 * math.pi / e.dither_period_s
-        out.append(math.sqrt(2.0 * sigma * sigma / (n * a * a)) if n > 0 else math.inf)
+        density = np.zeros(3)   # S(f0) in rad^2/s^2/Hz; fs S / n = S / T
+        if sea:
+            from ..sim.sea_floor import unmeasured_rate_psd
+            density = unmeasured_rate_psd(session.params, e.psi_deg, 1.0 / e.dither_period_s)
+        out.append(np.sqrt((2.0 * sigma * sigma + fs * density) / (n * a * a)))
     return out
 
 
@@ -141,7 +166,7 @@ def _stats(err: np.ndarray, sig: np.ndarray, c: float, c_sea: float = math.nan) 
 def _rows(errors: dict, sigmas: dict, crb: dict, truth: dict, failed: dict, implausible: dict,
           names: tuple, label: str, prefix: str, unit: str, crb_sea: dict | None = None) -> list:
     """Rows of the named parameters (``label`` = ``prefix`` + name, values in ``unit``);
-    ``crb_sea`` the bounds with the unmeasured sea (:mod:`.sea_bound`), default ``crb``."""
+    ``crb_sea`` the bounds with the unmeasured sea (:func:`sea_coupling_crb`), default ``crb``."""
     crb_sea = crb if crb_sea is None else crb_sea
     rows = []
     for method in errors:
@@ -299,7 +324,7 @@ def run(args) -> int:
             if crb is None:
                 crb = angle_crb(session)
                 k_crb = scale_factor_crb(session)
-                sea_std = sea_coupling_crb(session, _used_samples)
+                sea_std = sea_coupling_crb(session)
                 crb_sea = angle_crb(session, sea_std)
                 k_crb_sea = scale_factor_crb(session, sea_std)
                 truth = dict(session.truth.misalignment_arcsec)
