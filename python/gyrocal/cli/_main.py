@@ -21,6 +21,7 @@ import warnings
 
 from .._names import METHODS, SCENARIO_NAMES
 from ._priors import add_prior_options
+from ._relay import InterruptRelay
 from ._usage import EXIT_BAD_INPUT, EXIT_OK, EXIT_OTHER, EXIT_USAGE, UsageError
 
 __all__ = ["main", "build_parser", "UsageError", "EXIT_OK", "EXIT_OTHER", "EXIT_USAGE",
@@ -240,17 +241,33 @@ class _Terminated(KeyboardInterrupt):
 #: the run was interrupted all the same, and this says so.
 _received: int | None = None
 
+#: main()'s unraisable hook while it runs (None: main() is not running in the main thread)
+_relay: InterruptRelay | None = None
+
+#: True once main() is giving the handlers back: a signal then is only recorded, since a
+#: KeyboardInterrupt raised in main()'s own clean-up would escape it with a traceback
+_finishing = False
+
+
+def _interrupt(signum: int, frame) -> None:
+    global _received
+    _received = signum
+    if _finishing:
+        return
+    if _relay is not None and _relay.inside_hook(frame):
+        # in the unraisable hook the KeyboardInterrupt would be swallowed like the one the
+        # hook is handling: the signal is sent again instead
+        _relay.resend(signum)
+        return
+    raise _Terminated() if signum == int(signal.SIGTERM) else KeyboardInterrupt()
+
 
 def _on_sigterm(signum, frame):
-    global _received
-    _received = int(signal.SIGTERM)
-    raise _Terminated()
+    _interrupt(int(signal.SIGTERM), frame)
 
 
 def _on_sigint(signum, frame):
-    global _received
-    _received = int(signal.SIGINT)
-    raise KeyboardInterrupt()
+    _interrupt(int(signal.SIGINT), frame)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
@@ -265,9 +282,11 @@ def main(argv: list[str] | None = None) -> int:
     SIGTERM is handled like SIGINT (Ctrl-C) for the duration of the call: exit code 143 (130
     for SIGINT), no traceback, no output or temporary file left behind -- at any moment,
     start-up (the imports in here) included."""
-    global _received
+    global _received, _relay, _finishing
     _received = None
-    previous = previous_int = None
+    _finishing = False
+    previous = previous_int = relay = None
+    code = interrupted = None
     # the handlers are installed inside the try, so that a Ctrl-C arriving while they are
     # being installed is caught like any later one
     try:
@@ -275,23 +294,41 @@ def main(argv: list[str] | None = None) -> int:
             previous = signal.signal(signal.SIGTERM, _on_sigterm)
             if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
                 previous_int = signal.signal(signal.SIGINT, _on_sigint)
+            # an interrupt raised where Python cannot propagate it (a __del__, a weakref
+            # callback) is sent again instead of being printed and lost (_relay.py)
+            _relay = relay = InterruptRelay()
+            sys.unraisablehook = relay.hook
         except ValueError:   # not the main thread: signals are not ours to handle
             pass
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
-            return _main(argv)
+            code = _main(argv)
     except KeyboardInterrupt as e:
-        signum = int(getattr(e, "signum", signal.SIGINT))
-        try:
-            sys.stderr.write(f"\ngyrocal: interrupted ({signal.Signals(signum).name})\n")
-        except (OSError, ValueError):
-            pass
-        return 128 + signum
+        interrupted = int(getattr(e, "signum", signal.SIGINT))
     finally:
+        _finishing = True
+        if relay is not None:
+            sys.unraisablehook = relay.previous
+            relay.settle()       # no signal of ours may land after the handlers are back
+            _relay = None
         if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGTERM, previous)   # runs a pending handler first
         if previous_int is not None:
             signal.signal(signal.SIGINT, previous_int)
+    if interrupted is None:
+        # a signal that never raised: sent again but the work ended before it landed, or
+        # arrived during the clean-up above; the user interrupted all the same (the outputs
+        # are complete, as after a signal past the last rename)
+        interrupted = _received
+        if interrupted is None and relay is not None:
+            interrupted = relay.resent
+    if interrupted is None:
+        return code
+    try:
+        sys.stderr.write(f"\ngyrocal: interrupted ({signal.Signals(interrupted).name})\n")
+    except (OSError, ValueError):
+        pass
+    return 128 + interrupted
 
 
 def console_main(argv: list[str] | None = None) -> None:
