@@ -5,6 +5,7 @@ absent or complete.  Deterministic: the finalizer runs at a chosen point of a re
 (``apply``, its reader monkeypatched), and the signal is raised inside it synchronously."""
 from __future__ import annotations
 
+import importlib
 import signal
 import sys
 import time
@@ -107,6 +108,46 @@ def test_an_interrupt_in_a_finalizer_interrupts_apply(lab, tmp_path, monkeypatch
     assert not out.exists() or out.read_bytes() == (lab / "ref.csv").read_bytes()
     assert [p.name for p in tmp_path.iterdir()] in ([], ["out.csv"])   # no temporary
     assert len(blocks) > 2                                    # the work went on after it
+
+
+@pytest.mark.parametrize("sig, code", SIGNALS)
+def test_a_signal_in_importlibs_module_lock_callback_interrupts_apply(lab, tmp_path, monkeypatch,
+                                                                      capfd, sig, code):
+    """What CI saw: the signal lands as importlib's module-lock weakref callback
+    (``_get_module_lock.<locals>.cb``) starts, after an import in the middle of the work.
+    A call-event trace function raises it there, once."""
+    mods = tmp_path / "mods"
+    mods.mkdir()
+    (mods / "gyrocal_sigfix_fresh.py").write_text("X = 1\n")
+    monkeypatch.syspath_prepend(str(mods))
+    fired = []
+
+    def tracer(frame, event, arg):
+        if (event == "call" and not fired and frame.f_code.co_name == "cb"
+                and "importlib._bootstrap" in frame.f_code.co_filename):
+            fired.append(frame.f_code.co_qualname)
+            signal.raise_signal(sig)
+        return None
+
+    def import_fresh():
+        before = sys.gettrace()
+        sys.settrace(tracer)
+        try:
+            importlib.import_module("gyrocal_sigfix_fresh")   # its lock dies at the end
+        finally:
+            sys.settrace(before)
+
+    monkeypatch.delitem(sys.modules, "gyrocal_sigfix_fresh", raising=False)
+    blocks = reader_with(monkeypatch, import_fresh)
+    out = tmp_path / "out.csv"
+    rc = main(apply_argv(lab, out))
+    err = capfd.readouterr().err
+    assert fired == ["_get_module_lock.<locals>.cb"]
+    assert rc == code, err
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert err.strip().splitlines() == [f"gyrocal: interrupted ({signal.Signals(sig).name})"]
+    assert not out.exists() or out.read_bytes() == (lab / "ref.csv").read_bytes()
+    assert len(blocks) > 2
 
 
 @pytest.mark.parametrize("sig, code", SIGNALS)
