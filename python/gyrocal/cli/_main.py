@@ -281,7 +281,8 @@ def main(argv: list[str] | None = None) -> int:
 
     SIGTERM is handled like SIGINT (Ctrl-C) for the duration of the call: exit code 143 (130
     for SIGINT), no traceback, no output or temporary file left behind -- at any moment,
-    start-up (the imports in here) included."""
+    start-up (the imports in here) included, and also when the signal lands in a ``__del__``
+    or a weakref callback, where Python cannot raise it (sent again: _relay.py)."""
     global _received, _relay, _finishing
     _received = None
     _finishing = False
