@@ -36,11 +36,7 @@ int SeaSolver::rebuild_design(int i) {
         std::memcpy(X_.data() + static_cast<size_t>(P) * n, kin_.data() + static_cast<size_t>(dz.kin[c]) * n,
                     sizeof(double) * static_cast<size_t>(n_));
     set_column_products(pc_, P - pc_, P);
-    const int Pb = P;
-    P += kLineColumns * dz.n_lines;
-    for (int l = 0; l < dz.n_lines; ++l) line_columns(Pb + kLineColumns * l, dz.lines[l]);
-    set_column_products(Pb, kLineColumns * dz.n_lines, P);
-    return P;
+    return place_lines(P, dz, 0);
 }
 
 gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out) {

@@ -19,6 +19,8 @@ inline double dirichlet(double omega, double L, double dt) {
     return std::sin(0.5 * omega * L * dt) / (L * std::sin(0.5 * omega * dt));
 }
 
+}  // namespace
+
 // numpy's median: the middle value, or the mean of the two middle values (reorders x).
 double median_of(double *x, size_t m) {
     if (m == 0) return NAN;
@@ -28,9 +30,6 @@ double median_of(double *x, size_t m) {
     const double lo = *std::max_element(x, x + m / 2);
     return (lo + hi) / 2.0;
 }
-
-
-}  // namespace
 
 int64_t SeaSolver::capacity_blocks(const EstimatorSetup &s) {
     const double n0 = s.samples_per_period;
@@ -168,8 +167,9 @@ gyrocal_status SeaSolver::wls(int P, const double *y, double *beta, bool inverse
     return GYROCAL_OK;
 }
 
-// The 8 columns of a line at f from column col: c, s, c th, s th, c th^2, s th^2, u c, u s.
-void SeaSolver::line_columns(int col, double f) {
+// The 8 columns of a line at f from column col: c, s, c th, s th, c th^2, s th^2, u c, u s
+// (the first `count` of them).
+void SeaSolver::line_columns(int col, double f, int count) {
     const double w = 2.0 * M_PI * f;
     const double dt = setup_->dt;
     double *x = X_.data() + static_cast<size_t>(col) * cap_;
@@ -184,8 +184,10 @@ void SeaSolver::line_columns(int col, double f) {
         x[3 * n + b] = s * th;
         x[4 * n + b] = c * th2;
         x[5 * n + b] = s * th2;
-        x[6 * n + b] = u_[b] * c;
-        x[7 * n + b] = u_[b] * s;
+        if (count > kFixedLineColumns) {
+            x[6 * n + b] = u_[b] * c;
+            x[7 * n + b] = u_[b] * s;
+        }
     }
 }
 
@@ -545,9 +547,10 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     // where ship motion has no energy) of every kinematic column, then of every channel.
     bool priors = false;
     for (int j = 0; j < nch_; ++j) priors = priors || cfg.coupling_prior_std[j] > 0.0;
+    const bool share = cfg.max_lines > 0 && nch_ > 1;
     for (int j = 0; j < nch_; ++j) {
         if (kin) floor_[j] = noise_floor(kin_.data() + static_cast<size_t>(j) * n);
-        if (kin || priors) floor_[nch_ + j] = noise_floor(rec.g[j].data());
+        if (kin || priors || share) floor_[nch_ + j] = noise_floor(rec.g[j].data());
     }
 
     // Batches for the noise (as the plain ls): B = 2^l periods, >= 8 complete batches.
@@ -585,7 +588,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
                 --n_cand;
             }
         }
-        double lines[GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES];
+        double lines[kMaxSeaLines];
         int n_lines = 0;
         for (int j = 0; j < cfg.n_disturbances; ++j)
             if (kept(cfg.disturbance_hz[j], lines, n_lines)) lines[n_lines++] = cfg.disturbance_hz[j];
@@ -696,7 +699,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         // the misfit leaked into the coupling (measured on sea_lines: 3" and 4000" errors with
         // 10-16 sigma, gone after this). Should it fail, the frequencies before it stay.
         if (n_lines > n_declared) {
-            double saved[GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES];
+            double saved[kMaxSeaLines];
             std::memcpy(saved, lines, sizeof(double) * static_cast<size_t>(n_lines));
             ErrorSlot quiet;
             if (refine(n_declared, quiet) != GYROCAL_OK) {
@@ -711,13 +714,25 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         dz.n_kin = Pb - pc_;
         for (int p = 0; p < dz.n_kin; ++p) dz.kin[p] = kin_used[p];
         dz.n_lines = n_lines;
-        for (int l = 0; l < n_lines; ++l) dz.lines[l] = lines[l];
+        dz.n_declared = n_declared;
+        const double floor_i = floor_[nch_ + i];
+        for (int l = 0; l < n_lines; ++l) {
+            dz.lines[l] = lines[l];
+            dz.fixed[l] = 0;
+            const int o = Pb + kLineColumns * l;
+            const double re = beta[o] + beta[o + 6] * ubar_, im = beta[o + 1] + beta[o + 7] * ubar_;
+            dz.snr[l] = floor_i > 0.0 ? (re * re + im * im) / floor_i : 0.0;
+        }
         for (int p = 0; p < 4; ++p) dz.dither[p] = beta[p];
         ch.n_lines = n_lines - n_declared;
         for (int l = 0; l < ch.n_lines; ++l) ch.lines_hz[l] = lines[n_declared + l];
         ch.pc1 = ch.pc, ch.ps1 = ch.ps;
         std::memcpy(ch.cov1, ch.cov, sizeof ch.cov);
         ch.n_refs = 0;
+    }
+    if (share) {
+        st = share_lines(rec, nb, B, out, slot);
+        if (st != GYROCAL_OK) return st;
     }
     return priors ? references(rec, nb, B, out) : GYROCAL_OK;
 }

@@ -203,3 +203,17 @@ def test_c_equals_reference_with_spikes(session, method):
     # (ls at sea: 1e-5; measured 1.6e-6 on the dither-axis gyro once the floors fill dropped
     # blocks -- the same refinement rounding as above, seen through sigma)
     assert_close(c.coupling_std, r.coupling_std, 1e-5 if method == "ls" else 1e-6, f"{method} std with spikes")
+
+
+def test_c_equals_reference_with_lines_shared_between_channels():
+    # sea_lines seed 59, north: the x gyro takes the vertical gyro's heading line (and its
+    # frequency) in place of its own misplaced one (docs/estimators.md, "Lines shared between
+    # channels"); both implementations must make the same offers and take the same ones.
+    exp = sim.simulate("sea_lines", seed=59, duration_s=600.0).experiments[1]
+    c, r = run_both(exp, "ls")
+    assert set(c.lines_hz[0]) & set(c.lines_hz[2]), "a line was shared"
+    assert_close(c.coupling, r.coupling, 1e-9, "coupling", scale=np.maximum(np.abs(r.coupling), 1e-4))
+    assert_close(c.quadrature, r.quadrature, 1e-11, "quadrature", scale=np.ones(3))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
+    assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
+    assert c.flags == r.flags

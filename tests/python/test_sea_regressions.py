@@ -80,3 +80,28 @@ def test_noise_free_record_finds_no_line_on_a_dither_harmonic_above_H():
         if exp.dither_axis == "z":
             # no lag and centred samples: the vertical gyro's response is in phase
             assert abs(r.quadrature[2]) / ARCSEC < 1.0, r.quadrature / ARCSEC
+
+
+def test_a_heading_line_the_vertical_gyro_measures_is_not_misplaced_by_the_weak_channel():
+    # sea_lines seed 59, north (pitch dither, the x gyro on the dither axis): the ship's heading
+    # line at 0.05199 Hz, 1.2 Rayleigh bins above f0, reaches the x gyro only through its
+    # misalignment to the vertical (5000 times weaker than the vertical gyro sees it). The x
+    # gyro's own search put it at 0.05115 Hz, and the misplaced line took 25" of the dither
+    # response: its scale factor 121 ppm off at 8 sigma. The vertical gyro finds the line at
+    # its frequency; shared with the x gyro (docs/estimators.md, "Lines shared between
+    # channels"), the scale factor is within the 10 ppm target and the sigmas are honest.
+    session = sim.simulate("sea_lines", seed=59, duration_s=600)
+    exp = session.experiments[1]
+    assert exp.dither_axis == "x" and exp.psi_deg == 0.0
+    est = gyrocal.DitherEstimator(sample_rate_hz=session.sample_rate_hz,
+                                  dither_amplitude_rad=math.radians(exp.dither_amplitude_deg),
+                                  dither_period_s=exp.dither_period_s)
+    est.push(exp.t, exp.dither, exp.gyro)
+    r = est.result()
+    err = (r.coupling - coupling_truth(session, exp)) / ARCSEC
+    sd = r.coupling_std / ARCSEC
+    assert abs(err[0]) * ARCSEC < 10e-6, ("k_x off by more than 10 ppm", err, sd)
+    assert np.all(np.abs(err) < 4.0 * sd), (err, sd)
+    # the x gyro's line near f0 is the vertical gyro's, to the bit: it was shared, not refit
+    near = [f for f in r.lines_hz[0] if abs(f - 0.052) < 0.001]
+    assert near and near[0] in list(r.lines_hz[2]), (r.lines_hz[0], r.lines_hz[2])

@@ -20,6 +20,10 @@ namespace gyrocal {
 
 constexpr int kMaxSeaRegressors = 160;  // per channel: common + kinematic + 8 per line
 constexpr int kLineColumns = 8;         // c, s, c tan.., see sea_solver.cpp
+// A line whose frequency another channel measured (sea_share.cpp) is fixed: it has no
+// frequency-slope columns u c, u s, only the first kFixedLineColumns.
+constexpr int kFixedLineColumns = 6;
+constexpr int kMaxSeaLines = GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES;
 constexpr int kRefinePasses = 10;  // fixed, so C and the reference take the same steps
 constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
@@ -70,7 +74,10 @@ private:
         int n_kin = 0;
         int kin[GYROCAL_MAX_CHANNELS] = {0};  // the channels whose kinematic columns it kept
         int n_lines = 0;                      // declared and found
-        double lines[GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES] = {0};
+        int n_declared = 0;                   // lines[0..n_declared) are the declared ones
+        double lines[kMaxSeaLines] = {0};
+        unsigned char fixed[kMaxSeaLines] = {0};  // taken from another channel: kFixedLineColumns
+        double snr[kMaxSeaLines] = {0};  // |line phasor|^2 / the channel's white floor (first stage)
         double dither[4] = {0};               // its dither line's coefficients
     };
     gyrocal_status finish_channel(const SeaRecord &rec, const double *y, int P, int64_t nb, int64_t B,
@@ -79,13 +86,23 @@ private:
     // fit keeps its first-stage result.
     gyrocal_status references(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out);
     int rebuild_design(int i);
+    // The line columns of dz from line `from` on, after the Pb base columns (fixed lines have
+    // kFixedLineColumns), with their products; returns the design's column count.
+    int place_lines(int Pb, const ChannelDesign &dz, int from);
+    // Between the stages (sea_share.cpp): every channel is offered the lines the others found.
+    gyrocal_status share_lines(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out, ErrorSlot &slot);
+    // Sum of v e^2 of the residual e_ of the fit beta_ over the first P columns.
+    double weighted_rss(const SeaRecord &rec, const double *y, int P);
+    // The residual's periodogram test at a given frequency f (docs, "Lines shared between
+    // channels"): its power at f against eta times the local median level.
+    bool line_significant(double f, const double *lines, int n_lines, double eta);
     void residual(const SeaRecord &rec, const double *y, int P, double *e) const;
     static int costliest_column(const double *beta, const int *cand, int n_cand, const double *floors,
                                 double channel_floor);
     void fill_dropped(const double *x, double *f) const;
     gyrocal_status wls(int P, const double *y, double *beta, bool inverse, ErrorSlot &slot);
     void set_column_products(int first, int count, int P);
-    void line_columns(int col, double f);
+    void line_columns(int col, double f, int count = kLineColumns);
     void common_columns();
     double golden_max(const double *s, double lo, double hi) const;
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
@@ -110,6 +127,7 @@ private:
     std::vector<double> X_, Xc_, kin_;  // kin_: each channel's rate * tan(theta)
     std::vector<double> ref_;           // (rate, angle) columns of each reference channel
     ChannelDesign design_[GYROCAL_MAX_CHANNELS];
+    ChannelDesign stage1_[GYROCAL_MAX_CHANNELS];  // the designs before the lines are shared
     double floor_[2 * GYROCAL_MAX_CHANNELS] = {0};  // white-noise floors: the columns, then the channels
     // Normal matrix of the current design and the Cholesky / inverse workspaces (P x P).
     std::vector<double> A_, Ae_, chol_, inv_, d_, rhs_, tmp_, beta_, tmp2_;
@@ -121,6 +139,10 @@ private:
     std::vector<int64_t> idx_;
     size_t nfft_ = 0;
 };
+
+// numpy's median of x[0..m): the middle value, or the mean of the two middle values; NaN for
+// m = 0 (reorders x).
+double median_of(double *x, size_t m);
 
 // The couplings of the channels fitted with references, composed with the prior-combined
 // coupling of each reference (docs/estimators.md, "References"). kappa = 1 / (i w Theta),

@@ -26,6 +26,11 @@ GOLDEN_STEPS = 20
 ZERO_PAD = 4
 #: Passes of the joint line-frequency refinement after each new line.
 REFINE_PASSES = 10
+#: Columns of a line whose frequency another channel measured: no u c, u s (docs, "Lines
+#: shared between channels").
+FIXED_LINE_COLUMNS = 6
+#: The 99 % point of chi-square with one degree of freedom (scipy.stats.chi2.ppf(0.99, 1)).
+SHARE_CHI2 = 6.634896601021214
 RCOND_MIN = 1e-12
 _LN2 = math.log(2.0)
 _GOLD = (math.sqrt(5.0) - 1.0) / 2.0
@@ -310,6 +315,97 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     floor_kin = [float(np.median(periodogram(filled(col), vf)[upper])) for col in kin]
     floor_ch = [float(np.median(periodogram(filled(bt.g[:, j]), vf)[upper])) for j in range(nch)]
 
+    def line_significant(e, lines, f, eta):
+        # the search's periodogram test of the residual e, at a given frequency f
+        sres = v * e
+        P = periodogram(e)
+        mask = base_mask.copy()
+        for g in lines:
+            mask &= ~_collides(freqs, g, excl)
+        idx = np.flatnonzero(mask)
+        if idx.size == 0:
+            return False
+        dist = np.abs(freqs[idx] - f)
+        near = idx[(dist <= max(0.25 * f0, 16.0 / T_rec)) & (dist >= 2.0 / T_rec)]
+        if near.size < 8:
+            near = idx
+        mu = float(np.median(P[near])) / _LN2
+        ph = 2.0 * math.pi * f * tau
+        J = float(np.sum(sres * np.cos(ph)) ** 2 + np.sum(sres * np.sin(ph)) ** 2)
+        return J > eta * mu
+
+    def share(i):
+        # lines shared between channels (docs): channel i is offered the lines the others
+        # found, strongest first; returns its new (X, fit, beta, e, found) or None
+        Xb, lines, nd, snr = stage1[i][0], list(stage1[i][1]), stage1[i][2], list(stage1[i][3])
+        y = bt.g[:, i]
+        offers = sorted(((stage1[j][3][l], stage1[j][1][l]) for j in range(nch) if j != i
+                         for l in range(stage1[j][2], len(stage1[j][1]))), key=lambda o: -o[0])
+        uniq = []
+        for o in offers:
+            if all(abs(o[1] - u[1]) >= excl for u in uniq):
+                uniq.append(o)
+        if not uniq:
+            return None
+        fixed = [False] * len(lines)
+
+        def design(L, F):
+            return np.column_stack([Xb] + [line_columns(config, bt, f)[:, :FIXED_LINE_COLUMNS] if x
+                                           else line_columns(config, bt, f) for f, x in zip(L, F)])
+
+        def solve(L, F):
+            X = design(L, F)
+            fit = _Wls(X, v)
+            beta = fit.solve(y)
+            return X, fit, beta, np.where(bt.good, y - X @ beta, 0.0)
+
+        X, fit, beta, e = solve(lines, fixed)
+        rss = float(np.sum(v * e * e))
+        eta = math.log(len(uniq) / config.line_false_alarm)
+        changed = False
+        for snr_c, fc in uniq:
+            near = [l for l in range(nd, len(lines)) if abs(lines[l] - fc) < excl]
+            if near:
+                # the same line: the better-measured frequency, where this channel's fit agrees
+                l = min(near, key=lambda l: abs(lines[l] - fc))
+                if not snr_c > snr[l] or lines[l] == fc:
+                    continue
+                L2 = list(lines)
+                L2[l] = fc
+                if not _kept(fc, config, f_top, L2, excl, guard, guard_dc, skip=l):
+                    continue
+                F2 = list(fixed)
+                F2[l] = True
+                try:
+                    trial = solve(L2, F2)
+                except InsufficientDataError:
+                    continue
+                rss1 = float(np.sum(v * trial[3] * trial[3]))
+                s2 = rss / max(n_good - X.shape[1], 1)
+                if (rss1 - rss) / s2 < SHARE_CHI2:
+                    lines, fixed, (X, fit, beta, e), rss = L2, F2, trial, rss1
+                    snr[l] = snr_c
+                    changed = True
+                continue
+            # a line this channel did not find: added where its residual shows it
+            if len(lines) - nd >= config.max_lines or X.shape[1] + LINE_COLUMNS > MAX_SEA_REGRESSORS:
+                continue
+            if not _kept(fc, config, f_top, lines, excl, guard, guard_dc):
+                continue
+            if not line_significant(e, lines, fc, eta):
+                continue
+            try:
+                trial = solve(lines + [fc], fixed + [True])
+            except InsufficientDataError:
+                continue
+            lines, fixed, (X, fit, beta, e) = lines + [fc], fixed + [True], trial
+            rss = float(np.sum(v * e * e))
+            snr.append(snr_c)
+            changed = True
+        if not changed:
+            return None
+        return X, fit, beta, e, lines[nd:], lines, fixed
+
     def read(X, fit, beta, e, found):
         # sigma: batch projections of the residual on the Hann-windowed dither line, against
         # their exact expectation for white noise (docs)
@@ -340,6 +436,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     channels = []
     finals = []
     stage2 = {}
+    stage1 = []     # per channel: base design, lines (declared first), declared count, snr
     for i in range(nch):
         y = bt.g[:, i]
         # kinematic columns of the other channels, less any that would add more white noise
@@ -461,6 +558,23 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         found = lines[n_declared:]
         finals.append((X, fit, beta, e, found))
         channels.append(read(X, fit, beta, e, found))
+        # each line's |phasor|^2 against the channel's white floor: how well it measures it
+        snr = []
+        for l in range(len(lines)):
+            o = Pb + LINE_COLUMNS * l
+            xl = complex(beta[o] + beta[o + 6] * ubar, -(beta[o + 1] + beta[o + 7] * ubar))
+            snr.append(abs(xl) ** 2 / floor_ch[i] if floor_ch[i] > 0 else 0.0)
+        stage1.append((Xb, list(lines), n_declared, snr))
+
+    # lines shared between channels (docs), each channel against the others' first-stage lines
+    if config.max_lines > 0 and nch > 1:
+        n_good = int(np.count_nonzero(bt.good))
+        shared = {i: share(i) for i in range(nch) if floor_ch[i] > 0}
+        for i, new in shared.items():
+            if new is not None:
+                X, fit, beta, e, found = new[:5]
+                finals[i] = (X, fit, beta, e, found)
+                channels[i] = read(X, fit, beta, e, found)
 
     # references (docs, "References"): a channel whose own data say less about its coupling
     # than its prior does (sigma > prior std) lends every other channel two columns, its rate
