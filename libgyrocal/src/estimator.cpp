@@ -7,6 +7,7 @@
 #include <memory>
 #include <new>
 
+#include "internal/aperture.hpp"
 #include "internal/block_lanes.hpp"
 #include "internal/period_clock.hpp"
 #include "internal/push_feeders.hpp"
@@ -444,7 +445,11 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
 
         if (!e->paper) {
             const double w_meas = 2.0 * M_PI * f_meas;
-            const cplx kappa = 1.0 / (cplx(0.0, w_meas) * theta);
+            // The gyro phasor is H(f_m) c i w Theta: a declared sampling aperture's response
+            // at the measured dither frequency is divided out with the rate.
+            const cplx kappa = gyrocal::has_aperture(cfg)
+                                   ? 1.0 / (cplx(0.0, w_meas) * theta * gyrocal::aperture_response(cfg, f_meas))
+                                   : 1.0 / (cplx(0.0, w_meas) * theta);
             const double kr = kappa.real(), ki = kappa.imag();
             auto quad = [&](double j0, double j1, double sigma2) {
                 const double v = j0 * j0 * sol.cov_unit[0][0] + 2.0 * j0 * j1 * sol.cov_unit[0][1] +
@@ -500,6 +505,20 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
             r->quadrature[c] = scale * reading.mean[GYROCAL_MAX_CHANNELS + c];
             r->coupling_std[c] = scale * reading.stdev[c] * to_std;
             r->quadrature_std[c] = scale * reading.stdev[GYROCAL_MAX_CHANNELS + c] * to_std;
+        }
+        if (gyrocal::has_aperture(cfg)) {
+            // rho = c - i q read against the nominal reference is H(f0) times the coupling's:
+            // divide it out (the lock-in's two outputs are taken as independent for the std).
+            const cplx k = 1.0 / gyrocal::aperture_response(cfg, f0);
+            const double kr = k.real(), ki = k.imag();
+            for (int c = 0; c < cfg.channels; ++c) {
+                const double cm = r->coupling[c], qm = r->quadrature[c];
+                const double sc = r->coupling_std[c], sq = r->quadrature_std[c];
+                r->coupling[c] = kr * cm + ki * qm;
+                r->quadrature[c] = -ki * cm + kr * qm;
+                r->coupling_std[c] = std::sqrt(kr * kr * sc * sc + ki * ki * sq * sq);
+                r->quadrature_std[c] = std::sqrt(ki * ki * sc * sc + kr * kr * sq * sq);
+            }
         }
         r->samples_used = reading.samples;
         if (!reading.settled) r->flags |= GYROCAL_FLAG_NOT_SETTLED;

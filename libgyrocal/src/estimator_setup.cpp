@@ -9,10 +9,12 @@
 namespace gyrocal {
 
 gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s, ErrorSlot &slot) {
-    // A caller built against the 0.x header before the references were added passes the
-    // shorter struct: its fields are read and the new ones take their defaults (no prior).
+    // A caller built against an older 0.x header passes the shorter struct it knew: its
+    // fields are read and the later ones take their defaults (no prior; instantaneous rates).
     constexpr size_t kBeforeReferences = offsetof(gyrocal_estimator_config, coupling_prior);
-    if (in.struct_size != sizeof(gyrocal_estimator_config) && in.struct_size != kBeforeReferences)
+    constexpr size_t kBeforeAperture = offsetof(gyrocal_estimator_config, gyro_aperture_s);
+    if (in.struct_size != sizeof(gyrocal_estimator_config) && in.struct_size != kBeforeReferences &&
+        in.struct_size != kBeforeAperture)
         return slot.set(GYROCAL_E_INVALID_ARG,
                         "config.struct_size is %zu, expected %zu: initialise the config with "
                         "gyrocal_estimator_config_init()",
@@ -117,6 +119,17 @@ gyrocal_status make_setup(const gyrocal_estimator_config &in, EstimatorSetup &s,
                             "config.coupling_prior_std[%d] %g is not a finite number >= 0", j,
                             c.coupling_prior_std[j]);
     }
+    // The aperture's response is divided out at the dither frequency: within a quarter period
+    // it is a correction (|sinc| >= 0.9); beyond, the declaration is a mistake (units?).
+    const double quarter = 0.25 * c.dither_period_s;
+    if (!(std::isfinite(c.gyro_aperture_s) && c.gyro_aperture_s >= 0.0 && c.gyro_aperture_s <= quarter))
+        return slot.set(GYROCAL_E_INVALID_ARG,
+                        "config.gyro_aperture_s %g s is outside [0, %g] s (a quarter dither period)",
+                        c.gyro_aperture_s, quarter);
+    if (!(std::isfinite(c.gyro_aperture_end_s) && std::fabs(c.gyro_aperture_end_s) <= quarter))
+        return slot.set(GYROCAL_E_INVALID_ARG,
+                        "config.gyro_aperture_end_s %g s is outside [-%g, %g] s (a quarter dither period)",
+                        c.gyro_aperture_end_s, quarter, quarter);
     if (!(positive(c.time_tol) && c.time_tol < 0.5))
         return slot.set(GYROCAL_E_INVALID_ARG, "config.time_tol %g is outside (0, 0.5) samples",
                         c.time_tol);

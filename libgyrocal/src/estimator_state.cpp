@@ -155,6 +155,8 @@ void config_fields(IO &io, Config &c, Method &method) {
     io(c.max_record_s);
     for (auto &v : c.coupling_prior) io(v);
     for (auto &v : c.coupling_prior_std) io(v);
+    io(c.gyro_aperture_s);
+    io(c.gyro_aperture_end_s);
 }
 
 // The handle's counters and parts, in payload order after the configuration.

@@ -223,6 +223,19 @@ typedef struct gyrocal_estimator_config {
     double coupling_prior_std[GYROCAL_MAX_CHANNELS]; /**< ls: its 1-sigma, (-), finite, >= 0;
                                                           0 = no prior: the channel lends
                                                           nothing (default 0, every channel) */
+    /* Gyro sampling aperture (docs/estimators.md, "Sampling aperture"), both methods: each gyro
+       sample is the mean rate over [t_n + gyro_aperture_end_s - gyro_aperture_s,
+       t_n + gyro_aperture_end_s], t_n its time stamp; the encoder angle is read at t_n. The
+       couplings are divided by that interval's response at the dither frequency,
+       sinc(pi f a) exp(i 2 pi f (end - a/2)). Nothing in the data tells an interval mean from
+       an instantaneous rate: the user declares it. */
+    double gyro_aperture_s;      /**< its length a, s, in [0, dither_period_s / 4]; 0 = the
+                                      samples are instantaneous rates (default). An
+                                      angle-increment gyro: a = 1/sample_rate_hz */
+    double gyro_aperture_end_s;  /**< where it ends relative to the stamp, s, in
+                                      [-dither_period_s / 4, dither_period_s / 4]: 0 = ends at
+                                      the stamp (an increment since the previous sample, stamped
+                                      at its end; default), a/2 = centred on the stamp */
 } gyrocal_estimator_config;
 
 /** Estimator result. Couplings are dimensionless (gyro rad/s per rad/s of dither rate). */

@@ -57,6 +57,6 @@ constexpr size_t kBlobRegressionLayout = 115040;
 constexpr size_t kSavedLockInSize = 1536;
 constexpr size_t kSavedSpikeFilterSize = 736;
 constexpr size_t kSavedSeaRecordSize = 296;
-constexpr size_t kSavedSetupSize = 560;
+constexpr size_t kSavedSetupSize = 576;
 
 }  // namespace gyrocal
