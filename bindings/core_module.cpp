@@ -109,6 +109,8 @@ py::dict config_dict(const gyrocal_estimator_config &cfg) {
     d["max_lines"] = cfg.max_lines;
     d["line_false_alarm"] = cfg.line_false_alarm;
     d["max_record_s"] = cfg.max_record_s;
+    d["gyro_aperture_s"] = cfg.gyro_aperture_s;
+    d["gyro_aperture_end_s"] = cfg.gyro_aperture_end_s;
     const int n = cfg.channels >= 1 && cfg.channels <= GYROCAL_MAX_CHANNELS ? cfg.channels : 0;
     bool any_prior = false;
     for (int i = 0; i < n; ++i) any_prior = any_prior || cfg.coupling_prior[i] != 0.0 || cfg.coupling_prior_std[i] != 0.0;
@@ -243,6 +245,8 @@ public:
             else if (key == "max_lines") cfg.max_lines = v.cast<int>();
             else if (key == "line_false_alarm") cfg.line_false_alarm = v.cast<double>();
             else if (key == "max_record_s") cfg.max_record_s = v.cast<double>();
+            else if (key == "gyro_aperture_s") cfg.gyro_aperture_s = v.cast<double>();
+            else if (key == "gyro_aperture_end_s") cfg.gyro_aperture_end_s = v.cast<double>();
             else if (key == "coupling_prior") prior = prior_values(v, key);
             else if (key == "coupling_prior_std") prior_std = prior_values(v, key);
             else raise_status(GYROCAL_E_INVALID_ARG, "unknown estimator option '" + key + "'");

@@ -139,12 +139,15 @@ class ExperimentResult:
     coupling_prior_std: np.ndarray = field(default_factory=lambda: np.zeros(3))
     file: str | None = None          # log file (absolute path) or None for in-memory data
     sha256: str | None = None        # of the log file
+    # the gyro sampling aperture the estimator was told (s; 0, 0: instantaneous rates)
+    gyro_aperture_s: float = 0.0
+    gyro_aperture_end_s: float = 0.0
 
     _ARRAYS = ("coupling", "quadrature", "coupling_std", "quadrature_std", "noise_rad_s",
                "bias_rad_s", "residual", "coupling_prior", "coupling_prior_std")
     _FLOATS = ("psi_deg", "psi_used_deg", "dither_amplitude_rad", "dither_frequency_hz",
                "dither_phase_rad", "nominal_amplitude_rad", "nominal_period_s", "settle_s",
-               "sample_rate_hz")
+               "sample_rate_hz", "gyro_aperture_s", "gyro_aperture_end_s")
     _INTS = ("periods", "samples_used", "samples", "flags", "n_nonfinite", "n_saturated",
              "n_spikes")
 
@@ -174,6 +177,9 @@ class ExperimentResult:
                     continue
                 if k in ("coupling_prior", "coupling_prior_std"):  # files before the priors
                     kw[k] = np.zeros(3)
+                    continue
+                if k in ("gyro_aperture_s", "gyro_aperture_end_s"):  # files before the aperture
+                    kw[k] = 0.0
                     continue
                 raise _FieldError((), f"missing key {k!r}")
             v = d[k]
@@ -544,6 +550,8 @@ class _Spec:
     decl: str | None = None          # where it is declared, "MANIFEST:LINE" (messages)
     psi_key: str = "psi_deg"         # the key psi_used_deg came from (messages)
     units_text: str | None = None    # declared log units (messages)
+    gyro_aperture_s: float = 0.0     # the declared sampling aperture, s
+    gyro_aperture_end_s: float = 0.0
 
 
 def _is_session(obj) -> bool:
@@ -600,7 +608,8 @@ def _specs_from_manifest(man: Manifest, chunk_rows: int, columns: dict | None = 
             sha256=(lambda p=e.file: _sha256_file(p)), saturation_rad_s=e.saturation_rad_s,
             decl=f"{man.path}:{e.line}" if e.line else str(man.path),
             psi_key="psi_measured_deg" if e.psi_measured_deg is not None else "psi_deg",
-            units_text=f"angle {e.units.angle}, rate {e.units.rate}"))
+            units_text=f"angle {e.units.angle}, rate {e.units.rate}",
+            gyro_aperture_s=e.gyro_aperture_s, gyro_aperture_end_s=e.gyro_aperture_end_s))
     return out
 
 
@@ -622,7 +631,10 @@ def _specs_from_session(session, chunk_rows: int) -> list:
             settle_s=float(e.settle_s), sample_rate_hz=fs,
             disturbance_hz=tuple(float(f) for f in getattr(e, "disturbance_hz", ()) or ()),
             dither_start_s=getattr(e, "dither_start_s", None), feed=feed,
-            psi_key="psi_measured_deg" if psi_meas is not None else "psi_deg"))
+            psi_key="psi_measured_deg" if psi_meas is not None else "psi_deg",
+            # the simulator declares its own (interval means over each sample, centred)
+            gyro_aperture_s=float(getattr(e, "gyro_aperture_s", 0.0)),
+            gyro_aperture_end_s=float(getattr(e, "gyro_aperture_end_s", 0.0))))
     return out
 
 
@@ -722,6 +734,9 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
                   disturbance_hz=spec.disturbance_hz, dither_start_s=spec.dither_start_s)
         if spec.saturation_rad_s is not None:
             kw["saturation_rad_s"] = spec.saturation_rad_s
+        if spec.gyro_aperture_s or spec.gyro_aperture_end_s:
+            kw["gyro_aperture_s"] = spec.gyro_aperture_s
+            kw["gyro_aperture_end_s"] = spec.gyro_aperture_end_s
         if method == "ls":  # the paper's lock-in has no use for them
             # mu = d exactly as the solver forms it (psi used, axis normalised), so that the
             # prior and the solver agree on what an ideal gyro reads.
@@ -753,7 +768,9 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
         solver.add(np.asarray(spec.axis_vector), math.radians(spec.psi_used_deg),
                    res.coupling, res.coupling_std)
         measured.append((spec, res, est.samples))
-        priors.append((est.coupling_prior, est.coupling_prior_std))  # not est: it holds MBs
+        config = est.config
+        priors.append((est.coupling_prior, est.coupling_prior_std,  # not est: it holds MBs
+                       (config["gyro_aperture_s"], config["gyro_aperture_end_s"])))
 
     src_name = src_info.get("path") or "session"
     try:
@@ -773,7 +790,7 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
         raise UnobservableError(f"{src_name}: " + "; ".join(parts))
 
     exps = []
-    for i, ((spec, res, samples), (prior, prior_std)) in enumerate(zip(measured, priors)):
+    for i, ((spec, res, samples), (prior, prior_std, aperture)) in enumerate(zip(measured, priors)):
         exps.append(ExperimentResult(
             name=spec.name, dither_axis=spec.dither_axis, psi_deg=spec.psi_deg,
             psi_used_deg=spec.psi_used_deg, method=method,
@@ -792,6 +809,7 @@ def calibrate(source, method: str = "ls", require_all: bool = False, *,
             n_nonfinite=int(res.n_nonfinite), n_saturated=int(res.n_saturated),
             n_spikes=int(getattr(res, "n_spikes", 0) or 0), disturbance_hz=list(spec.disturbance_hz),
             coupling_prior=_recorded_prior(prior), coupling_prior_std=_recorded_prior(prior_std),
+            gyro_aperture_s=float(aperture[0]), gyro_aperture_end_s=float(aperture[1]),
             file=spec.file,
             sha256=spec.sha256() if spec.sha256 else None))
 

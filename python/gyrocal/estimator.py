@@ -142,6 +142,17 @@ class DitherEstimator:
         as regressors, and their couplings are composed with the prior-combined estimate of
         its coupling. Both or neither; ``None`` (default): no prior on any channel.
         :func:`gyrocal.calibrate` sets them from the plan (see its ``prior_*`` arguments).
+    gyro_aperture_s, gyro_aperture_end_s : float
+        The gyro's sampling aperture (docs/estimators.md "Sampling aperture"), both methods:
+        each gyro sample is the mean rate over ``[t + end - a, t + end]`` (s), ``t`` its time
+        stamp, ``a = gyro_aperture_s`` in ``[0, dither_period_s / 4]`` (0, the default:
+        instantaneous rates) and ``end = gyro_aperture_end_s`` in ``+-dither_period_s / 4``
+        (0, the default: the interval ends at the stamp, as an angle-increment gyro's
+        increment since the previous sample; ``a / 2``: centred on the stamp). The couplings
+        are corrected for the interval's response at the dither frequency; nothing in the
+        data tells an interval mean from an instantaneous rate, so it must be declared
+        (an undeclared one-sample aperture costs ``-(pi f0 dt)^2 / 6`` of every coupling
+        centred, four times that ending at the stamp).
 
     Raises
     ------
@@ -187,7 +198,9 @@ class DitherEstimator:
                  line_false_alarm: float = _DEFAULTS["line_false_alarm"],
                  max_record_s: float = _DEFAULTS["max_record_s"],
                  coupling_prior: ArrayLike | None = _DEFAULTS["coupling_prior"],
-                 coupling_prior_std: ArrayLike | None = _DEFAULTS["coupling_prior_std"]) -> None:
+                 coupling_prior_std: ArrayLike | None = _DEFAULTS["coupling_prior_std"],
+                 gyro_aperture_s: float = _DEFAULTS["gyro_aperture_s"],
+                 gyro_aperture_end_s: float = _DEFAULTS["gyro_aperture_end_s"]) -> None:
         if (coupling_prior is None) != (coupling_prior_std is None):
             given, missing = (("coupling_prior", "coupling_prior_std") if coupling_prior_std is None
                               else ("coupling_prior_std", "coupling_prior"))
@@ -215,7 +228,8 @@ class DitherEstimator:
             time_tol=float(time_tol), kinematic_regressors=bool(kinematic_regressors),
             max_lines=int(max_lines), line_false_alarm=float(line_false_alarm),
             max_record_s=float(max_record_s), coupling_prior=self.coupling_prior,
-            coupling_prior_std=self.coupling_prior_std))
+            coupling_prior_std=self.coupling_prior_std, gyro_aperture_s=float(gyro_aperture_s),
+            gyro_aperture_end_s=float(gyro_aperture_end_s)))
 
     def push(self, t: ArrayLike, dither: ArrayLike, gyro: ArrayLike) -> None:
         """Add samples: times ``t`` (s, shape (n,)), measured dither angle (rad, (n,)) and gyro

@@ -43,11 +43,12 @@ _SCHEMA_FAMILY = "gyrocal.session/"
 #: The estimator accepts at most this many disturbance base frequencies.
 MAX_DISTURBANCES = 4
 
+_APERTURE_KEYS = {"gyro_aperture_s", "gyro_aperture_end_s"}
 _TOP_KEYS = {"schema", "sample_rate_hz", "units", "experiments", "metadata", "saturation",
-             "columns"}
+             "columns"} | _APERTURE_KEYS
 _EXP_KEYS = {"name", "file", "dither_axis", "psi_deg", "psi_measured_deg", "dither_amplitude_deg",
              "dither_period_s", "settle_s", "units", "disturbance_hz", "dither_start_s",
-             "sample_rate_hz", "metadata", "saturation", "columns"}
+             "sample_rate_hz", "metadata", "saturation", "columns"} | _APERTURE_KEYS
 #: Largest manifest read (bytes): a session lists a few experiments; a bigger file is not one.
 MAX_MANIFEST_BYTES = 16 << 20
 #: Deepest nesting of arrays/objects accepted (the schema needs 4).
@@ -97,6 +98,10 @@ class ManifestExperiment:
     extra: dict = field(default_factory=dict)
     line: int | None = None         # manifest line where the experiment starts
     saturation: float | None = None  # |gyro| at or above which a sample is skipped, in units.rate
+    # the gyro's sampling aperture (docs/file-formats.md): each sample the mean rate over
+    # [t + end - a, t + end], s; 0, 0: instantaneous rates
+    gyro_aperture_s: float = 0.0
+    gyro_aperture_end_s: float = 0.0
 
     @property
     def saturation_rad_s(self) -> float | None:
@@ -254,6 +259,23 @@ def _dither_axis(doc: _Doc, e: dict, where: tuple):
     raise doc.error(kp, f"bad {_keyname(kp)!r}: {_short(a)} is not x, y, z or a unit 3-vector")
 
 
+def _aperture(doc: _Doc, e: dict, where: tuple, period: float, base: float,
+              base_end: float) -> tuple:
+    """The experiment's ``gyro_aperture_s`` and ``gyro_aperture_end_s`` (its own, else the
+    session's), each within a quarter of its dither period (the estimator's bound)."""
+    out = []
+    for key, default, nonneg in (("gyro_aperture_s", base, True),
+                                 ("gyro_aperture_end_s", base_end, False)):
+        v = _number(doc, e, key, where, required=False, default=default, nonnegative=nonneg)
+        kp = where + (key,) if key in e else (key,)
+        if abs(v) > 0.25 * period:
+            raise doc.error(kp, f"key {_keyname(kp)!r} is {v!r} s, beyond a quarter of "
+                                f"{_keyname(where + ('dither_period_s',))} ({0.25 * period!r} s): "
+                                f"a sampling aperture is about one sample interval (units?)")
+        out.append(v)
+    return tuple(out)
+
+
 def _warn_unknown(doc: _Doc, obj: dict, known: set, where: tuple) -> dict:
     extra = {k: v for k, v in obj.items() if k not in known}
     for k in extra:
@@ -339,6 +361,9 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
 
     fs = _number(doc, value, "sample_rate_hz", (), positive=True)
     saturation = _number(doc, value, "saturation", (), required=False, positive=True)
+    aperture = _number(doc, value, "gyro_aperture_s", (), required=False, default=0.0,
+                       nonnegative=True)
+    aperture_end = _number(doc, value, "gyro_aperture_end_s", (), required=False, default=0.0)
     units = _units(doc, value, (), Units())
     columns = _columns(doc, value, (), {})
     metadata = _table(doc, value, "metadata", ())
@@ -394,6 +419,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
         esat = _number(doc, e, "saturation", where, required=False, default=saturation,
                        positive=True)
         ecolumns = _columns(doc, e, where, columns)
+        eap, eap_end = _aperture(doc, e, where, period, aperture, aperture_end)
         dist = e.get("disturbance_hz", [])
         kp = where + ("disturbance_hz",)
         if not isinstance(dist, list):
@@ -412,7 +438,7 @@ def load_manifest(path: str | os.PathLike, *, check_files: bool = True) -> Manif
             dither_period_s=period, settle_s=settle, sample_rate_hz=efs, units=eunits,
             disturbance_hz=tuple(float(f) for f in dist), dither_start_s=start,
             metadata=dict(emeta), extra=eextra, line=doc.line(where), saturation=esat,
-            columns=ecolumns))
+            columns=ecolumns, gyro_aperture_s=eap, gyro_aperture_end_s=eap_end))
 
     return Manifest(path=path.resolve(), schema=schema, sample_rate_hz=fs, units=units,
                     experiments=out, metadata=dict(metadata), extra=extra,

@@ -109,6 +109,8 @@ class EstimatorConfig:
     max_record_s: float = 1800.0
     coupling_prior: tuple[float, ...] = ()
     coupling_prior_std: tuple[float, ...] = ()
+    gyro_aperture_s: float = 0.0
+    gyro_aperture_end_s: float = 0.0
 
     @property
     def sea(self) -> bool:
@@ -213,6 +215,14 @@ class EstimatorConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        quarter = 0.25 * float(self.dither_period_s)
+        a, e = self.gyro_aperture_s, self.gyro_aperture_end_s
+        if not (isinstance(a, (int, float, np.number)) and math.isfinite(a) and 0 <= a <= quarter):
+            raise ValueError(f"gyro_aperture_s {a!r} s is outside [0, {quarter!r}] s "
+                             "(a quarter dither period)")
+        if not (isinstance(e, (int, float, np.number)) and math.isfinite(e) and abs(e) <= quarter):
+            raise ValueError(f"gyro_aperture_end_s {e!r} s is outside +-{quarter!r} s "
+                             "(a quarter dither period)")
         # DECISION: time_tol in (0, 0.5): at 0.5 or more two samples could claim one grid slot.
         if not (math.isfinite(self.time_tol) and 0 < self.time_tol < 0.5):
             raise ValueError(f"time_tol must be in (0, 0.5) samples, got {self.time_tol!r}")
@@ -249,6 +259,16 @@ class EstimatorConfig:
             n = self.lpf_order
             return 5.0 / (2.0 * math.pi * self.cutoff_hz * math.sin(math.pi / (2.0 * n)))
         return float(self.lpf_settle_s)
+
+    def aperture_response(self, f_hz: float) -> complex:
+        """The gyro sampling aperture's response at ``f_hz`` (docs/estimators.md "Sampling
+        aperture"): the mean of ``exp(i 2 pi f s)`` over ``[t + end - a, t + end]`` divided by
+        ``exp(i 2 pi f t)``, i.e. ``sinc(f a) exp(i 2 pi f (end - a/2))`` with numpy's
+        normalised ``sinc``; exactly 1 without an aperture."""
+        a, e = float(self.gyro_aperture_s), float(self.gyro_aperture_end_s)
+        if a == 0.0 and e == 0.0:
+            return 1.0 + 0.0j
+        return complex(np.sinc(f_hz * a) * np.exp(2j * math.pi * f_hz * (e - 0.5 * a)))
 
     @property
     def settle_samples(self) -> int:

@@ -241,8 +241,8 @@ def prepare(config: EstimatorConfig, t, dither, gyro):
 PRIOR_CONFLICT_SIGMAS = 3.0
 
 
-def compose_references(config: EstimatorConfig, sea, kappa: complex, coupling, quadrature,
-                       c_std, q_std):
+def compose_references(config: EstimatorConfig, sea, kappa: complex, w_m: float, coupling,
+                       quadrature, c_std, q_std):
     """Couplings of the channels fitted with raw-rate references (docs/estimators.md).
 
     Channel ``i``'s fit with reference ``j``'s rate (less ``j``'s own dither line) reads
@@ -261,7 +261,6 @@ def compose_references(config: EstimatorConfig, sea, kappa: complex, coupling, q
         own.append((rho.real, -rho.imag, float(np.sqrt(jc @ cv @ jc)), float(np.sqrt(jq @ cv @ jq))))
     coupling, quadrature = coupling.copy(), quadrature.copy()
     c_var, q_var = c_std ** 2, q_std ** 2
-    w_m = (1.0 / (kappa * sea.theta_phasor)).imag   # rad/s (kappa = 1 / (i w_m Theta))
     for i, ch in enumerate(sea.channels):
         for j, (b_rate, b_angle, ang_phasor) in ch.refs.items():
             mu, b = config.coupling_prior[j], config.coupling_prior_std[j]
@@ -334,7 +333,8 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
             f"{config.dither_amplitude_rad!r} rad", res)
 
     w_m = 2.0 * math.pi * f_m
-    kappa = 1.0 / (1j * w_m * Theta)
+    # the gyro phasor is H(f_m) rho i w_m Theta: a declared aperture is divided out with the rate
+    kappa = 1.0 / (1j * w_m * Theta * config.aperture_response(f_m))
     rho = G * kappa
     coupling = rho.real
     quadrature = -rho.imag
@@ -346,7 +346,7 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
     q_std = np.sqrt(np.einsum("i,sij,j->s", jq, cov, jq))
     if sea is not None and any(c.refs for c in sea.channels):
         coupling, quadrature, c_std, q_std = compose_references(
-            config, sea, kappa, coupling, quadrature, c_std, q_std)
+            config, sea, kappa, w_m, coupling, quadrature, c_std, q_std)
     return EstimatorResult(
         coupling=coupling, quadrature=quadrature, coupling_std=c_std, quadrature_std=q_std,
         noise_rad_s=np.sqrt(sigma2), bias_rad_s=bias, periods=K, samples_used=samples_used,

@@ -94,6 +94,15 @@ def estimate_paper(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
         c_std, q_std = scale * std_w1[:nch], scale * std_w1[nch:]
         samples_used = hi - lo
 
+    H = config.aperture_response(config.f0)
+    if H != 1.0:
+        # the lock-in reads H(f0) (c - i q) against the nominal reference: divide it out; its
+        # two outputs are taken as independent for the std (docs, "Sampling aperture")
+        rho = (coupling - 1j * quadrature) / H
+        k = 1.0 / H
+        coupling, quadrature = rho.real, -rho.imag
+        c_std, q_std = (np.hypot(k.real * c_std, k.imag * q_std),
+                        np.hypot(k.imag * c_std, k.real * q_std))
     res = EstimatorResult(
         coupling=coupling, quadrature=quadrature, coupling_std=c_std, quadrature_std=q_std,
         noise_rad_s=nan.copy(), bias_rad_s=nan.copy(), periods=K, samples_used=samples_used,

@@ -23,6 +23,10 @@ class SimExperiment:
     disturbance_hz: list = field(default_factory=list)  # declared sea lines (declare_sea), Hz
     sea: dict = field(default_factory=dict)  # truth of the sea: lines_hz (what declare_sea
     #                                          would declare), drawn lines / autopilot
+    # the declared sampling aperture (estimator options of the same names, s): each gyro
+    # sample the mean rate over [t + end - a, t + end]; 0, 0: instantaneous (or undeclared)
+    gyro_aperture_s: float = 0.0
+    gyro_aperture_end_s: float = 0.0
 
 
 @dataclass

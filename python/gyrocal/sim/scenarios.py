@@ -81,6 +81,8 @@ class SimParams:
     sea_model: str = "sinusoid"         # "sinusoid" (the heading/pitch/roll lines above),
     #                                     "lines" (random multi-tone), "swell" (wave spectrum)
     declare_sea: bool = False           # write the sea's lines as disturbance_hz in the manifest
+    declare_aperture: bool = True       # declare the gyro's sampling (the mean rate over each
+    #                                     sample interval, centred) as gyro_aperture_s/_end_s
     sea_lines_per_axis: int = 3         # lines per axis (heading, pitch, roll) of "lines"
     sea_period_min_s: float = 5.0       # their periods: log-uniform in [min, max], s
     sea_period_max_s: float = 30.0

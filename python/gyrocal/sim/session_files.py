@@ -49,6 +49,12 @@ def _json(obj) -> str:
     return json.dumps(obj, indent=2, allow_nan=False) + "\n"
 
 
+def _aperture(e) -> dict:
+    """The manifest keys of an experiment's declared sampling aperture (none if undeclared)."""
+    a, end = float(getattr(e, "gyro_aperture_s", 0.0)), float(getattr(e, "gyro_aperture_end_s", 0.0))
+    return {"gyro_aperture_s": a, "gyro_aperture_end_s": end} if a or end else {}
+
+
 def write_session(session: SimSession, directory, truth: bool = False,
                   overwrite: bool = False) -> pathlib.Path:
     """Write ``session.json`` and ``<name>.csv`` per experiment (and ``truth.json`` if
@@ -76,6 +82,9 @@ def write_session(session: SimSession, directory, truth: bool = False,
         }
         if e.disturbance_hz:    # only a declared sea (declare_sea=true) is written
             entry["disturbance_hz"] = [float(f) for f in e.disturbance_hz]
+        aperture = _aperture(e)
+        if aperture != _aperture(session.experiments[0]):   # else the session's, below
+            entry.update(aperture or {"gyro_aperture_s": 0.0, "gyro_aperture_end_s": 0.0})
         entries.append(entry)
     if truth:
         tr = session.truth
@@ -93,6 +102,7 @@ def write_session(session: SimSession, directory, truth: bool = False,
         "schema": SESSION_SCHEMA,
         "sample_rate_hz": float(session.sample_rate_hz),
         "units": {"time": "s", "angle": "rad", "rate": "rad/s"},
+        **_aperture(session.experiments[0]),
         "experiments": entries,
         "metadata": {
             "scenario": session.scenario, "seed": int(session.seed),

@@ -91,6 +91,9 @@ def _experiment(p, index, name, axis, psi_deg, seed, M, bias, arw):
         t=t, dither=np.ascontiguousarray(enc), dither_cmd=gimbal.command(t), gyro=g,
         disturbance_hz=list(motion.disturbance_hz) if p.declare_sea else [],
         sea=dict(motion.sea, lines_hz=list(motion.disturbance_hz)),
+        # interval_mean above: each sample is the mean over [t_n - dt/2, t_n + dt/2]
+        gyro_aperture_s=dt if p.declare_aperture else 0.0,
+        gyro_aperture_end_s=0.5 * dt if p.declare_aperture else 0.0,
     )
 
 
