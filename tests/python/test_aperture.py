@@ -62,6 +62,15 @@ def test_noise_free_lab_scale_factors_are_exact(lab):
     assert abs(sinc_ppm(T0)) > 80 * 0.005   # far below the effect removed
 
 
+def test_default_simulated_session_is_calibrated_exactly():
+    # The regression test of the defect, with nothing but the defaults: a simulated session
+    # calibrated as it comes. Fails before the aperture was declared (k error -0.41 ppm).
+    s = sim.simulate("lab", seed=0, overrides=CLEAN)
+    cal = gyrocal.calibrate(s)
+    err = k_error_ppm(s, cal)
+    assert np.all(np.abs(err) < 0.005), err
+
+
 def test_undeclared_aperture_costs_the_sinc(lab):
     T0, out = lab
     s, cals = out[False]

@@ -79,7 +79,8 @@ def _ls_curve(e, fs):
     from .. import DitherEstimator, InsufficientDataError
 
     est = DitherEstimator(fs, e.dither_period_s, math.radians(e.dither_amplitude_deg),
-                          settle_s=e.settle_s, disturbance_hz=e.disturbance_hz)
+                          settle_s=e.settle_s, disturbance_hz=e.disturbance_hz,
+                          gyro_aperture_s=e.gyro_aperture_s, gyro_aperture_end_s=e.gyro_aperture_end_s)
     n_s = math.ceil(e.settle_s * fs - 1e-9)
     n0 = fs * e.dither_period_s
     est.push(e.t[:n_s], e.dither[:n_s], e.gyro[:n_s])
