@@ -190,14 +190,21 @@ def test_c_equals_reference_with_spikes(session, method):
     assert c.flags == r.flags and c.flags & reference.FLAG_SPIKES
     # (ls at sea: 3e-9 of the 1e-3 floor, i.e. 3e-12 absolute = 6e-7 arcsec: its iterative line
     # refinement, 10 passes per line, rounds differently in the two codes; measured 1.25e-9 on
-    # the vertical gyro, below 1e-9 when it took 3 passes)
-    assert_close(c.coupling, r.coupling, 3e-9 if method == "ls" else 1e-10, f"{method} coupling with spikes",
+    # the vertical gyro, below 1e-9 when it took 3 passes). Since lines are shared between
+    # channels (docs/estimators.md) the vertical gyro takes the x gyro's line at 0.0066 Hz,
+    # found near the drift guard on this record with a step in it; the two codes' golden-section
+    # brackets end 1.4e-8 Hz apart on it (a near-tie of J, within the final bracket of 8e-8 Hz),
+    # and the vertical gyro's coupling then differs by 1.6e-10 (1.6e-7 of the floor, 3e-5
+    # arcsec). A found frequency was never bitwise between the codes; now a channel carries
+    # another's.
+    assert_close(c.coupling, r.coupling, 3e-7 if method == "ls" else 1e-10, f"{method} coupling with spikes",
                  scale=scale)
     # (ls at sea: quadrature absolute, as in test_c_equals_reference; this record, with ~10
     # dropped blocks and a step, measured 1.4e-11 with 3 refinement passes and 4.2e-11 with 10
     # and the joint refinement (8e-6 arcsec) -- the sea fit's line refinement, not the spike
-    # decisions, which n_spikes and the couplings show equal)
-    assert_close(c.quadrature, r.quadrature, 1e-10 if method == "ls" else 1e-10,
+    # decisions, which n_spikes and the couplings show equal). With the shared line at 0.0066 Hz
+    # (above): 5.1e-9 on the vertical gyro (1e-3 arcsec)
+    assert_close(c.quadrature, r.quadrature, 2e-8 if method == "ls" else 1e-10,
                  f"{method} quadrature with spikes",
                  scale=np.ones(3) if method == "ls" else np.maximum(scale, np.hypot(r.coupling, r.quadrature)))
     # (ls at sea: 1e-5; measured 1.6e-6 on the dither-axis gyro once the floors fill dropped
