@@ -336,7 +336,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
 
     def share(i):
         # lines shared between channels (docs): channel i is offered the lines the others
-        # found, strongest first; returns its new (X, fit, beta, e, found) or None
+        # found, strongest first; returns (X, fit, beta, e, found, lines, fixed) of its new
+        # design, or None when it took nothing
         Xb, lines, nd, snr = stage1[i][0], list(stage1[i][1]), stage1[i][2], list(stage1[i][3])
         y = bt.g[:, i]
         offers = sorted(((stage1[j][3][l], stage1[j][1][l]) for j in range(nch) if j != i
