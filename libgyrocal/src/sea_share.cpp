@@ -63,44 +63,9 @@ double SeaSolver::weighted_rss(const SeaRecord &rec, const double *y, int P) {
 }
 
 bool SeaSolver::line_significant(double f, const double *lines, int n_lines, double eta) {
-    const double f0 = 1.0 / setup_->cfg.dither_period_s;
-    const double near_w = std::fmax(0.25 * f0, 16.0 / T_rec_), near_min = 2.0 / T_rec_;
-    const double *e = e_.data();
-    double *s = s_.data();
-    for (size_t q = 0; q < nfft_; ++q) spec_[q] = 0.0;
-    for (int64_t b = 0; b < n_; ++b) {
-        s[b] = v_[b] * e[b];
-        spec_[static_cast<size_t>(grid_[b])] += s[b];
-    }
-    fft_.forward(spec_.data(), nfft_);
-    const size_t nbins = nfft_ / 2 + 1;
-    size_t count = 0;
-    for (size_t q = 0; q < nbins; ++q) {
-        power_[q] = std::norm(spec_[q]);
-        bool ok = base_mask_[q] != 0;
-        for (int l = 0; l < n_lines && ok; ++l)
-            if (std::fabs(freqs_[q] - lines[l]) < excl_) ok = false;
-        if (ok) idx_[count++] = static_cast<int64_t>(q);
-    }
+    const size_t count = residual_periodogram(lines, n_lines);
     if (count == 0) return false;
-    size_t m = 0;
-    for (size_t r = 0; r < count; ++r) {
-        const double dist = std::fabs(freqs_[static_cast<size_t>(idx_[r])] - f);
-        if (dist <= near_w && dist >= near_min) scratch_[m++] = power_[static_cast<size_t>(idx_[r])];
-    }
-    if (m < 8) {
-        m = count;
-        for (size_t r = 0; r < count; ++r) scratch_[r] = power_[static_cast<size_t>(idx_[r])];
-    }
-    const double mu = median_of(scratch_.data(), m) / std::log(2.0);
-    const double w = 2.0 * M_PI * f;
-    double re = 0.0, im = 0.0;
-    for (int64_t b = 0; b < n_; ++b) {
-        const double ph = w * tau_[b];
-        re += s[b] * std::cos(ph);
-        im += s[b] * std::sin(ph);
-    }
-    return re * re + im * im > eta * mu;
+    return line_power(s_.data(), f) > eta * background(f, count);
 }
 
 gyrocal_status SeaSolver::share_lines(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out,

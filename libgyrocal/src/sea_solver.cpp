@@ -217,17 +217,54 @@ void SeaSolver::common_columns() {
             x[col * n + b] = p == 0 ? 1.0 : p == 1 ? u_[b] : u_[b] * u_[b];
 }
 
+double SeaSolver::line_power(const double *s, double f) const {
+    const double w = 2.0 * M_PI * f;
+    double re = 0.0, im = 0.0;
+    for (int64_t b = 0; b < n_; ++b) {
+        const double ph = w * tau_[b];
+        re += s[b] * std::cos(ph);
+        im += s[b] * std::sin(ph);
+    }
+    return re * re + im * im;
+}
+
+size_t SeaSolver::residual_periodogram(const double *lines, int n_lines) {
+    const double *e = e_.data();
+    double *s = s_.data();
+    for (size_t q = 0; q < nfft_; ++q) spec_[q] = 0.0;
+    for (int64_t b = 0; b < n_; ++b) {
+        s[b] = v_[b] * e[b];
+        spec_[static_cast<size_t>(grid_[b])] += s[b];
+    }
+    fft_.forward(spec_.data(), nfft_);
+    size_t count = 0;
+    for (size_t q = 0; q < nfft_ / 2 + 1; ++q) {
+        power_[q] = std::norm(spec_[q]);
+        bool ok = base_mask_[q] != 0;
+        for (int l = 0; l < n_lines && ok; ++l)
+            if (std::fabs(freqs_[q] - lines[l]) < excl_) ok = false;
+        if (ok) idx_[count++] = static_cast<int64_t>(q);
+    }
+    return count;
+}
+
+double SeaSolver::background(double f, size_t count) {
+    const double f0 = 1.0 / setup_->cfg.dither_period_s;
+    const double near_w = std::fmax(0.25 * f0, 16.0 / T_rec_), near_min = 2.0 / T_rec_;
+    size_t m = 0;
+    for (size_t r = 0; r < count; ++r) {
+        const double dist = std::fabs(freqs_[static_cast<size_t>(idx_[r])] - f);
+        if (dist <= near_w && dist >= near_min) scratch_[m++] = power_[static_cast<size_t>(idx_[r])];
+    }
+    if (m < 8) {
+        m = count;
+        for (size_t r = 0; r < count; ++r) scratch_[r] = power_[static_cast<size_t>(idx_[r])];
+    }
+    return median_of(scratch_.data(), m) / std::log(2.0);
+}
+
 double SeaSolver::golden_max(const double *s, double lo, double hi) const {
-    auto J = [&](double f) {
-        const double w = 2.0 * M_PI * f;
-        double re = 0.0, im = 0.0;
-        for (int64_t b = 0; b < n_; ++b) {
-            const double ph = w * tau_[b];
-            re += s[b] * std::cos(ph);
-            im += s[b] * std::sin(ph);
-        }
-        return re * re + im * im;
-    };
+    auto J = [&](double f) { return line_power(s, f); };
     double a = lo, b = hi;
     double c = b - kGold * (b - a), d = a + kGold * (b - a);
     double fc = J(c), fd = J(d);
@@ -540,8 +577,6 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         freqs_[q] = f;
         base_mask_[q] = (f > 0.0 && f < f_top_ && !near_harmonic(f, f0)) ? 1 : 0;
     }
-    const double ln2 = std::log(2.0);
-    const double near_w = std::fmax(0.25 * f0, 16.0 / T_rec_), near_min = 2.0 / T_rec_;
 
     // White-noise floors (the median periodogram over the upper half of the block-rate band,
     // where ship motion has no energy) of every kinematic column, then of every channel.
@@ -647,35 +682,13 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
             just_added = false;
             residual(rec, y, P, e);
             if (n_lines - n_declared >= cfg.max_lines || P + kLineColumns > kMaxSeaRegressors) break;
-            for (size_t q = 0; q < nfft_; ++q) spec_[q] = 0.0;
-            for (int64_t b = 0; b < n_; ++b) {
-                s[b] = v_[b] * e[b];
-                spec_[static_cast<size_t>(grid_[b])] += s[b];
-            }
-            fft_.forward(spec_.data(), nfft_);
-            size_t count = 0;
-            for (size_t q = 0; q < nbins; ++q) {
-                power_[q] = std::norm(spec_[q]);
-                bool ok = base_mask_[q] != 0;
-                for (int l = 0; l < n_lines && ok; ++l)
-                    if (std::fabs(freqs_[q] - lines[l]) < excl_) ok = false;
-                if (ok) idx_[count++] = static_cast<int64_t>(q);
-            }
+            const size_t count = residual_periodogram(lines, n_lines);
             if (count < 8) break;
             size_t best = static_cast<size_t>(idx_[0]);
             for (size_t r = 1; r < count; ++r)
                 if (power_[static_cast<size_t>(idx_[r])] > power_[best]) best = static_cast<size_t>(idx_[r]);
             const double fk = freqs_[best];
-            size_t m = 0;
-            for (size_t r = 0; r < count; ++r) {
-                const double dist = std::fabs(freqs_[static_cast<size_t>(idx_[r])] - fk);
-                if (dist <= near_w && dist >= near_min) scratch_[m++] = power_[static_cast<size_t>(idx_[r])];
-            }
-            if (m < 8) {
-                m = count;
-                for (size_t r = 0; r < count; ++r) scratch_[r] = power_[static_cast<size_t>(idx_[r])];
-            }
-            const double mu = median_of(scratch_.data(), m) / ln2;
+            const double mu = background(fk, count);
             const double eta = std::log((static_cast<double>(count) / kZeroPad) / cfg.line_false_alarm);
             if (!(power_[best] > eta * mu)) break;
             const double f_hat = golden_max(s, fk - df_fine_, fk + df_fine_);

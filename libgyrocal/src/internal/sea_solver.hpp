@@ -105,6 +105,13 @@ private:
     void line_columns(int col, double f, int count = kLineColumns);
     void common_columns();
     double golden_max(const double *s, double lo, double hi) const;
+    // |sum_b s_b e^{-i 2 pi f tau_b}|^2 (docs, "Line search", step 6).
+    double line_power(const double *s, double f) const;
+    // The line search's periodogram (steps 3-4) of the residual e_: s_ = v e_, power_, and the
+    // searchable bins idx_ given lines[0..n_lines); returns their count.
+    size_t residual_periodogram(const double *lines, int n_lines);
+    // The background mu around f over the searchable bins idx_[0..count) (step 4).
+    double background(double f, size_t count);
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
     // lines[0..n_lines) other than lines[skip].
     bool kept(double f, const double *lines, int n_lines, int skip = -1) const;

@@ -315,24 +315,32 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     floor_kin = [float(np.median(periodogram(filled(col), vf)[upper])) for col in kin]
     floor_ch = [float(np.median(periodogram(filled(bt.g[:, j]), vf)[upper])) for j in range(nch)]
 
-    def line_significant(e, lines, f, eta):
-        # the search's periodogram test of the residual e, at a given frequency f
-        sres = v * e
-        P = periodogram(e)
+    def searchable(lines):
+        # the searchable bins given the lines so far (docs, "Line search", step 3)
         mask = base_mask.copy()
         for g in lines:
             mask &= ~_collides(freqs, g, excl)
-        idx = np.flatnonzero(mask)
-        if idx.size == 0:
-            return False
+        return np.flatnonzero(mask)
+
+    def background(P, idx, f):
+        # the background mu around f (step 4)
         dist = np.abs(freqs[idx] - f)
         near = idx[(dist <= max(0.25 * f0, 16.0 / T_rec)) & (dist >= 2.0 / T_rec)]
         if near.size < 8:
             near = idx
-        mu = float(np.median(P[near])) / _LN2
+        return float(np.median(P[near])) / _LN2
+
+    def line_power(sres, f):
+        # J(f) (step 6)
         ph = 2.0 * math.pi * f * tau
-        J = float(np.sum(sres * np.cos(ph)) ** 2 + np.sum(sres * np.sin(ph)) ** 2)
-        return J > eta * mu
+        return float(np.sum(sres * np.cos(ph)) ** 2 + np.sum(sres * np.sin(ph)) ** 2)
+
+    def line_significant(e, lines, f, eta):
+        # the search's periodogram test of the residual e, at a given frequency f
+        idx = searchable(lines)
+        if idx.size == 0:
+            return False
+        return line_power(v * e, f) > eta * background(periodogram(e), idx, f)
 
     def share(i):
         # lines shared between channels (docs): channel i is offered the lines the others
@@ -508,31 +516,17 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             if len(lines) - n_declared >= config.max_lines or X.shape[1] + LINE_COLUMNS > MAX_SEA_REGRESSORS:
                 break
             sres = v * e
-            spec = np.zeros(nfft)
-            np.add.at(spec, grid, sres)
-            P = np.abs(np.fft.rfft(spec)) ** 2
-            mask = base_mask.copy()
-            for g in lines:
-                mask &= ~_collides(freqs, g, excl)
-            idx = np.flatnonzero(mask)
+            P = periodogram(e)
+            idx = searchable(lines)
             if idx.size < 8:
                 break
             k = int(idx[np.argmax(P[idx])])
             fk = freqs[k]
-            dist = np.abs(freqs[idx] - fk)
-            near = idx[(dist <= max(0.25 * f0, 16.0 / T_rec)) & (dist >= 2.0 / T_rec)]
-            if near.size < 8:
-                near = idx
-            mu = float(np.median(P[near])) / _LN2
+            mu = background(P, idx, fk)
             eta = math.log((idx.size / ZERO_PAD) / config.line_false_alarm)
             if not P[k] > eta * mu:
                 break
-
-            def J(f):
-                ph = 2.0 * math.pi * f * tau
-                return float(np.sum(sres * np.cos(ph)) ** 2 + np.sum(sres * np.sin(ph)) ** 2)
-
-            f_hat = _golden_max(J, fk - df_fine, fk + df_fine)
+            f_hat = _golden_max(lambda f: line_power(sres, f), fk - df_fine, fk + df_fine)
             if not _kept(f_hat, config, f_top, lines, excl, guard, guard_dc):
                 break
             lines.append(f_hat)
