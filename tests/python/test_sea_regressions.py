@@ -34,17 +34,21 @@ def coupling_truth(session, exp) -> np.ndarray:
     return session.truth.M @ (rz.T @ a)
 
 
-@pytest.mark.parametrize("seed,index,max_sigma_arcsec", [(18, 2, 5.0), (20, 0, 5.0), (10, 0, 5.0)])
-def test_sea_lines_seed_within_four_sigma_with_a_useful_sigma(seed, index, max_sigma_arcsec):
-    session = sim.simulate("sea_lines", seed=seed, duration_s=600)
-    exp = session.experiments[index]
+def calibrate_experiment(session, exp):
+    """The default estimator on one experiment: its result, and the coupling errors against
+    the truth and the sigmas, both in arcsec."""
     est = gyrocal.DitherEstimator(sample_rate_hz=session.sample_rate_hz,
                                   dither_amplitude_rad=math.radians(exp.dither_amplitude_deg),
                                   dither_period_s=exp.dither_period_s)
     est.push(exp.t, exp.dither, exp.gyro)
     r = est.result()
-    err = (r.coupling - coupling_truth(session, exp)) / ARCSEC
-    sd = r.coupling_std / ARCSEC
+    return r, (r.coupling - coupling_truth(session, exp)) / ARCSEC, r.coupling_std / ARCSEC
+
+
+@pytest.mark.parametrize("seed,index,max_sigma_arcsec", [(18, 2, 5.0), (20, 0, 5.0), (10, 0, 5.0)])
+def test_sea_lines_seed_within_four_sigma_with_a_useful_sigma(seed, index, max_sigma_arcsec):
+    session = sim.simulate("sea_lines", seed=seed, duration_s=600)
+    _, err, sd = calibrate_experiment(session, session.experiments[index])
     assert np.all(np.abs(err) < 4.0 * sd), (err, sd)
     assert np.all(sd < max_sigma_arcsec), (err, sd)
 
@@ -93,13 +97,7 @@ def test_a_heading_line_the_vertical_gyro_measures_is_not_misplaced_by_the_weak_
     session = sim.simulate("sea_lines", seed=59, duration_s=600)
     exp = session.experiments[1]
     assert exp.dither_axis == "x" and exp.psi_deg == 0.0
-    est = gyrocal.DitherEstimator(sample_rate_hz=session.sample_rate_hz,
-                                  dither_amplitude_rad=math.radians(exp.dither_amplitude_deg),
-                                  dither_period_s=exp.dither_period_s)
-    est.push(exp.t, exp.dither, exp.gyro)
-    r = est.result()
-    err = (r.coupling - coupling_truth(session, exp)) / ARCSEC
-    sd = r.coupling_std / ARCSEC
+    r, err, sd = calibrate_experiment(session, exp)
     assert abs(err[0]) * ARCSEC < 10e-6, ("k_x off by more than 10 ppm", err, sd)
     assert np.all(np.abs(err) < 4.0 * sd), (err, sd)
     # the x gyro's line near f0 is the vertical gyro's, to the bit: it was shared, not refit
