@@ -35,6 +35,11 @@ int SeaSolver::rebuild_design(int i) {
     for (int c = 0; c < dz.n_kin; ++c, ++P)
         std::memcpy(X_.data() + static_cast<size_t>(P) * n, kin_.data() + static_cast<size_t>(dz.kin[c]) * n,
                     sizeof(double) * static_cast<size_t>(n_));
+    if (dz.tilt) {
+        std::memcpy(X_.data() + static_cast<size_t>(P) * n, tilt_.data() + static_cast<size_t>(i) * n,
+                    sizeof(double) * static_cast<size_t>(n_));
+        ++P;
+    }
     set_column_products(pc_, P - pc_, P);
     return place_lines(P, dz, 0);
 }

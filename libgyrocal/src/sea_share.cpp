@@ -104,7 +104,7 @@ gyrocal_status SeaSolver::share_lines(const SeaRecord &rec, int64_t nb, int64_t 
         ErrorSlot quiet;  // a shared line that does not fit is not an error of the result
         // The channel's first-stage design, its fit and weighted residual sum of squares.
         int P = rebuild_design(i);
-        const int Pb = pc_ + dz.n_kin;
+        const int Pb = base_columns(dz);
         gyrocal_status st = wls(P, y, beta, false, slot);
         if (st != GYROCAL_OK) return st;
         double rss = weighted_rss(rec, y, P);

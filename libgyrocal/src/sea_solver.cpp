@@ -50,6 +50,7 @@ void SeaSolver::configure(const EstimatorSetup &setup, int channels) {
     rec_good_.assign(cap, 0);
     X_.assign(cap * kMaxDesignColumns, 0.0);
     ref_.assign(cap * 2 * static_cast<size_t>(channels), 0.0);
+    tilt_.assign(channels == GYROCAL_MAX_CHANNELS ? cap * kVertical : 0, 0.0);
     kin_.assign(cap * static_cast<size_t>(channels), 0.0);
     pc_ = 4 + 2 * (setup.cfg.harmonics - 1) + setup.cfg.drift_order + 1;
     Xc_.assign(cap * static_cast<size_t>(pc_), 0.0);
@@ -456,8 +457,14 @@ gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, 
     ch.cov[0][1] = ch.cov[1][0] =
         ch.sigma2 * (cu[0][1] + ubar_ * cu[0][3] + ubar_ * cu[2][1] + ub2 * cu[2][3]);
     ch.cov[1][1] = ch.sigma2 * (cu[1][1] + 2.0 * ubar_ * cu[1][3] + ub2 * cu[3][3]);
-    ch.pc = beta[0] + beta[2] * ubar_;
-    ch.ps = beta[1] + beta[3] * ubar_;
+    // The tilt column this design could not hold (sea_tilt.cpp): its part at f0 and the
+    // systematic of that correction.
+    ch.cov[0][0] += ch.tilt_sys[0] * ch.tilt_sys[0];
+    ch.cov[0][1] += ch.tilt_sys[0] * ch.tilt_sys[1];
+    ch.cov[1][0] = ch.cov[0][1];
+    ch.cov[1][1] += ch.tilt_sys[1] * ch.tilt_sys[1];
+    ch.pc = beta[0] + beta[2] * ubar_ - ch.tilt_shift[0];
+    ch.ps = beta[1] + beta[3] * ubar_ - ch.tilt_shift[1];
     const int po = 4 + 2 * (setup_->cfg.harmonics - 1);
     double bias = 0.0, upow = 1.0;
     for (int p = 0; p <= setup_->cfg.drift_order; ++p, upow *= ubar_) bias += beta[po + p] * upow;
@@ -596,6 +603,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
 
     for (int i = 0; i < nch_; ++i) {
         SeaChannel &ch = out.ch[i];
+        ch.tilt_shift[0] = ch.tilt_shift[1] = ch.tilt_sys[0] = ch.tilt_sys[1] = 0.0;
         const double *y = rec.g[i].data();
         // Base design: common columns, then the kinematic columns of the other channels, less
         // any that would add more white noise to this channel than half its own (a noisy,
@@ -725,6 +733,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         if (st != GYROCAL_OK) return st;
         ChannelDesign &dz = design_[i];
         dz.n_kin = Pb - pc_;
+        dz.tilt = false;
         for (int p = 0; p < dz.n_kin; ++p) dz.kin[p] = kin_used[p];
         dz.n_lines = n_lines;
         dz.n_declared = n_declared;
@@ -747,6 +756,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         st = share_lines(rec, nb, B, out, slot);
         if (st != GYROCAL_OK) return st;
     }
+    if (kin && nch_ == GYROCAL_MAX_CHANNELS) tilt_stage(rec, nb, B, out);
     return priors ? references(rec, nb, B, out) : GYROCAL_OK;
 }
 

@@ -29,7 +29,9 @@ constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
 // A reference channel lends two columns (its rate and its angle) to each other channel.
 constexpr int kMaxReferenceColumns = 2 * (GYROCAL_MAX_CHANNELS - 1);
-constexpr int kMaxDesignColumns = kMaxSeaRegressors + kMaxReferenceColumns;
+// The tilt stage (sea_tilt.cpp) gives a horizontal channel one column.
+constexpr int kMaxDesignColumns = kMaxSeaRegressors + 1 + kMaxReferenceColumns;
+constexpr int kVertical = 2;  // gyro z, nominally along the azimuth axis (docs/conventions.md)
 
 struct SeaChannel {
     double pc = 0.0, ps = 0.0;  // centre phasor of the dither line, X = pc - i ps
@@ -39,6 +41,11 @@ struct SeaChannel {
     int n_lines = 0;            // lines found (declared ones not counted)
     double lines_hz[GYROCAL_MAX_FOUND_LINES] = {0};
     int n_regressors = 0;
+    // Where the tilt stage could not fit its column (sea_tilt.cpp): the column's part at f0,
+    // taken out of (pc, ps) at the physical coefficient (tilt_shift), and a systematic whose
+    // outer product is part of cov (tilt_sys); both 0 otherwise.
+    double tilt_shift[2] = {0.0, 0.0};
+    double tilt_sys[2] = {0.0, 0.0};
     // Without the references (what the composition takes of a reference channel).
     double pc1 = 0.0, ps1 = 0.0, cov1[2][2] = {{0, 0}, {0, 0}};
     // References (docs/estimators.md, "References"): channel ref[r]'s rate and angle columns
@@ -79,13 +86,22 @@ private:
         unsigned char fixed[kMaxSeaLines] = {0};  // taken from another channel: kFixedLineColumns
         double snr[kMaxSeaLines] = {0};  // |line phasor|^2 / the channel's white floor (first stage)
         double dither[4] = {0};               // its dither line's coefficients
+        bool tilt = false;  // the tilt stage's column (tilt_) follows the kinematic columns
     };
+    // The columns before the lines: common, kinematic, the tilt column.
+    int base_columns(const ChannelDesign &dz) const { return pc_ + dz.n_kin + (dz.tilt ? 1 : 0); }
     gyrocal_status finish_channel(const SeaRecord &rec, const double *y, int P, int64_t nb, int64_t B,
                                   SeaChannel &ch, ErrorSlot &slot);
     // The second stage (sea_references.cpp): never fails; a channel whose references do not
     // fit keeps its first-stage result.
     gyrocal_status references(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out);
     int rebuild_design(int i);
+    // The tilt stage (sea_tilt.cpp), after the lines are shared: with three gyros, each
+    // horizontal one is offered the vertical rate times the other horizontal gyro's tilt
+    // angle, in place of the yaw-times-tilt lines that column explains; where its residual
+    // does not agree, the column's part at f0 is corrected for or made a systematic. Never
+    // fails: a fit that fails leaves the channel as it was.
+    void tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out);
     // The line columns of dz from line `from` on, after the Pb base columns (fixed lines have
     // kFixedLineColumns), with their products; returns the design's column count.
     int place_lines(int Pb, const ChannelDesign &dz, int from);
@@ -133,6 +149,7 @@ private:
     // Design matrix (column-major, cap_ rows, kMaxDesignColumns columns) and common columns.
     std::vector<double> X_, Xc_, kin_;  // kin_: each channel's rate * tan(theta)
     std::vector<double> ref_;           // (rate, angle) columns of each reference channel
+    std::vector<double> tilt_;          // the tilt column of each horizontal channel
     ChannelDesign design_[GYROCAL_MAX_CHANNELS];
     ChannelDesign stage1_[GYROCAL_MAX_CHANNELS];  // the designs before the lines are shared
     double floor_[2 * GYROCAL_MAX_CHANNELS] = {0};  // white-noise floors: the columns, then the channels
