@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .common import EstimatorConfig, InsufficientDataError, block_length
+from .sea_tilt import VERTICAL, ChannelDesign, tilt_stage
 
 __all__ = ["SeaFit", "fit_sea", "block_table", "MAX_SEA_REGRESSORS",
            "GOLDEN_STEPS", "ZERO_PAD"]
@@ -225,6 +226,8 @@ class ChannelFit:
     refs: dict = field(default_factory=dict)   # reference j -> [rate coef, angle coef, angle's dither phasor]
     phasor1: complex = 0j     # without the references (the composition's own-channel term)
     cov1: np.ndarray | None = None
+    # the tilt column not modelled (sea_tilt): its (p_c, p_s) taken out, and a systematic
+    tilt: tuple = ((0.0, 0.0), (0.0, 0.0))
 
 
 @dataclass
@@ -415,7 +418,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             return None
         return X, fit, beta, e, lines[nd:], lines, fixed
 
-    def read(X, fit, beta, e, found):
+    def read(X, fit, beta, e, found, tilt=((0.0, 0.0), (0.0, 0.0))):
         # sigma: batch projections of the residual on the Hann-windowed dither line, against
         # their exact expectation for white noise (docs)
         G = fit.G
@@ -434,18 +437,21 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         sigma2 = Z / E if E > 0 else float("nan")
         W = np.zeros((2, X.shape[1]))
         W[0, 0], W[0, 2], W[1, 1], W[1, 3] = 1.0, ubar, 1.0, ubar
-        cov = sigma2 * (W @ cov_unit @ W.T)
-        pc = beta[0] + beta[2] * ubar
-        ps = beta[1] + beta[3] * ubar
+        shift, sys_ = tilt
+        cov = sigma2 * (W @ cov_unit @ W.T) + np.outer(sys_, sys_)
+        pc = beta[0] + beta[2] * ubar - shift[0]
+        ps = beta[1] + beta[3] * ubar - shift[1]
         poly = slice(4 + 2 * (config.harmonics - 1), 4 + 2 * (config.harmonics - 1) + config.drift_order + 1)
         bias = float(beta[poly] @ (ubar ** np.arange(config.drift_order + 1)))
         return ChannelFit(beta=beta, phasor=complex(pc - 1j * ps), cov_pc_ps=cov,
-                          sigma2=sigma2, bias=bias, lines_hz=found, n_regressors=X.shape[1])
+                          sigma2=sigma2, bias=bias, lines_hz=found, n_regressors=X.shape[1],
+                          tilt=tilt)
 
     channels = []
     finals = []
     stage2 = {}
     stage1 = []     # per channel: base design, lines (declared first), declared count, snr
+    designs = []    # per channel: its current design (ChannelDesign)
     for i in range(nch):
         y = bt.g[:, i]
         # kinematic columns of the other channels, less any that would add more white noise
@@ -560,6 +566,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             xl = complex(beta[o] + beta[o + 6] * ubar, -(beta[o + 1] + beta[o + 7] * ubar))
             snr.append(abs(xl) ** 2 / floor_ch[i] if floor_ch[i] > 0 else 0.0)
         stage1.append((Xb, list(lines), n_declared, snr))
+        designs.append(ChannelDesign(Xb, list(lines), n_declared, [False] * len(lines)))
 
     # lines shared between channels (docs), each channel against the others' first-stage lines
     if config.max_lines > 0 and nch > 1:
@@ -570,6 +577,22 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                 X, fit, beta, e, found = new[:5]
                 finals[i] = (X, fit, beta, e, found)
                 channels[i] = read(X, fit, beta, e, found)
+                designs[i] = ChannelDesign(stage1[i][0], list(new[5]), stage1[i][2], list(new[6]))
+
+    # the tilt stage (docs, "The yaw seen through the residual tilt"): with three gyros
+    if config.kinematic_regressors and nch == VERTICAL + 1:
+        def line_block(f, fx):
+            cols = line_columns(config, bt, f)
+            return cols[:, :FIXED_LINE_COLUMNS] if fx else cols
+
+        def floor_of(x):
+            return float(np.median(periodogram(filled(x), vf)[upper]))
+
+        tilted = tilt_stage(config, bt.good, tau, u, v, Xc, bt.g, ubar, guard, floor_ch, designs,
+                            finals, line_block, floor_of, read)
+        for i, (X, fit, beta, e, found, ch) in tilted.items():
+            finals[i] = (X, fit, beta, e, found)
+            channels[i] = ch
 
     # references (docs, "References"): a channel whose own data say less about its coupling
     # than its prior does (sigma > prior std) lends every other channel two columns, its rate
@@ -618,7 +641,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         if not cand:
             continue
         e2 = np.where(bt.good, bt.g[:, i] - X2 @ beta2, 0.0)
-        ch = read(X2, fit2, beta2, e2, found)
+        ch = read(X2, fit2, beta2, e2, found, channels[i].tilt)
         ch.phasor1, ch.cov1 = channels[i].phasor, channels[i].cov_pc_ps
         ch.bias = channels[i].bias     # the channel's own bias (a column carries the other's)
         for c, (j, k) in enumerate(cand):
