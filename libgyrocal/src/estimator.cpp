@@ -435,10 +435,14 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
                                 f0 / static_cast<double>(std::max<int64_t>(r->periods, 1)),
                                 static_cast<long long>(r->periods));
         }
-        const double f_meas = f0 + (theta_slope / theta).imag() / (2.0 * M_PI * cfg.dither_period_s);
+        // The phasors' reference frequency: the sea stage's common columns follow the measured
+        // dither frequency, the plain fit's are at f0.
+        const double f_fit = sea ? ss.f_ref : f0;
+        const double f_meas = f_fit + (theta_slope / theta).imag() / (2.0 * M_PI * cfg.dither_period_s);
         const double t_d = std::isnan(cfg.dither_start_s) ? e->t_start : cfg.dither_start_s;
         r->dither_frequency_hz = f_meas;
-        r->dither_phase_rad = wrap_pi(std::arg(theta) + 0.5 * M_PI - s.w0 * (e->t_start - t_d));
+        const double w_fit = sea ? 2.0 * M_PI * ss.f_ref : s.w0;
+        r->dither_phase_rad = wrap_pi(std::arg(theta) + 0.5 * M_PI - w_fit * (e->t_start - t_d));
         if (std::fabs(amplitude / cfg.dither_amplitude_rad - 1.0) > cfg.amplitude_tol)
             r->flags |= GYROCAL_FLAG_AMPLITUDE_OFF;
         if (std::fabs(f_meas / f0 - 1.0) > cfg.frequency_tol) r->flags |= GYROCAL_FLAG_FREQUENCY_OFF;

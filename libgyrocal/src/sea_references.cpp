@@ -48,7 +48,7 @@ gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B
     const auto &cfg = setup_->cfg;
     const double T0 = cfg.dither_period_s, dt = setup_->dt;
     if (!(std::abs(out.theta) > 0.0)) return GYROCAL_OK;
-    const double f_m = 1.0 / T0 + (out.theta_slope / out.theta).imag() / (2.0 * M_PI * T0);
+    const double f_m = out.f_ref + (out.theta_slope / out.theta).imag() / (2.0 * M_PI * T0);
     const std::complex<double> kappa = 1.0 / (std::complex<double>(0.0, 2.0 * M_PI * f_m) * out.theta);
     const double kr = kappa.real(), ki = kappa.imag();
     int refs[GYROCAL_MAX_CHANNELS], n_refs = 0;

@@ -194,7 +194,7 @@ void SeaSolver::line_columns(int col, double f, int count) {
 
 void SeaSolver::common_columns() {
     const auto &c = setup_->cfg;
-    const double f0 = 1.0 / c.dither_period_s, dt = setup_->dt;
+    const double f0 = f_ref_, dt = setup_->dt;
     const size_t n = static_cast<size_t>(cap_);
     double *x = Xc_.data();
     auto put = [&](int col, double freq, bool slope) {
@@ -524,16 +524,34 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     out.samples_used = used;
     out.ubar = ubar_;
 
-    // Common columns and the dither angle's fit.
-    common_columns();
+    // Common columns and the dither angle's fit, at the dither frequency the angle measures:
+    // the dither line's slope columns follow a frequency offset only to first order, and the
+    // rest (the phase's second order over the record) went into the scale factor's residual
+    // (a log 2000 ppm off the configured period: k's sigma 0.3 -> 780 ppm). From f0, each
+    // pass moves the frequency by the slope phasor's reading, as the readout does.
     const size_t n = static_cast<size_t>(cap_);
-    std::memcpy(X_.data(), Xc_.data(), sizeof(double) * n * static_cast<size_t>(pc_));
-    set_column_products(0, pc_, pc_);
     double *beta = beta_.data();
-    gyrocal_status st = wls(pc_, theta_.data(), beta, false, slot);
-    if (st != GYROCAL_OK) return st;
-    out.theta = std::complex<double>(beta[0] + beta[2] * ubar_, -(beta[1] + beta[3] * ubar_));
-    out.theta_slope = std::complex<double>(beta[2], -beta[3]);
+    f_ref_ = f0;
+    for (int pass = 0; pass <= kDitherFrequencyPasses; ++pass) {
+        common_columns();
+        std::memcpy(X_.data(), Xc_.data(), sizeof(double) * n * static_cast<size_t>(pc_));
+        set_column_products(0, pc_, pc_);
+        const gyrocal_status st = wls(pc_, theta_.data(), beta, false, slot);
+        if (st != GYROCAL_OK) return st;
+        out.theta = std::complex<double>(beta[0] + beta[2] * ubar_, -(beta[1] + beta[3] * ubar_));
+        out.theta_slope = std::complex<double>(beta[2], -beta[3]);
+        out.f_ref = f_ref_;
+        if (pass == kDitherFrequencyPasses || !(std::abs(out.theta) > 0.0)) break;
+        const double step = (out.theta_slope / out.theta).imag() / (2.0 * M_PI * T0);
+        // A step below kDitherFrequencyStep f0 is not taken: its phase over any record is
+        // negligible, and a frequency on time keeps f0 exactly (so C and the reference, whose
+        // last bits of such a step differ, evaluate the same columns).
+        if (!(std::fabs(step) > kDitherFrequencyStep * f0)) break;
+        // (an unmeasurable dither keeps the configured frequency: NO_DITHER says so)
+        if (!(std::fabs((f_ref_ + step) / f0 - 1.0) <= cfg.frequency_tol)) break;
+        f_ref_ += step;
+    }
+    gyrocal_status st = GYROCAL_OK;
 
     // Kinematic columns (docs/estimators.md): every channel's rate * tan(dither angle). The
     // gyro that is horizontal and perpendicular to the dither axis senses the vertical rate

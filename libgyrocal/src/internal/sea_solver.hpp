@@ -27,6 +27,10 @@ constexpr int kMaxSeaLines = GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES;
 constexpr int kRefinePasses = 10;  // fixed, so C and the reference take the same steps
 constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
+// The common columns are evaluated at the dither frequency the dither angle measures, found
+// by this many passes from the configured one (fixed, so C and the reference agree).
+constexpr int kDitherFrequencyPasses = 3;
+constexpr double kDitherFrequencyStep = 1e-9;  // relative: smaller steps are not taken
 // A reference channel lends two columns (its rate and its angle) to each other channel.
 constexpr int kMaxReferenceColumns = 2 * (GYROCAL_MAX_CHANNELS - 1);
 // The tilt stage (sea_tilt.cpp) gives a horizontal channel one column.
@@ -62,6 +66,7 @@ struct SeaSolution {
     int64_t samples_used = 0;
     double ubar = 0.0;
     std::complex<double> theta, theta_slope;  // dither angle's centre and slope phasors
+    double f_ref = 0.0;  // Hz: the frequency of the common columns, the phasors' reference
     SeaChannel ch[GYROCAL_MAX_CHANNELS];
 };
 
@@ -140,6 +145,7 @@ private:
     int64_t cap_ = 0;     // blocks
     int64_t n_ = 0;       // blocks of the current solve
     int pc_ = 0;          // common columns
+    double f_ref_ = 0.0;  // Hz: the frequency of the common columns (common_columns)
     double f_top_ = 0.0, T_rec_ = 0.0, df_fine_ = 0.0, guard_ = 0.0, guard_dc_ = 0.0, excl_ = 0.0, ubar_ = 0.0;
 
     // Per block of the current solve.

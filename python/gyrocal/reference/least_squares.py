@@ -168,20 +168,23 @@ def fit_series(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray,
                      slope=slope, sigma2=sigma2, Z=Z, Z_expanded=Z_expanded, dof=dof, cov_pc_ps=cov, ubar=ubar)
 
 
-def dither_readout(config: EstimatorConfig, Theta: complex, X1: complex, t_start: float):
-    """Measured dither amplitude, frequency (Hz) and phase (rad), and their flags."""
+def dither_readout(config: EstimatorConfig, Theta: complex, X1: complex, t_start: float,
+                   f_ref: float | None = None):
+    """Measured dither amplitude, frequency (Hz) and phase (rad), and their flags; ``f_ref``
+    (Hz) the phasors' reference frequency (the sea stage's), default the configured one."""
     amp = abs(Theta)
     flags = 0
     theta0 = float(config.dither_amplitude_rad)
+    w_fit = config.w0 if f_ref is None else 2.0 * math.pi * f_ref
     if amp > 0:
-        f_m = config.f0 + (X1 / Theta).imag / (2.0 * math.pi * config.dither_period_s)
+        f_m = (config.f0 if f_ref is None else f_ref) + (X1 / Theta).imag / (2.0 * math.pi * config.dither_period_s)
         t_d = t_start if math.isnan(config.dither_start_s) else float(config.dither_start_s)
         # DECISION (doc sign): theta ~ |Theta| cos(w0 (t - t_start) + arg Theta)
         #   = |Theta| sin(w0 (t - t_d) + phi_d)  <=>  phi_d = arg Theta + pi/2 - w0 (t_start - t_d).
         # The doc's "+ w0 (t_start - t_d)" contradicts its own parenthesis; we follow the
         # parenthesis (the stated meaning).
         phase = wrap_pi(math.atan2(Theta.imag, Theta.real) + math.pi / 2
-                        - config.w0 * (t_start - t_d))
+                        - w_fit * (t_start - t_d))
     else:
         f_m = float("nan")
         phase = float("nan")
@@ -302,8 +305,9 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
             sea = fit_sea(config, bounds, pre["bad"], pre["dither"], pre["gyro"])
         except InsufficientDataError:
             sea_flags = FLAG_SEA_OFF    # not separable: the plain ls fit, flagged
+    f_ref = None
     if sea is not None:
-        Theta, X1 = sea.theta_phasor, sea.theta_slope
+        Theta, X1, f_ref = sea.theta_phasor, sea.theta_slope, sea.f_ref
         G = np.array([c.phasor for c in sea.channels])
         sigma2 = np.array([c.sigma2 for c in sea.channels])
         bias = np.array([c.bias for c in sea.channels])
@@ -318,7 +322,7 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
         bias = fit.x[poly_slice(config), :nch].T @ (fit.ubar ** np.arange(config.drift_order + 1))
         cov_all = fit.cov_pc_ps[:nch]
         samples_used = fit.samples_used
-    amp, f_m, phase, dflags = dither_readout(config, Theta, X1, pre["t_start"])
+    amp, f_m, phase, dflags = dither_readout(config, Theta, X1, pre["t_start"], f_ref)
     flags = pre["flags"] | dflags | sea_flags
     nan = np.full(nch, np.nan)
     if flags & FLAG_NO_DITHER:

@@ -25,6 +25,10 @@ MAX_SEA_REGRESSORS = 160
 GOLDEN_STEPS = 20
 #: Zero-padding factor of the line-search periodogram.
 ZERO_PAD = 4
+#: Passes that move the common columns to the dither frequency the dither angle measures.
+DITHER_FREQUENCY_PASSES = 3
+#: Smaller steps (relative to f0) are not taken.
+DITHER_FREQUENCY_STEP = 1e-9
 #: Passes of the joint line-frequency refinement after each new line.
 REFINE_PASSES = 10
 #: Columns of a line whose frequency another channel measured: no u c, u s (docs, "Lines
@@ -98,14 +102,16 @@ def _tau_u(config: EstimatorConfig, bt: BlockTable):
     return tau, tau / config.dither_period_s
 
 
-def common_columns(config: EstimatorConfig, bt: BlockTable) -> np.ndarray:
-    """Dither line and its drift, harmonics 2..H, polynomial (docs order)."""
+def common_columns(config: EstimatorConfig, bt: BlockTable, f_ref: float | None = None) -> np.ndarray:
+    """Dither line and its drift, harmonics 2..H, polynomial (docs order), the dither line at
+    ``f_ref`` (Hz; default the configured frequency)."""
     dt = config.dt
+    f = config.f0 if f_ref is None else f_ref
     Lf = bt.L.astype(float)
     tau, u = _tau_u(config, bt)
-    cols = _line_columns(config.f0, tau, Lf, dt, u)
+    cols = _line_columns(f, tau, Lf, dt, u)
     for h in range(2, config.harmonics + 1):
-        cols += _line_columns(h * config.f0, tau, Lf, dt, None)
+        cols += _line_columns(h * f, tau, Lf, dt, None)
     cols += [np.ones_like(u), u, u * u][: config.drift_order + 1]
     return np.column_stack(cols)
 
@@ -238,6 +244,7 @@ class SeaFit:
     theta_slope: complex
     channels: list
     samples_used: int
+    f_ref: float          # Hz: the frequency of the common columns, the phasors' reference
 
 
 def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither: np.ndarray,
@@ -256,15 +263,27 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     taper = _taper(config, bt, bounds)
     v = np.where(bt.good, taper * Lf, 0.0)
     Lg = np.where(bt.good, Lf, 0.0)
-    Xc = common_columns(config, bt)
-    Pc = Xc.shape[1]
     declared = [float(f) for f in config.disturbance_hz]
     ubar = K / 2.0
 
-    common = _Wls(Xc, v)
-    beta_th = common.solve(bt.theta)
-    Theta = (beta_th[0] + beta_th[2] * ubar) - 1j * (beta_th[1] + beta_th[3] * ubar)
-    X1 = beta_th[2] - 1j * beta_th[3]
+    # the common columns at the dither frequency the dither angle measures (docs): from f0,
+    # each pass moves it by the slope phasor's reading
+    f_ref = f0
+    for pass_ in range(DITHER_FREQUENCY_PASSES + 1):
+        Xc = common_columns(config, bt, f_ref)
+        common = _Wls(Xc, v)
+        beta_th = common.solve(bt.theta)
+        Theta = (beta_th[0] + beta_th[2] * ubar) - 1j * (beta_th[1] + beta_th[3] * ubar)
+        X1 = beta_th[2] - 1j * beta_th[3]
+        if pass_ == DITHER_FREQUENCY_PASSES or not abs(Theta) > 0:
+            break
+        step = (X1 / Theta).imag / (2.0 * math.pi * config.dither_period_s)
+        if not abs(step) > DITHER_FREQUENCY_STEP * f0:
+            break       # negligible: a dither on time keeps f0 exactly
+        if not abs((f_ref + step) / f0 - 1.0) <= config.frequency_tol:
+            break       # an unmeasurable dither keeps the configured frequency
+        f_ref = f_ref + step
+    Pc = Xc.shape[1]
 
     # kinematic columns: every channel's rate * tan(dither angle), as it is (docs: why the
     # rates themselves are no columns)
@@ -588,8 +607,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         def floor_of(x):
             return float(np.median(periodogram(filled(x), vf)[upper]))
 
-        tilted = tilt_stage(config, bt.good, tau, u, v, Xc, bt.g, ubar, guard, floor_ch, designs,
-                            finals, line_block, floor_of, read)
+        tilted = tilt_stage(config, bt.good, tau, u, v, Xc, bt.g, ubar, guard, Theta, floor_ch,
+                            designs, finals, line_block, floor_of, read)
         for i, (X, fit, beta, e, found, ch) in tilted.items():
             finals[i] = (X, fit, beta, e, found)
             channels[i] = ch
@@ -602,7 +621,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     amp = abs(Theta)
     refs = []
     if config.coupling_prior_std and amp > 0:
-        f_m = f0 + (X1 / Theta).imag / (2.0 * math.pi * config.dither_period_s)
+        f_m = f_ref + (X1 / Theta).imag / (2.0 * math.pi * config.dither_period_s)
         kappa = 1.0 / (1j * 2.0 * math.pi * f_m * Theta)
         jc = np.array([kappa.real, kappa.imag])
         for j in range(nch):
@@ -652,4 +671,4 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         channels[i] = ch
     used = int(bt.L[bt.good].sum())
     return SeaFit(K=K, ubar=ubar, theta_phasor=complex(Theta), theta_slope=complex(X1),
-                  channels=channels, samples_used=used)
+                  channels=channels, samples_used=used, f_ref=f_ref)
