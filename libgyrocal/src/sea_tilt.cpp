@@ -44,6 +44,9 @@ constexpr double kTiltAgree = 0.5;
 constexpr double kTiltSystematic = 0.03;
 // A vertical line of at least this fraction of the strongest one's amplitude is a yaw line.
 constexpr double kYawLine = 0.01;
+// A line at a yaw line's dither sideband with at least this fraction of the sideband's
+// kinematic amplitude is that sideband, no tilt.
+constexpr double kSidebandShare = 0.1;
 
 // The 99 % point of chi-square with k degrees of freedom (Wilson-Hilferty; within 0.5 % of
 // the exact value for k >= 5, the smallest count here, and the same formula in the reference).
@@ -65,7 +68,7 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
 
     // The vertical rate, into ref_ (free until the references), from the vertical gyro's fit.
     double *rate = ref_.data();
-    double yaw[kMaxSeaLines];
+    double yaw[kMaxSeaLines], yaw_amp[kMaxSeaLines];  // Hz, rad/s
     int n_yaw = 0;
     {
         const int P = rebuild_design(kVertical);
@@ -91,7 +94,7 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
             o += fx ? kFixedLineColumns : kLineColumns;
         }
         for (int l = 0; l < dv.n_lines; ++l)
-            if (amp[l] >= kYawLine * top) yaw[n_yaw++] = dv.lines[l];
+            if (amp[l] >= kYawLine * top) yaw_amp[n_yaw] = amp[l], yaw[n_yaw++] = dv.lines[l];
     }
     // Each horizontal gyro's tilt angle (its tilt lines, integrated) times the vertical rate:
     // the column offered to the other one. The tilt lines, the two gyros' lines strongest
@@ -143,9 +146,26 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
             if (std::fabs(f - yaw[a]) < guard_ || std::fabs(f - 2.0 * yaw[a]) < guard_) return true;
         return false;
     };
+    // A yaw line's dither sidebands (f_K +- f0, f_K +- 2 f0) carry the vertical rate seen
+    // through the dither tilt, |X_K| |Theta| / 2 at +- f0: a line there of at least
+    // kSidebandShare of that is it, wherever the kinematic column left it (paper2003 with
+    // spikes and a step: two lines of 8.6e-3 rad/s, whose integral made the column 600 times
+    // its physical size). A weaker one is a tilt line: exactly the tilt line f_K + f0 + d whose
+    // product with f_K lies near f0 (sea_lines seed 30: 4.9e-6 rad/s against 5.3e-4).
+    const double f0 = 1.0 / setup_->cfg.dither_period_s;
+    const double half_theta = 0.5 * std::abs(out.theta);
+    auto sideband = [&](double f, double amp2) {
+        for (int a = 0; a < n_yaw; ++a) {
+            const double level = kSidebandShare * yaw_amp[a] * half_theta;
+            if (!(amp2 >= level * level)) continue;
+            for (int s = -2; s <= 2; ++s)
+                if (s != 0 && std::fabs(f - std::fabs(yaw[a] + s * f0)) < guard_) return true;
+        }
+        return false;
+    };
     for (int k = 0; k < n_cand; ++k) {
         const Cand &c = cand[k];
-        if (heading(c.f) || intermod(c.f)) continue;
+        if (heading(c.f) || intermod(c.f) || sideband(c.f, c.amp2)) continue;
         tilt_all[n_all++] = c.f;
         ++n_tilt[c.ch];
         double *col = tilt_.data() + static_cast<size_t>(1 - c.ch) * n;
