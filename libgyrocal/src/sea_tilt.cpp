@@ -15,8 +15,8 @@
 //   so that neither, times the angle, lies at f0;
 // - the tilt angle: the analytic integral of the tilt lines, the horizontal gyros' lines that
 //   are neither a yaw line (or its harmonic: the gyro's misalignment times the vertical rate)
-//   nor the product of a yaw line with a stronger tilt line. A sum of fitted lines has no
-//   integrated gyro noise and none of the gyro's kinematic response, which the running
+//   nor the product of a yaw line with a stronger tilt line, nor one of a pair at a yaw line's
+//   dither sidebands. A sum of fitted lines has no integrated gyro noise and none of the gyro's kinematic response, which the running
 //   integral of the gyro has and which, times the vertical rate, lies on f0 (it broke
 //   paper2003, docs/accuracy.md);
 // - the column replaces the found lines it explains (their free columns would take those
@@ -44,9 +44,9 @@ constexpr double kTiltAgree = 0.5;
 constexpr double kTiltSystematic = 0.03;
 // A vertical line of at least this fraction of the strongest one's amplitude is a yaw line.
 constexpr double kYawLine = 0.01;
-// A line at a yaw line's dither sideband with at least this fraction of the sideband's
-// kinematic amplitude is that sideband, no tilt.
-constexpr double kSidebandShare = 0.1;
+// Two lines at a yaw line's mirrored dither sidebands whose squared amplitudes are within this
+// factor of each other (a factor 2 in amplitude) are that yaw line seen through the dither.
+constexpr double kSidebandPair = 4.0;
 
 // The 99 % point of chi-square with k degrees of freedom (Wilson-Hilferty; within 0.5 % of
 // the exact value for k >= 5, the smallest count here, and the same formula in the reference).
@@ -68,7 +68,7 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
 
     // The vertical rate, into ref_ (free until the references), from the vertical gyro's fit.
     double *rate = ref_.data();
-    double yaw[kMaxSeaLines], yaw_amp[kMaxSeaLines];  // Hz, rad/s
+    double yaw[kMaxSeaLines];  // Hz
     int n_yaw = 0;
     {
         const int P = rebuild_design(kVertical);
@@ -94,7 +94,7 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
             o += fx ? kFixedLineColumns : kLineColumns;
         }
         for (int l = 0; l < dv.n_lines; ++l)
-            if (amp[l] >= kYawLine * top) yaw_amp[n_yaw] = amp[l], yaw[n_yaw++] = dv.lines[l];
+            if (amp[l] >= kYawLine * top) yaw[n_yaw++] = dv.lines[l];
     }
     // Each horizontal gyro's tilt angle (its tilt lines, integrated) times the vertical rate:
     // the column offered to the other one. The tilt lines, the two gyros' lines strongest
@@ -147,25 +147,30 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
         return false;
     };
     // A yaw line's dither sidebands (f_K +- f0, f_K +- 2 f0) carry the vertical rate seen
-    // through the dither tilt, |X_K| |Theta| / 2 at +- f0: a line there of at least
-    // kSidebandShare of that is it, wherever the kinematic column left it (paper2003 with
-    // spikes and a step: two lines of 8.6e-3 rad/s, whose integral made the column 600 times
-    // its physical size). A weaker one is a tilt line: exactly the tilt line f_K + f0 + d whose
-    // product with f_K lies near f0 (sea_lines seed 30: 4.9e-6 rad/s against 5.3e-4).
+    // through the dither tilt, K' sin(theta) and K' cos(theta): always both, with equal
+    // amplitudes. A line at one of them whose mirror (f_K -+ s f0) is a line of the same gyro
+    // within a factor 2 in amplitude is that pair, wherever the kinematic column left it
+    // (paper2003 with spikes and a step: two lines of 8.6e-3 rad/s, whose integral made the
+    // column 600 times its physical size). A line there without its mirror is a tilt line:
+    // exactly the one whose product with f_K lies near f0 (sea_lines seed 30; the independent
+    // simulator at isolation 1e-3, where the tilt line is as strong as a sideband).
     const double f0 = 1.0 / setup_->cfg.dither_period_s;
-    const double half_theta = 0.5 * std::abs(out.theta);
-    auto sideband = [&](double f, double amp2) {
-        for (int a = 0; a < n_yaw; ++a) {
-            const double level = kSidebandShare * yaw_amp[a] * half_theta;
-            if (!(amp2 >= level * level)) continue;
-            for (int s = -2; s <= 2; ++s)
-                if (s != 0 && std::fabs(f - std::fabs(yaw[a] + s * f0)) < guard_) return true;
-        }
+    auto sideband = [&](const Cand &c) {
+        for (int a = 0; a < n_yaw; ++a)
+            for (int s = -2; s <= 2; ++s) {
+                if (s == 0 || !(std::fabs(c.f - std::fabs(yaw[a] + s * f0)) < guard_)) continue;
+                const double mirror = std::fabs(yaw[a] - s * f0);
+                for (int k = 0; k < n_cand; ++k) {
+                    const Cand &m = cand[k];
+                    if (&m == &c || m.ch != c.ch || !(std::fabs(m.f - mirror) < guard_)) continue;
+                    if (m.amp2 <= kSidebandPair * c.amp2 && c.amp2 <= kSidebandPair * m.amp2) return true;
+                }
+            }
         return false;
     };
     for (int k = 0; k < n_cand; ++k) {
         const Cand &c = cand[k];
-        if (heading(c.f) || intermod(c.f) || sideband(c.f, c.amp2)) continue;
+        if (heading(c.f) || intermod(c.f) || sideband(c)) continue;
         tilt_all[n_all++] = c.f;
         ++n_tilt[c.ch];
         double *col = tilt_.data() + static_cast<size_t>(1 - c.ch) * n;

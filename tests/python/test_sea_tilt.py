@@ -107,27 +107,29 @@ def test_wilson_hilferty_chi2_point_is_within_half_a_percent_of_scipy(k):
     assert chi2_99(k) == pytest.approx(stats.chi2.ppf(0.99, k), rel=5e-3)
 
 
-def test_a_yaw_sideband_left_by_a_broken_kinematic_column_is_no_tilt_line():
+@pytest.mark.parametrize("spikes", [True, False])
+def test_a_yaw_sideband_left_by_a_broken_kinematic_column_is_no_tilt_line(spikes):
     # paper2003 (declared lines) with a 2e-3 rad/s step in the vertical gyro and spikes (the
     # record of test_cross_check's spike test): the kinematic column no longer holds the
     # heading line's dither sidebands (0.0929 and 0.1929 Hz, 8.6e-3 rad/s each), the search
     # finds them in the x gyro, and taken as tilt lines they made the y gyro's column 600
     # times its physical size: the dither-axis gyro's sigma went from 4.4e-7 to 1.25e-2.
-    # (With the step alone, the sidebands the search finds are 1.3e-5 rad/s, below the rule's
-    # tenth of 3.9e-3, and that sigma is 2.05e-5: large, not wrong. Left as it is.)
+    # With the step alone the two sidebands are 1.3e-5 rad/s, as weak as a tilt line, and the
+    # sigma was 2.05e-5: they are told from a tilt line by coming as a mirrored pair.
     session = sim.simulate("paper2003", seed=3, duration_s=420.0, overrides={"declare_sea": True})
     exp = session.experiments[0]
     start = int(round((exp.settle_s + 1.0) * 100.0))
     gyro, dither = exp.gyro.copy(), exp.dither.copy()
-    gyro[start + 3000, 0] = 1e5
-    gyro[start + 4000, 1] = 1.0
-    gyro[start + 5000, 2] = 1e308
-    gyro[start + 6000:start + 6002, 0] = [0.3, -0.3]
-    gyro[start + 7000, 1] = np.nan
-    gyro[start + 7001, 1] = 0.2
-    gyro[start + 7005, 1] = 0.2
-    gyro[start + 8 * 512 - 1, 2] += 5e-3
-    dither[start + 9000] += 1e-3
+    if spikes:
+        gyro[start + 3000, 0] = 1e5
+        gyro[start + 4000, 1] = 1.0
+        gyro[start + 5000, 2] = 1e308
+        gyro[start + 6000:start + 6002, 0] = [0.3, -0.3]
+        gyro[start + 7000, 1] = np.nan
+        gyro[start + 7001, 1] = 0.2
+        gyro[start + 7005, 1] = 0.2
+        gyro[start + 8 * 512 - 1, 2] += 5e-3
+        dither[start + 9000] += 1e-3
     gyro[start + 20000:, 2] += 2e-3
     est = gyrocal.DitherEstimator(sample_rate_hz=100.0, dither_period_s=exp.dither_period_s,
                                   dither_amplitude_rad=np.deg2rad(exp.dither_amplitude_deg),

@@ -607,8 +607,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         def floor_of(x):
             return float(np.median(periodogram(filled(x), vf)[upper]))
 
-        tilted = tilt_stage(config, bt.good, tau, u, v, Xc, bt.g, ubar, guard, Theta, floor_ch,
-                            designs, finals, line_block, floor_of, read)
+        tilted = tilt_stage(config, bt.good, tau, u, v, Xc, bt.g, ubar, guard, floor_ch, designs,
+                            finals, line_block, floor_of, read)
         for i, (X, fit, beta, e, found, ch) in tilted.items():
             finals[i] = (X, fit, beta, e, found)
             channels[i] = ch

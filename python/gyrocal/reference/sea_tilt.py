@@ -33,9 +33,9 @@ TILT_AGREE = 0.5
 TILT_SYSTEMATIC = 0.03
 #: A vertical line of at least this fraction of the strongest one's amplitude is a yaw line.
 YAW_LINE = 0.01
-#: A line at a yaw line's dither sideband with at least this fraction of the sideband's
-#: kinematic amplitude is that sideband, no tilt.
-SIDEBAND_SHARE = 0.1
+#: Two lines at a yaw line's mirrored dither sidebands within this factor of each other in
+#: squared amplitude (2 in amplitude) are that yaw line seen through the dither.
+SIDEBAND_PAIR = 4.0
 #: Channel index of the vertical gyro (z).
 VERTICAL = 2
 _HORIZONTAL = 2
@@ -61,7 +61,6 @@ class ChannelDesign:
 
 def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np.ndarray,
                v: np.ndarray, Xc: np.ndarray, g: np.ndarray, ubar: float, guard: float,
-               theta_phasor: complex,
                floor_ch: list, designs: list, finals: list,
                line_block: Callable[[float, bool], np.ndarray],
                floor_of: Callable[[np.ndarray], float],
@@ -96,8 +95,6 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
         o += 6 if fx else 8
     top = max(amp, default=0.0)
     vert = [f for f, a in zip(dv.lines, amp) if a >= YAW_LINE * top]
-    vert_amp = [a for a in amp if a >= YAW_LINE * top]
-    half_theta = 0.5 * abs(theta_phasor)
 
     # candidates: both horizontal gyros' lines, strongest first (stable)
     cand = []
@@ -126,20 +123,24 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
 
     n_tilt = [0, 0]
     cols = [np.zeros(len(v)), np.zeros(len(v))]
-    def sideband(f, amp2):
-        # a yaw line's dither sideband, f_K +- f0, f_K +- 2 f0, with at least SIDEBAND_SHARE of
-        # its kinematic amplitude |X_K| |Theta| / 2: the vertical rate seen through the dither
-        # tilt, no tilt line
-        for fa, a in zip(vert, vert_amp):
-            level = SIDEBAND_SHARE * a * half_theta
-            if not amp2 >= level * level:
-                continue
-            if any(abs(f - abs(fa + s_ * f0)) < guard for s_ in (-2, -1, 1, 2)):
-                return True
+    def sideband(k):
+        # one of a pair at a yaw line's mirrored dither sidebands (f_K + s f0 and f_K - s f0,
+        # s = 1, 2), both lines of the same gyro within SIDEBAND_PAIR of each other in squared
+        # amplitude: the vertical rate seen through the dither, no tilt line
+        amp2, f, j = cand[k][0], cand[k][1], cand[k][6]
+        for fa in vert:
+            for s_ in (-2, -1, 1, 2):
+                if not abs(f - abs(fa + s_ * f0)) < guard:
+                    continue
+                mirror = abs(fa - s_ * f0)
+                for q, m in enumerate(cand):
+                    if q != k and m[6] == j and abs(m[1] - mirror) < guard \
+                            and m[0] <= SIDEBAND_PAIR * amp2 and amp2 <= SIDEBAND_PAIR * m[0]:
+                        return True
         return False
 
-    for amp2, f, c, s, cu, su, j in cand:
-        if heading(f) or intermod(f) or sideband(f, amp2):
+    for k, (amp2, f, c, s, cu, su, j) in enumerate(cand):
+        if heading(f) or intermod(f) or sideband(k):
             continue
         tilt_all.append(f)
         n_tilt[j] += 1
