@@ -22,14 +22,6 @@ sim = pytest.importorskip("gyrocal.sim")
 OFFSET = 2e-3   # configured period / true period - 1
 
 
-def coupling_truth(session, exp) -> np.ndarray:
-    a = {"x": np.array([1.0, 0.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}[exp.dither_axis]
-    psi = math.radians(exp.psi_deg)
-    rz = np.array([[math.cos(psi), -math.sin(psi), 0.0], [math.sin(psi), math.cos(psi), 0.0],
-                   [0.0, 0.0, 1.0]])
-    return session.truth.M @ (rz.T @ a)
-
-
 def options(session, exp, offset: float) -> dict:
     return dict(sample_rate_hz=session.sample_rate_hz,
                 dither_amplitude_rad=math.radians(exp.dither_amplitude_deg),
@@ -50,7 +42,7 @@ def test_a_dither_period_2000_ppm_off_the_configured_one_costs_nothing(lab, inde
         est.push(exp.t, exp.dither, exp.gyro)
         results[offset] = est.result()
     on, off = results[0.0], results[OFFSET]
-    err = off.coupling - coupling_truth(lab, exp)
+    err = off.coupling - lab.true_coupling(exp)
     assert np.all(np.abs(err) < 4.0 * off.coupling_std), (err, off.coupling_std)
     # as precise as the record on time (was 780 ppm against 0.3 ppm on the dither axis)
     assert np.all(off.coupling_std < 1.5 * on.coupling_std), (off.coupling_std, on.coupling_std)

@@ -25,15 +25,6 @@ sim = pytest.importorskip("gyrocal.sim")
 ARCSEC = math.pi / 648000.0
 
 
-def coupling_truth(session, exp) -> np.ndarray:
-    """The couplings the plan expects: M times the dither axis seen at the locked azimuth."""
-    a = {"x": np.array([1.0, 0.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}[exp.dither_axis]
-    psi = math.radians(exp.psi_deg)
-    rz = np.array([[math.cos(psi), -math.sin(psi), 0.0], [math.sin(psi), math.cos(psi), 0.0],
-                   [0.0, 0.0, 1.0]])
-    return session.truth.M @ (rz.T @ a)
-
-
 def calibrate_experiment(session, exp):
     """The default estimator on one experiment: its result, and the coupling errors against
     the truth and the sigmas, both in arcsec."""
@@ -42,7 +33,7 @@ def calibrate_experiment(session, exp):
                                   dither_period_s=exp.dither_period_s)
     est.push(exp.t, exp.dither, exp.gyro)
     r = est.result()
-    return r, (r.coupling - coupling_truth(session, exp)) / ARCSEC, r.coupling_std / ARCSEC
+    return r, (r.coupling - session.true_coupling(exp)) / ARCSEC, r.coupling_std / ARCSEC
 
 
 @pytest.mark.parametrize("seed,index,max_sigma_arcsec", [(18, 2, 5.0), (20, 0, 5.0), (10, 0, 5.0)])
@@ -78,7 +69,7 @@ def test_noise_free_record_finds_no_line_on_a_dither_harmonic_above_H():
                 # reach the modelled harmonics and f0), higher ones stay searchable
                 h = round(f / f0)
                 assert h > 5 or abs(f - h * f0) >= 0.5 / T, (exp.name, f, h)
-        err = (r.coupling - coupling_truth(session, exp)) / ARCSEC
+        err = (r.coupling - session.true_coupling(exp)) / ARCSEC
         # what is left is the interval mean's sinc(w0 dt / 2): 4e-7 of the coupling, 0.085"
         assert np.all(np.abs(err) < 0.2), (exp.name, err)
         if exp.dither_axis == "z":

@@ -33,14 +33,6 @@ F0 = 0.05                  # its dither frequency, Hz
 RECORD_S = 600.0
 
 
-def coupling_truth(session, exp) -> np.ndarray:
-    a = {"x": np.array([1.0, 0.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}[exp.dither_axis]
-    psi = math.radians(exp.psi_deg)
-    rz = np.array([[math.cos(psi), -math.sin(psi), 0.0], [math.sin(psi), math.cos(psi), 0.0],
-                   [0.0, 0.0, 1.0]])
-    return session.truth.M @ (rz.T @ a)
-
-
 def near_f0_session(seed: int):
     """paper2003 with f_K - f_roll = f0 + 0.2 / T_rec."""
     roll_period = 1.0 / (F_HEADING - F0 - 0.2 / RECORD_S)
@@ -57,7 +49,7 @@ def errors_and_sigmas(session, exp):
     est = estimator_for(session, exp)
     est.push(exp.t, exp.dither, exp.gyro)
     r = est.result()
-    return (r.coupling - coupling_truth(session, exp)) / ARCSEC, r.coupling_std / ARCSEC
+    return (r.coupling - session.true_coupling(exp)) / ARCSEC, r.coupling_std / ARCSEC
 
 
 @pytest.mark.parametrize("seed", [0, 3])
@@ -137,7 +129,7 @@ def test_a_yaw_sideband_left_by_a_broken_kinematic_column_is_no_tilt_line(spikes
                                   disturbance_hz=tuple(exp.disturbance_hz))
     est.push(exp.t, dither, gyro)
     r = est.result()
-    err = (r.coupling - coupling_truth(session, exp)) / ARCSEC
+    err = (r.coupling - session.true_coupling(exp)) / ARCSEC
     sd = r.coupling_std / ARCSEC
     assert sd[1] < 0.5, (err, sd)          # the dither-axis gyro: its scale factor, 0.1" = 0.5 ppm
     assert abs(err[1]) < 4.0 * sd[1], (err, sd)

@@ -94,13 +94,6 @@ def _coupling_bounds(session, sea: bool) -> list:
     return out
 
 
-def _direction(axis, psi_rad: float) -> np.ndarray:
-    a = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}[axis] \
-        if isinstance(axis, str) else tuple(axis)
-    c, s = math.cos(psi_rad), math.sin(psi_rad)
-    return np.array([c * a[0] + s * a[1], -s * a[0] + c * a[1], a[2]])   # Rz(psi)^T a
-
-
 def _crb_solution(session, coupling_std=None) -> "Solution | None":
     """The solver's solution for couplings predicted from the true M with std = their CRB
     (``coupling_std``: per experiment a scalar or a ``(3,)`` per channel; default the white-noise
@@ -112,10 +105,8 @@ def _crb_solution(session, coupling_std=None) -> "Solution | None":
     if not all(np.all(np.isfinite(sd)) and np.all(sd > 0) for sd in crb):
         return None
     s = Solver()
-    M = np.asarray(session.truth.M, float)
     for e, sd in zip(session.experiments, crb):
-        psi = math.radians(e.psi_deg)
-        s.add(e.dither_axis, psi, M @ _direction(e.dither_axis, psi), np.array(sd))
+        s.add(e.dither_axis, math.radians(e.psi_deg), session.true_coupling(e), np.array(sd))
     return s.solve()
 
 

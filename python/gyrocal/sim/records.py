@@ -46,3 +46,21 @@ class SimSession:
     experiments: list
     truth: SimTruth
     params: dict
+
+    def true_coupling(self, experiment: SimExperiment) -> np.ndarray:
+        """The couplings an experiment measures, from the true model (SPEC section 2).
+
+        Parameters
+        ----------
+        experiment : SimExperiment
+            One of this session's experiments.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(3,)`` couplings ``c = M d`` with ``d = Rz(psi)^T a`` the dither axis in the
+            platform frame: what an estimator should report for each gyro (dimensionless).
+        """
+        from ..plausibility import dither_direction
+
+        return np.asarray(self.truth.M, float) @ dither_direction(experiment.dither_axis, experiment.psi_deg)
