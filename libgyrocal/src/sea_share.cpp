@@ -177,12 +177,7 @@ gyrocal_status SeaSolver::share_lines(const SeaRecord &rec, int64_t nb, int64_t 
         SeaChannel &ch = out.ch[i];
         st = finish_channel(rec, y, P, nb, B, ch, slot);
         if (st != GYROCAL_OK) return st;
-        for (int p = 0; p < 4; ++p) dz.dither[p] = beta[p];
-        ch.n_lines = dz.n_lines - dz.n_declared;
-        for (int l = 0; l < ch.n_lines; ++l) ch.lines_hz[l] = dz.lines[dz.n_declared + l];
-        ch.pc1 = ch.pc, ch.ps1 = ch.ps;
-        std::memcpy(ch.cov1, ch.cov, sizeof ch.cov);
-        ch.n_refs = 0;
+        record_design(dz, ch);
     }
     return GYROCAL_OK;
 }

@@ -473,6 +473,15 @@ gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, 
     return GYROCAL_OK;
 }
 
+void SeaSolver::record_design(ChannelDesign &dz, SeaChannel &ch) {
+    for (int p = 0; p < 4; ++p) dz.dither[p] = beta_[static_cast<size_t>(p)];
+    ch.n_lines = dz.n_lines - dz.n_declared;
+    for (int l = 0; l < ch.n_lines; ++l) ch.lines_hz[l] = dz.lines[dz.n_declared + l];
+    ch.pc1 = ch.pc, ch.ps1 = ch.ps;
+    std::memcpy(ch.cov1, ch.cov, sizeof ch.cov);
+    ch.n_refs = 0;
+}
+
 gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &out, ErrorSlot &slot) {
     const auto &cfg = setup_->cfg;
     const double n0 = setup_->samples_per_period, dt = setup_->dt, T0 = cfg.dither_period_s;
@@ -763,12 +772,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
             const double re = beta[o] + beta[o + 6] * ubar_, im = beta[o + 1] + beta[o + 7] * ubar_;
             dz.snr[l] = floor_i > 0.0 ? (re * re + im * im) / floor_i : 0.0;
         }
-        for (int p = 0; p < 4; ++p) dz.dither[p] = beta[p];
-        ch.n_lines = n_lines - n_declared;
-        for (int l = 0; l < ch.n_lines; ++l) ch.lines_hz[l] = lines[n_declared + l];
-        ch.pc1 = ch.pc, ch.ps1 = ch.ps;
-        std::memcpy(ch.cov1, ch.cov, sizeof ch.cov);
-        ch.n_refs = 0;
+        record_design(dz, ch);
     }
     if (share) {
         st = share_lines(rec, nb, B, out, slot);

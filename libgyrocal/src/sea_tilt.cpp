@@ -252,12 +252,7 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
             out.ch[i] = c;
             continue;
         }
-        for (int p = 0; p < 4; ++p) dz.dither[p] = beta[p];
-        ch.n_lines = dz.n_lines - dz.n_declared;
-        for (int l = 0; l < ch.n_lines; ++l) ch.lines_hz[l] = dz.lines[dz.n_declared + l];
-        ch.pc1 = ch.pc, ch.ps1 = ch.ps;
-        std::memcpy(ch.cov1, ch.cov, sizeof ch.cov);
-        ch.n_refs = 0;
+        record_design(dz, ch);
         out.ch[i] = ch;
     }
 }

@@ -97,6 +97,9 @@ private:
     int base_columns(const ChannelDesign &dz) const { return pc_ + dz.n_kin + (dz.tilt ? 1 : 0); }
     gyrocal_status finish_channel(const SeaRecord &rec, const double *y, int P, int64_t nb, int64_t B,
                                   SeaChannel &ch, ErrorSlot &slot);
+    // After finish_channel on design dz: keep its dither coefficients (beta_) in dz, its found
+    // lines in ch, and ch's result as the one without references.
+    void record_design(ChannelDesign &dz, SeaChannel &ch);
     // The second stage (sea_references.cpp): never fails; a channel whose references do not
     // fit keeps its first-stage result.
     gyrocal_status references(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out);
