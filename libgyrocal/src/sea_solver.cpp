@@ -473,6 +473,27 @@ gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, 
     return GYROCAL_OK;
 }
 
+double SeaSolver::acquire_dither_frequency(double f0) {
+    // The dither angle's power |sum_b v_b theta_b e^{-i 2 pi f tau_b}|^2 on a grid of
+    // kAcquireStep / T_rec over f0 (1 +- frequency_tol) (the first of equal maxima), refined by
+    // golden section over the grid step around it.
+    const double tol = setup_->cfg.frequency_tol, df = kAcquireStep / T_rec_;
+    double *s = s_.data();
+    for (int64_t b = 0; b < n_; ++b) s[b] = v_[b] * theta_[b];
+    const double lo = f0 * (1.0 - tol);
+    const int64_t m = static_cast<int64_t>(std::floor(2.0 * tol * f0 / df));
+    if (!(m >= 1) || m > kAcquireMaxSteps) return f0;
+    double best = -1.0, f_best = f0;
+    for (int64_t k = 0; k <= m; ++k) {
+        const double f = lo + static_cast<double>(k) * df;
+        const double p = line_power(s, f);
+        if (p > best) best = p, f_best = f;
+    }
+    const double f_c = golden_max(s, f_best - df, f_best + df);
+    // Close to f0 the passes find it themselves (and a dither on time keeps f0 exactly).
+    return std::fabs(f_c - f0) > df ? f_c : f0;
+}
+
 void SeaSolver::record_design(ChannelDesign &dz, SeaChannel &ch) {
     for (int p = 0; p < 4; ++p) dz.dither[p] = beta_[static_cast<size_t>(p)];
     ch.n_lines = dz.n_lines - dz.n_declared;
@@ -533,14 +554,18 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     out.samples_used = used;
     out.ubar = ubar_;
 
-    // Common columns and the dither angle's fit, at the dither frequency the angle measures:
+    // Common columns and the dither angle's fit, at the dither frequency the angle measures
+    // (from a coarse estimate where the configured one is more than a grid step off: the
+    // passes hold while the phase drifts by a fraction of a period over the record, and past
+    // that the fit on columns at f0 averages the dither out: 8000 ppm over 1800 s read the
+    // dither-axis couplings as 0 with sigmas below 1", docs/accuracy.md):
     // the dither line's slope columns follow a frequency offset only to first order, and the
     // rest (the phase's second order over the record) went into the scale factor's residual
     // (a log 2000 ppm off the configured period: k's sigma 0.3 -> 780 ppm). From f0, each
     // pass moves the frequency by the slope phasor's reading, as the readout does.
     const size_t n = static_cast<size_t>(cap_);
     double *beta = beta_.data();
-    f_ref_ = f0;
+    f_ref_ = acquire_dither_frequency(f0);
     for (int pass = 0; pass <= kDitherFrequencyPasses; ++pass) {
         common_columns();
         std::memcpy(X_.data(), Xc_.data(), sizeof(double) * n * static_cast<size_t>(pc_));

@@ -67,3 +67,42 @@ def test_c_equals_reference_off_the_configured_frequency(lab, index):
     assert c.dither_frequency_hz == pytest.approx(r.dither_frequency_hz, rel=1e-12)
     assert c.dither_phase_rad == pytest.approx(r.dither_phase_rad, abs=1e-10)
     assert np.max(np.abs(c.coupling_std / r.coupling_std - 1.0)) < 1e-6
+
+
+# A period 8000 ppm off over 1800 s: the phase drifts by 0.72 periods across the record, the
+# dither angle's fit on columns at the configured frequency averaged the dither out, and the
+# passes could not acquire it. The dither-axis couplings read 0 (an error of 1 rad) with sigmas
+# of 0.45" (flagged AMPLITUDE_OFF, FREQUENCY_OFF). The coarse acquisition before the passes
+# (docs/estimators.md) finds it.
+LONG_OFFSET = 8e-3
+
+
+@pytest.fixture(scope="module")
+def long_lab():
+    return sim.simulate("lab", seed=0, duration_s=1800)
+
+
+@pytest.mark.parametrize("index", [0, 2])
+def test_a_dither_period_8000_ppm_off_over_1800_s_is_acquired(long_lab, index):
+    exp = long_lab.experiments[index]
+    est = gyrocal.DitherEstimator(**options(long_lab, exp, LONG_OFFSET))
+    est.push(exp.t, exp.dither, exp.gyro)
+    r = est.result()
+    err = r.coupling - long_lab.true_coupling(exp)
+    assert np.all(np.abs(err) < 4.0 * r.coupling_std), (err, r.coupling_std)
+    assert np.all(r.coupling_std < 1e-6), r.coupling_std     # 0.2"; it is 0.2-0.4e-6 on time
+    assert r.dither_frequency_hz == pytest.approx(1.0 / exp.dither_period_s, rel=1e-6)
+    assert not r.flag_names, r.flag_names
+
+
+def test_c_equals_reference_acquiring_the_dither_frequency(long_lab):
+    exp = long_lab.experiments[1]
+    kwargs = options(long_lab, exp, LONG_OFFSET)
+    est = gyrocal.DitherEstimator(**kwargs)
+    est.push(exp.t, exp.dither, exp.gyro)
+    c = est.result()
+    r = reference.estimate(reference.EstimatorConfig(**kwargs), exp.t, exp.dither, exp.gyro)
+    scale = np.maximum(np.abs(r.coupling), 1e-4)
+    assert np.max(np.abs(c.coupling - r.coupling) / scale) < 1e-10
+    assert c.dither_frequency_hz == pytest.approx(r.dither_frequency_hz, rel=1e-12)
+    assert np.max(np.abs(c.coupling_std / r.coupling_std - 1.0)) < 1e-6

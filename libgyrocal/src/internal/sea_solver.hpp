@@ -31,6 +31,10 @@ constexpr int kZeroPad = 4;
 // by this many passes from the configured one (fixed, so C and the reference agree).
 constexpr int kDitherFrequencyPasses = 3;
 constexpr double kDitherFrequencyStep = 1e-9;  // relative: smaller steps are not taken
+// Before the passes, the dither frequency is acquired on a grid of this step times 1/T_rec over
+// f0 (1 +- frequency_tol); a grid of more than kAcquireMaxSteps steps is not searched.
+constexpr double kAcquireStep = 0.25;
+constexpr int64_t kAcquireMaxSteps = 100000;
 // A reference channel lends two columns (its rate and its angle) to each other channel.
 constexpr int kMaxReferenceColumns = 2 * (GYROCAL_MAX_CHANNELS - 1);
 // The tilt stage (sea_tilt.cpp) gives a horizontal channel one column.
@@ -128,6 +132,9 @@ private:
     void set_column_products(int first, int count, int P);
     void line_columns(int col, double f, int count = kLineColumns);
     void common_columns();
+    // The dither frequency to start the passes from: f0, or where the dither angle's power
+    // peaks within frequency_tol if that is more than a grid step from f0 (Hz).
+    double acquire_dither_frequency(double f0);
     double golden_max(const double *s, double lo, double hi) const;
     // |sum_b s_b e^{-i 2 pi f tau_b}|^2 (docs, "Line search", step 6).
     double line_power(const double *s, double f) const;

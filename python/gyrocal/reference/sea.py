@@ -29,6 +29,10 @@ ZERO_PAD = 4
 DITHER_FREQUENCY_PASSES = 3
 #: Smaller steps (relative to f0) are not taken.
 DITHER_FREQUENCY_STEP = 1e-9
+#: Before the passes, the dither frequency is acquired on a grid of ACQUIRE_STEP / T_rec over
+#: f0 (1 +- frequency_tol); a grid of more than ACQUIRE_MAX_STEPS steps is not searched.
+ACQUIRE_STEP = 0.25
+ACQUIRE_MAX_STEPS = 100000
 #: Passes of the joint line-frequency refinement after each new line.
 REFINE_PASSES = 10
 #: Columns of a line whose frequency another channel measured: no u c, u s (docs, "Lines
@@ -191,6 +195,29 @@ def _golden_max(J, lo: float, hi: float) -> float:
     return 0.5 * (a + b)
 
 
+def _acquire_dither_frequency(config: EstimatorConfig, s: np.ndarray, tau: np.ndarray, f0: float,
+                              T_rec: float) -> float:
+    """The frequency the passes start from (docs, "Dither angle"): the dither angle's power
+    ``|sum_b s_b e^{-i 2 pi f tau_b}|^2`` (``s = v theta``) on a grid of ``ACQUIRE_STEP / T_rec``
+    over ``f0 (1 +- frequency_tol)``, refined by golden section around its first maximum; f0
+    unless that is more than a grid step away."""
+    tol = config.frequency_tol
+    df = ACQUIRE_STEP / T_rec
+    m = int(math.floor(2.0 * tol * f0 / df))
+    if not m >= 1 or m > ACQUIRE_MAX_STEPS:
+        return f0
+
+    def J(f):
+        ph = 2.0 * math.pi * f * tau
+        return float(np.sum(s * np.cos(ph)) ** 2 + np.sum(s * np.sin(ph)) ** 2)
+
+    lo = f0 * (1.0 - tol)
+    powers = [J(lo + k * df) for k in range(m + 1)]
+    f_best = lo + int(np.argmax(powers)) * df
+    f_c = _golden_max(J, f_best - df, f_best + df)
+    return f_c if abs(f_c - f0) > df else f0
+
+
 def _collides(f, g: float, excl: float):
     """True where a line at f would repeat the line at g (within excl)."""
     return np.abs(np.asarray(f, dtype=float) - g) < excl
@@ -268,7 +295,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
 
     # the common columns at the dither frequency the dither angle measures (docs): from f0,
     # each pass moves it by the slope phasor's reading
-    f_ref = f0
+    f_ref = _acquire_dither_frequency(config, v * bt.theta, tau, f0, T_rec)
     for pass_ in range(DITHER_FREQUENCY_PASSES + 1):
         Xc = common_columns(config, bt, f_ref)
         common = _Wls(Xc, v)
