@@ -561,8 +561,8 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     // dither-axis couplings as 0 with sigmas below 1", docs/accuracy.md):
     // the dither line's slope columns follow a frequency offset only to first order, and the
     // rest (the phase's second order over the record) went into the scale factor's residual
-    // (a log 2000 ppm off the configured period: k's sigma 0.3 -> 780 ppm). From f0, each
-    // pass moves the frequency by the slope phasor's reading, as the readout does.
+    // (a log 2000 ppm off the configured period: k's sigma 0.3 -> 780 ppm). From the acquired
+    // frequency, each pass moves it by the slope phasor's reading, as the readout does.
     const size_t n = static_cast<size_t>(cap_);
     double *beta = beta_.data();
     f_ref_ = acquire_dither_frequency(f0);

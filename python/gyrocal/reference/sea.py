@@ -293,8 +293,9 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     declared = [float(f) for f in config.disturbance_hz]
     ubar = K / 2.0
 
-    # the common columns at the dither frequency the dither angle measures (docs): from f0,
-    # each pass moves it by the slope phasor's reading
+    # the common columns at the dither frequency the dither angle measures (docs): from the
+    # acquired frequency (f0 unless the dither angle's power peaks more than a grid step off
+    # it), each pass moves it by the slope phasor's reading
     f_ref = _acquire_dither_frequency(config, v * bt.theta, tau, f0, T_rec)
     for pass_ in range(DITHER_FREQUENCY_PASSES + 1):
         Xc = common_columns(config, bt, f_ref)
