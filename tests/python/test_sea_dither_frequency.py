@@ -28,6 +28,15 @@ def options(session, exp, offset: float) -> dict:
                 dither_period_s=exp.dither_period_s * (1.0 + offset), settle_s=exp.settle_s)
 
 
+def c_and_reference(session, exp, offset: float):
+    """The C estimator's result and the reference's on one experiment, told the period off by
+    ``offset``."""
+    kwargs = options(session, exp, offset)
+    est = gyrocal.DitherEstimator(**kwargs)
+    est.push(exp.t, exp.dither, exp.gyro)
+    return est.result(), reference.estimate(reference.EstimatorConfig(**kwargs), exp.t, exp.dither, exp.gyro)
+
+
 @pytest.fixture(scope="module")
 def lab():
     return sim.simulate("lab", seed=0)
@@ -55,12 +64,7 @@ def test_a_dither_period_2000_ppm_off_the_configured_one_costs_nothing(lab, inde
 def test_c_equals_reference_off_the_configured_frequency(lab, index):
     # (on sea_lines north with this offset the two agree to 3e-11 absolute only, 2e-7 of the
     # small couplings, with the same lines found: not yet explained, docs/accuracy.md)
-    exp = lab.experiments[index]
-    kwargs = options(lab, exp, OFFSET)
-    est = gyrocal.DitherEstimator(**kwargs)
-    est.push(exp.t, exp.dither, exp.gyro)
-    c = est.result()
-    r = reference.estimate(reference.EstimatorConfig(**kwargs), exp.t, exp.dither, exp.gyro)
+    c, r = c_and_reference(lab, lab.experiments[index], OFFSET)
     scale = np.maximum(np.abs(r.coupling), 1e-4)
     assert np.max(np.abs(c.coupling - r.coupling) / scale) < 1e-10
     assert np.max(np.abs(c.quadrature - r.quadrature)) < 1e-11
@@ -96,12 +100,7 @@ def test_a_dither_period_8000_ppm_off_over_1800_s_is_acquired(long_lab, index):
 
 
 def test_c_equals_reference_acquiring_the_dither_frequency(long_lab):
-    exp = long_lab.experiments[1]
-    kwargs = options(long_lab, exp, LONG_OFFSET)
-    est = gyrocal.DitherEstimator(**kwargs)
-    est.push(exp.t, exp.dither, exp.gyro)
-    c = est.result()
-    r = reference.estimate(reference.EstimatorConfig(**kwargs), exp.t, exp.dither, exp.gyro)
+    c, r = c_and_reference(long_lab, long_lab.experiments[1], LONG_OFFSET)
     scale = np.maximum(np.abs(r.coupling), 1e-4)
     assert np.max(np.abs(c.coupling - r.coupling) / scale) < 1e-10
     assert c.dither_frequency_hz == pytest.approx(r.dither_frequency_hz, rel=1e-12)
