@@ -195,6 +195,13 @@ def _golden_max(J, lo: float, hi: float) -> float:
     return 0.5 * (a + b)
 
 
+def _dft_power(s: np.ndarray, tau: np.ndarray, f: float) -> float:
+    """``|sum_b s_b e^{-i 2 pi f tau_b}|^2``: the line search's J (docs, step 6) and the
+    dither frequency's acquisition."""
+    ph = 2.0 * math.pi * f * tau
+    return float(np.sum(s * np.cos(ph)) ** 2 + np.sum(s * np.sin(ph)) ** 2)
+
+
 def _acquire_dither_frequency(config: EstimatorConfig, s: np.ndarray, tau: np.ndarray, f0: float,
                               T_rec: float) -> float:
     """The frequency the passes start from (docs, "Dither angle"): the dither angle's power
@@ -208,8 +215,7 @@ def _acquire_dither_frequency(config: EstimatorConfig, s: np.ndarray, tau: np.nd
         return f0
 
     def J(f):
-        ph = 2.0 * math.pi * f * tau
-        return float(np.sum(s * np.cos(ph)) ** 2 + np.sum(s * np.sin(ph)) ** 2)
+        return _dft_power(s, tau, f)
 
     lo = f0 * (1.0 - tol)
     powers = [J(lo + k * df) for k in range(m + 1)]
@@ -382,8 +388,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
 
     def line_power(sres, f):
         # J(f) (step 6)
-        ph = 2.0 * math.pi * f * tau
-        return float(np.sum(sres * np.cos(ph)) ** 2 + np.sum(sres * np.sin(ph)) ** 2)
+        return _dft_power(sres, tau, f)
 
     def line_significant(e, lines, f, eta):
         # the search's periodogram test of the residual e, at a given frequency f
