@@ -461,23 +461,42 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
                 return std::sqrt(std::fmax(v, 0.0) * sigma2);
             };
             if (sea) {
+                // Each pass's couplings from its channels' phasors, composed with the first
+                // pass's channels as lenders.
+                auto read = [&](const gyrocal::SeaChannel *chs, double *c_out, double *q_out, double *cs_out,
+                                double *qs_out) {
+                    for (int c = 0; c < cfg.channels; ++c) {
+                        const gyrocal::SeaChannel &ch = chs[c];
+                        c_out[c] = kr * ch.pc + ki * ch.ps;
+                        q_out[c] = -ki * ch.pc + kr * ch.ps;
+                        auto qf = [&](double j0, double j1) {
+                            const double v =
+                                j0 * j0 * ch.cov[0][0] + 2.0 * j0 * j1 * ch.cov[0][1] + j1 * j1 * ch.cov[1][1];
+                            return std::sqrt(std::fmax(v, 0.0));
+                        };
+                        cs_out[c] = qf(kr, ki);
+                        qs_out[c] = qf(-ki, kr);
+                    }
+                    gyrocal::compose_references(cfg, chs, ss.ch, kappa, w_meas, c_out, q_out, cs_out, qs_out);
+                };
+                read(ss.ch, r->coupling, r->quadrature, r->coupling_std, r->quadrature_std);
+                double c2[GYROCAL_MAX_CHANNELS], q2[GYROCAL_MAX_CHANNELS], cs2[GYROCAL_MAX_CHANNELS],
+                    qs2[GYROCAL_MAX_CHANNELS];
+                if (ss.n_lent > 0) read(ss.lent, c2, q2, cs2, qs2);
                 for (int c = 0; c < cfg.channels; ++c) {
-                    const gyrocal::SeaChannel &ch = ss.ch[c];
-                    r->coupling[c] = kr * ch.pc + ki * ch.ps;
-                    r->quadrature[c] = -ki * ch.pc + kr * ch.ps;
-                    auto qf = [&](double j0, double j1) {
-                        const double v = j0 * j0 * ch.cov[0][0] + 2.0 * j0 * j1 * ch.cov[0][1] + j1 * j1 * ch.cov[1][1];
-                        return std::sqrt(std::fmax(v, 0.0));
-                    };
-                    r->coupling_std[c] = qf(kr, ki);
-                    r->quadrature_std[c] = qf(-ki, kr);
+                    // The second pass where it halves the coupling's variance (docs/estimators.md,
+                    // "Lent columns"); the bias stays the first pass's (a rate column carries the
+                    // other's).
+                    const bool second = ss.n_lent > 0 && cs2[c] < r->coupling_std[c] * M_SQRT1_2;
+                    const gyrocal::SeaChannel &ch = second ? ss.lent[c] : ss.ch[c];
+                    if (second)
+                        r->coupling[c] = c2[c], r->quadrature[c] = q2[c], r->coupling_std[c] = cs2[c],
+                        r->quadrature_std[c] = qs2[c];
                     r->noise_rad_s[c] = std::sqrt(ch.sigma2);
-                    r->bias_rad_s[c] = ch.bias;
+                    r->bias_rad_s[c] = ss.ch[c].bias;
                     r->n_lines[c] = ch.n_lines;
                     for (int l = 0; l < ch.n_lines; ++l) r->lines_hz[c][l] = ch.lines_hz[l];
                 }
-                gyrocal::compose_references(cfg, ss, kappa, w_meas, r->coupling, r->quadrature, r->coupling_std,
-                                            r->quadrature_std);
                 r->samples_used = ss.samples_used;
                 return GYROCAL_OK;
             }

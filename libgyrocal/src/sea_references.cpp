@@ -33,7 +33,7 @@ int SeaSolver::rebuild_design(int i) {
     const size_t n = static_cast<size_t>(cap_);
     int P = pc_;
     for (int c = 0; c < dz.n_kin; ++c, ++P)
-        std::memcpy(X_.data() + static_cast<size_t>(P) * n, kin_.data() + static_cast<size_t>(dz.kin[c]) * n,
+        std::memcpy(X_.data() + static_cast<size_t>(P) * n, base_column(dz.kin[c]),
                     sizeof(double) * static_cast<size_t>(n_));
     if (dz.tilt) {
         std::memcpy(X_.data() + static_cast<size_t>(P) * n, tilt_.data() + static_cast<size_t>(i) * n,
@@ -44,9 +44,43 @@ int SeaSolver::rebuild_design(int i) {
     return place_lines(P, dz, 0);
 }
 
+bool SeaSolver::lend_columns(const SeaRecord &rec, int j, double *rate, double *angle, double &ang_pc,
+                             double &ang_ps, double &floor_angle) {
+    // The rate less its dither line; the angle: dropped blocks filled, the running sum of the
+    // block rotations at the block centre, less its dither line on the common columns.
+    const size_t n = static_cast<size_t>(cap_);
+    const double dt = setup_->dt;
+    double *beta = beta_.data();
+    const double *g = rec.g[j].data(), *dj = design_[j].dither;
+    double *filled = y_.data();
+    fill_dropped(g, filled);
+    double sum = 0.0;
+    for (int64_t b = 0; b < n_; ++b) {
+        const bool good = rec_good_[static_cast<size_t>(b)] != 0;
+        double line = 0.0;
+        for (int p = 0; p < 4; ++p) line += Xc_[static_cast<size_t>(p) * n + b] * dj[p];
+        rate[b] = good ? g[b] - line : 0.0;
+        const double step = filled[b] * L_[b] * dt;  // the block's rotation, rad
+        sum += step;
+        angle[b] = good ? sum - 0.5 * step : 0.0;
+    }
+    ErrorSlot quiet;
+    if (wls(pc_, angle, beta, false, quiet) != GYROCAL_OK) return false;
+    for (int64_t b = 0; b < n_; ++b) {
+        if (!rec_good_[static_cast<size_t>(b)]) continue;
+        double line = 0.0;
+        for (int p = 0; p < 4; ++p) line += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
+        angle[b] -= line;
+    }
+    ang_pc = beta[0] + beta[2] * ubar_;
+    ang_ps = beta[1] + beta[3] * ubar_;
+    floor_angle = noise_floor(angle);
+    return true;
+}
+
 gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out) {
     const auto &cfg = setup_->cfg;
-    const double T0 = cfg.dither_period_s, dt = setup_->dt;
+    const double T0 = cfg.dither_period_s;
     if (!(std::abs(out.theta) > 0.0)) return GYROCAL_OK;
     const double f_m = out.f_ref + (out.theta_slope / out.theta).imag() / (2.0 * M_PI * T0);
     const std::complex<double> kappa = 1.0 / (std::complex<double>(0.0, 2.0 * M_PI * f_m) * out.theta);
@@ -62,40 +96,16 @@ gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B
     if (n_refs == 0) return GYROCAL_OK;
 
     // Each reference's columns: its rate less its own dither line (from its first-stage fit),
-    // and its angle (dropped blocks filled, then the running sum of the block rotations at the
-    // block centre) less the angle's dither line on the common columns.
+    // and its angle less the angle's dither line.
     const size_t n = static_cast<size_t>(cap_);
     double *beta = beta_.data();
     double floor_ref[2 * GYROCAL_MAX_CHANNELS], ang_pc[GYROCAL_MAX_CHANNELS], ang_ps[GYROCAL_MAX_CHANNELS];
     ErrorSlot quiet;
     for (int r = 0; r < n_refs; ++r) {
-        const int j = refs[r];
         double *rate = ref_.data() + static_cast<size_t>(2 * r) * n;
-        double *angle = rate + n;
-        const double *g = rec.g[j].data(), *dj = design_[j].dither;
-        double *filled = y_.data();
-        fill_dropped(g, filled);
-        double sum = 0.0;
-        for (int64_t b = 0; b < n_; ++b) {
-            const bool good = rec_good_[static_cast<size_t>(b)] != 0;
-            double line = 0.0;
-            for (int p = 0; p < 4; ++p) line += Xc_[static_cast<size_t>(p) * n + b] * dj[p];
-            rate[b] = good ? g[b] - line : 0.0;
-            const double step = filled[b] * L_[b] * dt;  // the block's rotation, rad
-            sum += step;
-            angle[b] = good ? sum - 0.5 * step : 0.0;
-        }
-        if (wls(pc_, angle, beta, false, quiet) != GYROCAL_OK) return GYROCAL_OK;
-        for (int64_t b = 0; b < n_; ++b) {
-            if (!rec_good_[static_cast<size_t>(b)]) continue;
-            double line = 0.0;
-            for (int p = 0; p < 4; ++p) line += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
-            angle[b] -= line;
-        }
-        ang_pc[r] = beta[0] + beta[2] * ubar_;
-        ang_ps[r] = beta[1] + beta[3] * ubar_;
+        if (!lend_columns(rec, refs[r], rate, rate + n, ang_pc[r], ang_ps[r], floor_ref[2 * r + 1]))
+            return GYROCAL_OK;
         floor_ref[2 * r] = floor_[nch_ + refs[r]];
-        floor_ref[2 * r + 1] = noise_floor(angle);
     }
 
     for (int i = 0; i < nch_; ++i) {
@@ -150,19 +160,19 @@ gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B
     return GYROCAL_OK;
 }
 
-void compose_references(const gyrocal_estimator_config &cfg, const SeaSolution &ss, std::complex<double> kappa,
-                        double w, double *coupling, double *quadrature, double *coupling_std,
-                        double *quadrature_std) {
+void compose_references(const gyrocal_estimator_config &cfg, const SeaChannel *chs, const SeaChannel *lenders,
+                        std::complex<double> kappa, double w, double *coupling, double *quadrature,
+                        double *coupling_std, double *quadrature_std) {
     using cplx = std::complex<double>;
     const double kr = kappa.real(), ki = kappa.imag();
     double c_var[GYROCAL_MAX_CHANNELS], q_var[GYROCAL_MAX_CHANNELS];
     for (int i = 0; i < cfg.channels; ++i)
         c_var[i] = coupling_std[i] * coupling_std[i], q_var[i] = quadrature_std[i] * quadrature_std[i];
     for (int i = 0; i < cfg.channels; ++i) {
-        const SeaChannel &ch = ss.ch[i];
+        const SeaChannel &ch = chs[i];
         for (int q = 0; q < ch.n_refs; ++q) {
             const int j = ch.ref[q];
-            const SeaChannel &rj = ss.ch[j];
+            const SeaChannel &rj = lenders[j];
             // The reference's own estimate (its first-stage fit), coupling and quadrature.
             const double own[2] = {kr * rj.pc1 + ki * rj.ps1, -ki * rj.pc1 + kr * rj.ps1};
             auto sd_of = [&](double j0, double j1) {

@@ -50,6 +50,7 @@ void SeaSolver::configure(const EstimatorSetup &setup, int channels) {
     rec_good_.assign(cap, 0);
     X_.assign(cap * kMaxDesignColumns, 0.0);
     ref_.assign(cap * 2 * static_cast<size_t>(channels), 0.0);
+    lend_.assign(cap * 2 * static_cast<size_t>(channels), 0.0);
     tilt_.assign(channels == GYROCAL_MAX_CHANNELS ? cap * kVertical : 0, 0.0);
     kin_.assign(cap * static_cast<size_t>(channels), 0.0);
     pc_ = 4 + 2 * (setup.cfg.harmonics - 1) + setup.cfg.drift_order + 1;
@@ -501,6 +502,22 @@ void SeaSolver::record_design(ChannelDesign &dz, SeaChannel &ch) {
     ch.pc1 = ch.pc, ch.ps1 = ch.ps;
     std::memcpy(ch.cov1, ch.cov, sizeof ch.cov);
     ch.n_refs = 0;
+    // The second pass: the lent columns' coefficients, composed like references'.
+    for (int c = 0; c < dz.n_kin; ++c) {
+        if (dz.kin[c] < kLentIds) continue;
+        const int j = (dz.kin[c] - kLentIds) / 2;
+        const double b = beta_[static_cast<size_t>(pc_ + c)];
+        int q = 0;
+        while (q < ch.n_refs && ch.ref[q] != j) ++q;
+        if (q == ch.n_refs) {
+            ++ch.n_refs;
+            ch.ref[q] = j;
+            ch.ref_rate[q] = ch.ref_angle[q] = 0.0;
+            ch.ref_angle_pc[q] = lend_pc_[j];
+            ch.ref_angle_ps[q] = lend_ps_[j];
+        }
+        ((dz.kin[c] - kLentIds) % 2 == 0 ? ch.ref_rate[q] : ch.ref_angle[q]) = b;
+    }
 }
 
 gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &out, ErrorSlot &slot) {
@@ -653,6 +670,34 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         if (K / (int64_t(1) << l) >= 8) level = l;
     const int64_t B = int64_t(1) << level, nb = K / B;
 
+    out.n_lent = 0;
+    st = fit_channels(rec, nb, B, false, out, slot);
+    if (st != GYROCAL_OK) return st;
+    if (priors) {
+        // The references are composed with the channels as the first pass left them (before
+        // their own references), which the second pass composes with too.
+        st = references(rec, nb, B, out);
+        if (st != GYROCAL_OK) return st;
+        second_pass(rec, nb, B, out);
+    }
+    return GYROCAL_OK;
+}
+
+const double *SeaSolver::base_column(int id) const {
+    const size_t n = static_cast<size_t>(cap_);
+    return id < kLentIds ? kin_.data() + static_cast<size_t>(id) * n
+                         : lend_.data() + static_cast<size_t>(id - kLentIds) * n;
+}
+
+gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t B, bool lent, SeaSolution &out,
+                                       ErrorSlot &slot) {
+    const auto &cfg = setup_->cfg;
+    const double T0 = cfg.dither_period_s;
+    const size_t n = static_cast<size_t>(cap_);
+    double *beta = beta_.data();
+    const bool kin = cfg.kinematic_regressors != 0;
+    const bool share = cfg.max_lines > 0 && nch_ > 1;
+    gyrocal_status st = GYROCAL_OK;
     for (int i = 0; i < nch_; ++i) {
         SeaChannel &ch = out.ch[i];
         ch.tilt_shift[0] = ch.tilt_shift[1] = ch.tilt_sys[0] = ch.tilt_sys[1] = 0.0;
@@ -660,17 +705,22 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         // Base design: common columns, then the kinematic columns of the other channels, less
         // any that would add more white noise to this channel than half its own (a noisy,
         // scaled copy of a disturbance is no regressor: errors in variables, docs).
+        // In the second pass the other channels' lent columns (rate, then angle, by channel)
+        // follow: the same rule.
         int Pb = pc_;
-        int kin_used[GYROCAL_MAX_CHANNELS] = {0};  // the kinematic columns kept, by channel
-        if (kin) {
-            int *cand = kin_used, n_cand = 0;
+        int kin_used[kMaxBaseIds] = {0};  // the ids of the base columns kept
+        int *cand = kin_used, n_cand = 0;
+        if (kin)
             for (int j = 0; j < nch_; ++j)
                 if (j != i && floor_[j] > 0.0) cand[n_cand++] = j;  // (a dead channel offers nothing)
+        if (lent)
+            for (int j = 0; j < nch_; ++j)
+                if (j != i && lenders_[j]) cand[n_cand++] = kLentIds + 2 * j, cand[n_cand++] = kLentIds + 2 * j + 1;
+        if (n_cand > 0) {
             for (;;) {
                 Pb = pc_;
                 for (int c2 = 0; c2 < n_cand; ++c2, ++Pb)
-                    std::memcpy(X_.data() + static_cast<size_t>(Pb) * n,
-                                kin_.data() + static_cast<size_t>(cand[c2]) * n,
+                    std::memcpy(X_.data() + static_cast<size_t>(Pb) * n, base_column(cand[c2]),
                                 sizeof(double) * static_cast<size_t>(n_));
                 set_column_products(pc_, Pb - pc_, Pb);
                 // (noise-free channel: nothing to amplify, every column stays)
@@ -804,7 +854,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         if (st != GYROCAL_OK) return st;
     }
     if (kin && nch_ == GYROCAL_MAX_CHANNELS) tilt_stage(rec, nb, B, out);
-    return priors ? references(rec, nb, B, out) : GYROCAL_OK;
+    return GYROCAL_OK;
 }
 
 }  // namespace gyrocal

@@ -3,8 +3,9 @@
 // (the other channels' rates times tan(dither angle)), narrow lines found in the residual and
 // added one at a time, and the noise at the dither frequency from batch projections of the
 // residual; then the references (sea_references.cpp): a channel the plan knows better than
-// its data lends the others its rate and angle. Every buffer is allocated by configure();
-// solve() allocates nothing.
+// its data lends the others its rate and angle; then the second pass (sea_lent.cpp): every
+// channel with a prior lends them, and every channel is fitted again. Every buffer is
+// allocated by configure(); solve() allocates nothing.
 #pragma once
 
 #include <complex>
@@ -37,6 +38,11 @@ constexpr double kAcquireStep = 0.25;
 constexpr int64_t kAcquireMaxSteps = 100000;
 // A reference channel lends two columns (its rate and its angle) to each other channel.
 constexpr int kMaxReferenceColumns = 2 * (GYROCAL_MAX_CHANNELS - 1);
+// The base columns a channel may take after the common ones, by id: the kinematic column of
+// channel j is id j; in the second pass (docs/estimators.md, "Lent columns") channel j's rate
+// is id kLentIds + 2 j and its angle kLentIds + 2 j + 1.
+constexpr int kLentIds = 2 * GYROCAL_MAX_CHANNELS;
+constexpr int kMaxBaseIds = 4 * GYROCAL_MAX_CHANNELS;
 // The tilt stage (sea_tilt.cpp) gives a horizontal channel one column.
 constexpr int kMaxDesignColumns = kMaxSeaRegressors + 1 + kMaxReferenceColumns;
 constexpr int kVertical = 2;  // gyro z, nominally along the azimuth axis (docs/conventions.md)
@@ -66,6 +72,11 @@ struct SeaChannel {
 };
 
 struct SeaSolution {
+    // The second pass (docs/estimators.md, "Lent columns"): every channel fitted again with
+    // the others' rates and angles as base columns; its couplings are composed with the first
+    // pass's (ch) and taken where they halve the variance. n_lent = 0: no second pass.
+    int n_lent = 0;
+    SeaChannel lent[GYROCAL_MAX_CHANNELS];
     int64_t periods = 0;
     int64_t samples_used = 0;
     double ubar = 0.0;
@@ -88,7 +99,7 @@ private:
     // A channel's final design of the first stage, to rebuild it for the references.
     struct ChannelDesign {
         int n_kin = 0;
-        int kin[GYROCAL_MAX_CHANNELS] = {0};  // the channels whose kinematic columns it kept
+        int kin[kMaxBaseIds] = {0};  // the ids of the base columns it kept (kLentIds)
         int n_lines = 0;                      // declared and found
         int n_declared = 0;                   // lines[0..n_declared) are the declared ones
         double lines[kMaxSeaLines] = {0};
@@ -99,10 +110,24 @@ private:
     };
     // The columns before the lines: common, kinematic, the tilt column.
     int base_columns(const ChannelDesign &dz) const { return pc_ + dz.n_kin + (dz.tilt ? 1 : 0); }
+    // The base column of an id (kLentIds), n_ blocks.
+    const double *base_column(int id) const;
+    // Every channel's first stage (base columns, line search), the shared lines and the tilt
+    // stage, into out.ch; with lent, the base columns include the others' lent columns.
+    gyrocal_status fit_channels(const SeaRecord &rec, int64_t nb, int64_t B, bool lent, SeaSolution &out,
+                                ErrorSlot &slot);
+    // Channel j's rate less its dither line (from design_[j]) and its angle less the angle's
+    // dither line, into rate[0..n_) and angle[0..n_); the angle's fitted dither phasor and the
+    // angle's white floor. False if the angle's fit fails.
+    bool lend_columns(const SeaRecord &rec, int j, double *rate, double *angle, double &ang_pc, double &ang_ps,
+                      double &floor_angle);
+    // The second pass: lenders' columns into lend_, every channel fitted again into out.lent.
+    void second_pass(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out);
     gyrocal_status finish_channel(const SeaRecord &rec, const double *y, int P, int64_t nb, int64_t B,
                                   SeaChannel &ch, ErrorSlot &slot);
     // After finish_channel on design dz: keep its dither coefficients (beta_) in dz, its found
-    // lines in ch, and ch's result as the one without references.
+    // lines in ch, and ch's result as the one without references (in the second pass, its
+    // lent columns' coefficients become ch's references).
     void record_design(ChannelDesign &dz, SeaChannel &ch);
     // The second stage (sea_references.cpp): never fails; a channel whose references do not
     // fit keeps its first-stage result.
@@ -165,10 +190,14 @@ private:
     // Design matrix (column-major, cap_ rows, kMaxDesignColumns columns) and common columns.
     std::vector<double> X_, Xc_, kin_;  // kin_: each channel's rate * tan(theta)
     std::vector<double> ref_;           // (rate, angle) columns of each reference channel
+    std::vector<double> lend_;          // (rate, angle) columns of each lender, second pass
+    double lend_pc_[GYROCAL_MAX_CHANNELS] = {0}, lend_ps_[GYROCAL_MAX_CHANNELS] = {0};  // angles' dither phasors
+    bool lenders_[GYROCAL_MAX_CHANNELS] = {false};  // the channels lend_ holds, second pass
     std::vector<double> tilt_;          // the tilt column of each horizontal channel
     ChannelDesign design_[GYROCAL_MAX_CHANNELS];
     ChannelDesign stage1_[GYROCAL_MAX_CHANNELS];  // the designs before the lines are shared
-    double floor_[2 * GYROCAL_MAX_CHANNELS] = {0};  // white-noise floors: the columns, then the channels
+    // White-noise floors: the kinematic columns, the channels, then the lent columns (by id).
+    double floor_[kMaxBaseIds] = {0};
     // Normal matrix of the current design and the Cholesky / inverse workspaces (P x P).
     std::vector<double> A_, Ae_, chol_, inv_, d_, rhs_, tmp_, beta_, tmp2_;
     // Periodogram.
@@ -188,8 +217,9 @@ double median_of(double *x, size_t m);
 // coupling of each reference (docs/estimators.md, "References"). kappa = 1 / (i w Theta),
 // w the measured dither frequency (rad/s); coupling .. quadrature_std hold the channels'
 // results as read from their fits and are updated in place.
-void compose_references(const gyrocal_estimator_config &cfg, const SeaSolution &ss, std::complex<double> kappa,
-                        double w, double *coupling, double *quadrature, double *coupling_std,
-                        double *quadrature_std);
+// ch: the channels composed (their refs), lenders: the channels they refer to.
+void compose_references(const gyrocal_estimator_config &cfg, const SeaChannel *ch, const SeaChannel *lenders,
+                        std::complex<double> kappa, double w, double *coupling, double *quadrature,
+                        double *coupling_std, double *quadrature_std);
 
 }  // namespace gyrocal

@@ -244,9 +244,17 @@ def prepare(config: EstimatorConfig, t, dither, gyro):
 PRIOR_CONFLICT_SIGMAS = 3.0
 
 
-def compose_references(config: EstimatorConfig, sea, kappa: complex, w_m: float, coupling,
-                       quadrature, c_std, q_std):
+#: The second pass is taken where its coupling std is below the first's times this (half the
+#: variance).
+SQRT1_2 = math.sqrt(0.5)
+
+
+def compose_references(config: EstimatorConfig, channels, lenders, kappa: complex, w_m: float,
+                       coupling, quadrature, c_std, q_std):
     """Couplings of the channels fitted with raw-rate references (docs/estimators.md).
+
+    ``channels`` are the ChannelFits composed (their ``refs``), ``lenders`` the first pass's
+    ChannelFits they refer to.
 
     Channel ``i``'s fit with reference ``j``'s rate (less ``j``'s own dither line) reads
     ``c_i' = a_i + beta c_j^``, where ``a_i = c_i - beta c_j`` is what the data determine and
@@ -255,7 +263,7 @@ def compose_references(config: EstimatorConfig, sea, kappa: complex, w_m: float,
     prior ``N(0, b_j^2)``), and its variance adds ``beta^2 b_j^2 s_j^2 / (b_j^2 + s_j^2)``.
     """
     own = []
-    for c in sea.channels:
+    for c in lenders:
         ph = c.phasor1 if c.refs else c.phasor
         cv = c.cov1 if c.refs else c.cov_pc_ps
         rho = ph * kappa
@@ -264,7 +272,7 @@ def compose_references(config: EstimatorConfig, sea, kappa: complex, w_m: float,
         own.append((rho.real, -rho.imag, float(np.sqrt(jc @ cv @ jc)), float(np.sqrt(jq @ cv @ jq))))
     coupling, quadrature = coupling.copy(), quadrature.copy()
     c_var, q_var = c_std ** 2, q_std ** 2
-    for i, ch in enumerate(sea.channels):
+    for i, ch in enumerate(channels):
         for j, (b_rate, b_angle, ang_phasor) in ch.refs.items():
             mu, b = config.coupling_prior[j], config.coupling_prior_std[j]
             est, var = [], []
@@ -348,9 +356,23 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
     cov = cov_all
     c_std = np.sqrt(np.einsum("i,sij,j->s", jc, cov, jc))
     q_std = np.sqrt(np.einsum("i,sij,j->s", jq, cov, jq))
-    if sea is not None and any(c.refs for c in sea.channels):
+    if sea is not None:
         coupling, quadrature, c_std, q_std = compose_references(
-            config, sea, kappa, w_m, coupling, quadrature, c_std, q_std)
+            config, sea.channels, sea.channels, kappa, w_m, coupling, quadrature, c_std, q_std)
+    if sea is not None and sea.lent is not None:
+        # the second pass where it halves the coupling's variance (docs, "Lent columns"); the
+        # bias stays the first pass's (a rate column carries the other's)
+        rho2 = np.array([c.phasor for c in sea.lent]) * kappa
+        cov2 = np.array([c.cov_pc_ps for c in sea.lent])
+        c2, q2, cs2, qs2 = compose_references(
+            config, sea.lent, sea.channels, kappa, w_m, rho2.real, -rho2.imag,
+            np.sqrt(np.einsum("i,sij,j->s", jc, cov2, jc)), np.sqrt(np.einsum("i,sij,j->s", jq, cov2, jq)))
+        second = cs2 < c_std * SQRT1_2
+        coupling = np.where(second, c2, coupling)
+        quadrature = np.where(second, q2, quadrature)
+        c_std = np.where(second, cs2, c_std)
+        q_std = np.where(second, qs2, q_std)
+        sigma2 = np.where(second, [c.sigma2 for c in sea.lent], sigma2)
     return EstimatorResult(
         coupling=coupling, quadrature=quadrature, coupling_std=c_std, quadrature_std=q_std,
         noise_rad_s=np.sqrt(sigma2), bias_rad_s=bias, periods=K, samples_used=samples_used,

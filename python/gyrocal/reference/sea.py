@@ -278,11 +278,18 @@ class SeaFit:
     channels: list
     samples_used: int
     f_ref: float          # Hz: the frequency of the common columns, the phasors' reference
+    # the second pass (docs, "Lent columns"): every channel fitted with the others' rates and
+    # angles as base columns, composed with ``channels`` as the lenders; None: no second pass
+    lent: list | None = None
 
 
 def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither: np.ndarray,
-            gyro: np.ndarray) -> SeaFit:
-    """The sea-aware ls fit of every channel (docs/estimators.md, "Method ls at sea")."""
+            gyro: np.ndarray, lent: dict | None = None) -> SeaFit:
+    """The sea-aware ls fit of every channel (docs/estimators.md, "Method ls at sea").
+
+    ``lent`` (the second pass, internal): lender ``j`` -> its (rate, floor), (angle, floor)
+    columns and the angle's dither phasor, offered to every other channel as base columns.
+    """
     bt = block_table(config, bounds, bad, dither, gyro)
     K = bt.K
     nch = bt.g.shape[1]
@@ -500,6 +507,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                           tilt=tilt)
 
     channels = []
+    lent_at = []    # per channel: ((lender, 0 rate | 1 angle), column) of its lent columns
     finals = []
     stage2 = {}
     stage1 = []     # per channel: base design, lines (declared first), declared count, snr
@@ -508,18 +516,26 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         y = bt.g[:, i]
         # kinematic columns of the other channels, less any that would add more white noise
         # to this channel than half its own (errors in variables, docs)
+        # (second pass: then the other channels' lent rate and angle, by channel, the same rule)
         cand = [j for j in range(len(kin)) if j != i and floor_kin[j] > 0] if config.kinematic_regressors else []
+        offered = {j: (kin[j], floor_kin[j]) for j in cand}
+        for j, cols in (lent or {}).items():
+            if j != i:
+                for k in (0, 1):
+                    offered[(j, k)] = cols[k]
+                    cand.append((j, k))
         while True:
-            Xb = np.column_stack([Xc] + [kin[j] for j in cand])
+            Xb = np.column_stack([Xc] + [offered[j][0] for j in cand])
             if not cand or not floor_ch[i] > 0:   # noise-free channel: nothing to amplify
                 break
             beta = _Wls(Xb, v).solve(y)
-            gains = [beta[Pc + c] ** 2 * floor_kin[j] / floor_ch[i] for c, j in enumerate(cand)]
+            gains = [beta[Pc + c] ** 2 * offered[j][1] / floor_ch[i] for c, j in enumerate(cand)]
             worst = int(np.argmax(gains))
             if not gains[worst] > 0.5:
                 break
             del cand[worst]
         Pb = Xb.shape[1]
+        lent_at.append([(j, Pc + c) for c, j in enumerate(cand) if isinstance(j, tuple)])
         lines = []
         for f in declared:
             if _kept(f, config, f_top, lines, excl, guard, guard_dc):
@@ -652,7 +668,15 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     # coupling is composed from them in the read-out (estimate_ls). A better-determined
     # channel would only carry its own error at f0 into the others.
     amp = abs(Theta)
+    if lent is not None:
+        # the second pass: the lent columns' coefficients, composed as the references' are
+        for i, ch in enumerate(channels):
+            for (j, k), col in lent_at[i]:
+                ch.refs.setdefault(j, [0.0, 0.0, lent[j][2]])[k] = float(finals[i][2][col])
+        return SeaFit(K=K, ubar=ubar, theta_phasor=complex(Theta), theta_slope=complex(X1),
+                      channels=channels, samples_used=int(bt.L[bt.good].sum()), f_ref=f_ref)
     refs = []
+    lenders = []
     if config.coupling_prior_std and amp > 0:
         f_m = f_ref + (X1 / Theta).imag / (2.0 * math.pi * config.dither_period_s)
         kappa = 1.0 / (1j * 2.0 * math.pi * f_m * Theta)
@@ -661,8 +685,10 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             sd = math.sqrt(max(float(jc @ channels[j].cov_pc_ps @ jc), 0.0))
             if config.coupling_prior_std[j] > 0 and floor_ch[j] > 0 and sd > config.coupling_prior_std[j]:
                 refs.append(j)
+        # every channel with a prior lends its columns to the second pass (docs, "Lent columns")
+        lenders = [j for j in range(nch) if config.coupling_prior_std[j] > 0 and floor_ch[j] > 0]
     ref_cols = {}
-    for j in refs:
+    for j in lenders:
         rate = np.where(bt.good, bt.g[:, j] - Xc[:, 0:4] @ finals[j][2][0:4], 0.0)
         step = filled(bt.g[:, j]) * Lf * dt          # the rotation of each block, rad
         angle = np.where(bt.good, np.cumsum(step) - 0.5 * step, 0.0)
@@ -702,6 +728,13 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         stage2[i] = ch
     for i, ch in stage2.items():
         channels[i] = ch
+    second = None
+    if lenders and nch > 1:     # (one channel: nobody to lend to)
+        try:
+            second = fit_sea(config, bounds, bad, dither, gyro,
+                             lent={j: ref_cols[j] for j in lenders}).channels
+        except InsufficientDataError:
+            second = None       # the first pass stands
     used = int(bt.L[bt.good].sum())
     return SeaFit(K=K, ubar=ubar, theta_phasor=complex(Theta), theta_slope=complex(X1),
-                  channels=channels, samples_used=used, f_ref=f_ref)
+                  channels=channels, samples_used=used, f_ref=f_ref, lent=second)

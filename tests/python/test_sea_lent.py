@@ -1,0 +1,86 @@
+"""The second pass of the ls at sea: every channel's rate and angle lent to the others
+(docs/estimators.md, "Lent columns").
+
+The vertical gyro senses the ship's heading lines with unit gain; a horizontal gyro sees them
+only through its misalignment to the vertical and through the earth rate turned by the
+heading, some 1e-4 of that. On sea_lines east (pitch dither at psi = 90 deg) two such lines
+lie 1-3 bins from f0 in the x gyro, and its own line search placed them among the platform's
+roll lines there: seed 12 read m_xy 1.99" off with a sigma of 1.98", seed 37 0.95" with
+5.4" (the white-noise bound is 0.063"). The vertical gyro's rate and angle, as base columns,
+explain that content at every frequency with two coefficients. Truth is the simulator's
+misalignment matrix.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import gyrocal
+from gyrocal import reference
+from gyrocal.calibration import plan_coupling_prior
+
+sim = pytest.importorskip("gyrocal.sim")
+
+ARCSEC = math.pi / 648000.0
+
+
+def options(session, exp, priors: bool = True) -> dict:
+    """The estimator options calibrate() gives the experiment, with or without the plan's
+    priors (without them nothing lends)."""
+    kw = dict(sample_rate_hz=session.sample_rate_hz, dither_period_s=exp.dither_period_s,
+              dither_amplitude_rad=math.radians(exp.dither_amplitude_deg), settle_s=exp.settle_s,
+              gyro_aperture_s=exp.gyro_aperture_s, gyro_aperture_end_s=exp.gyro_aperture_end_s)
+    if priors:
+        mu, std = plan_coupling_prior(exp.dither_axis, exp.psi_deg)
+        kw.update(coupling_prior=tuple(mu), coupling_prior_std=tuple(std))
+    return kw
+
+
+def c_result(session, exp, priors: bool = True):
+    est = gyrocal.DitherEstimator(**options(session, exp, priors))
+    est.push(exp.t, exp.dither, exp.gyro)
+    return est.result()
+
+
+@pytest.fixture(scope="module", params=[12, 37])
+def east(request):
+    session = sim.simulate("sea_lines", seed=request.param)
+    return session, session.experiments[0]
+
+
+def test_the_horizontal_gyro_takes_the_vertical_gyros_heading_lines(east):
+    session, exp = east
+    truth = session.true_coupling(exp)
+    alone = c_result(session, exp, priors=False)
+    lent = c_result(session, exp)
+    # the case: without the other channels' columns the x gyro's sigma is above 1"
+    assert alone.coupling_std[0] > 1.0 * ARCSEC, alone.coupling_std[0] / ARCSEC
+    # with them, within 3x the white-noise bound (0.063"), and the error within 3 sigma
+    assert lent.coupling_std[0] < 0.2 * ARCSEC, lent.coupling_std[0] / ARCSEC
+    err = lent.coupling - truth
+    assert np.all(np.abs(err) < 3.0 * lent.coupling_std), (err / ARCSEC, lent.coupling_std / ARCSEC)
+
+
+def test_c_equals_reference_where_the_second_pass_is_taken(east):
+    session, exp = east
+    kw = options(session, exp)
+    c = c_result(session, exp)
+    r = reference.estimate(reference.EstimatorConfig(**kw), exp.t, exp.dither, exp.gyro)
+    scale = np.maximum(np.abs(r.coupling), 1e-4)
+    assert np.max(np.abs(c.coupling - r.coupling) / scale) < 1e-10
+    assert np.max(np.abs(c.quadrature - r.quadrature)) < 1e-11
+    assert np.max(np.abs(c.coupling_std / r.coupling_std - 1.0)) < 1e-6
+    assert np.max(np.abs(c.noise_rad_s / r.noise_rad_s - 1.0)) < 1e-6
+
+
+@pytest.mark.parametrize("index", [0, 1, 2])
+def test_where_the_data_resolve_every_channel_the_first_pass_stands(index):
+    # paper2003: the lines are found in every channel, the second pass halves no variance, and
+    # the result with the plan's priors is bitwise the one without them
+    session = sim.simulate("paper2003", seed=0)
+    exp = session.experiments[index]
+    with_priors, without = c_result(session, exp), c_result(session, exp, priors=False)
+    for name in ("coupling", "quadrature", "coupling_std", "noise_rad_s", "bias_rad_s"):
+        assert np.array_equal(getattr(with_priors, name), getattr(without, name)), name
