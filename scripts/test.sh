@@ -9,18 +9,20 @@ build="${GYROCAL_BUILD_DIR:-$root/build/ctest}"
 
 bash scripts/bootstrap.sh --c-tools test
 
-echo "== C library and ctest ($build)"
+echo "== [$SECONDS s] C library and ctest ($build)"
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release -DCMAKE_COMPILE_WARNING_AS_ERROR=ON >/dev/null
 cmake --build "$build" -j "$(nproc)"
 ctest --test-dir "$build" --output-on-failure -j "$(nproc)"
 
-echo "== installed package: find_package and pkg-config consumers"
+echo "== [$SECONDS s] installed package: find_package and pkg-config consumers"
 bash scripts/test_install.sh "$build"
 
-echo "== Python package and pytest"
+echo "== [$SECONDS s] Python package and pytest"
 # Run from outside the source tree so the installed package (with its extension) is tested.
+# One pytest-xdist worker per CPU (worksteal: the few 20-40 s tests do not leave a worker
+# idle at the end); measured 476 s -> 301 s on the 2-core machine (docs/performance.md).
 set +e
-(cd "$root/tests/python" && python3 -m pytest -q -p no:cacheprovider "$root/tests/python")
+(cd "$root/tests/python" && python3 -m pytest -q -p no:cacheprovider -n auto --dist worksteal "$root/tests/python")
 status=$?
 set -e
 if [ "$status" -eq 5 ]; then

@@ -12,7 +12,7 @@ trap 'rm -rf "$work"' EXIT
 dist="${1:-$work/dist}"
 
 python3 -m pip install --quiet build
-echo "== python -m build (sdist, then the wheel from it; Eigen from cmeel-eigen)"
+echo "== [$SECONDS s] python -m build (sdist, then the wheel from it; Eigen from cmeel-eigen)"
 python3 -m build --outdir "$dist" -Ccmake.define.GYROCAL_EIGEN_FROM=cmeel "$root" >"$work/build.log" 2>&1 \
     || { tail -40 "$work/build.log"; exit 1; }
 sdist=$(ls "$dist"/gyrocal-*.tar.gz)
@@ -24,7 +24,7 @@ tar -tzf "$sdist" >"$work/sdist.txt"
 grep -q '^gyrocal-[^/]*/LICENSE$' "$work/sdist.txt" || { echo "test_wheel: LICENSE missing from $sdist" >&2; exit 1; }
 echo "built $(basename "$sdist") $(basename "$wheel")"
 
-echo "== clean venv: install the wheel, run pytest against it"
+echo "== [$SECONDS s] clean venv: install the wheel, run pytest against it"
 # Debian's system python3 has no ensurepip without python3-venv: fall back to virtualenv.
 if ! python3 -m venv "$work/venv" >/dev/null 2>&1; then
     rm -rf "$work/venv"
@@ -34,7 +34,7 @@ fi
 "$work/venv/bin/python" -m pip install --quiet "${wheel}[test]"
 cd "$work"
 set +e
-"$work/venv/bin/python" -m pytest -q -p no:cacheprovider "$root/tests/python"
+"$work/venv/bin/python" -m pytest -q -p no:cacheprovider -n auto --dist worksteal "$root/tests/python"
 status=$?
 set -e
 [ "$status" -ne 5 ] || { echo "pytest collected no tests: that is a failure here" >&2; exit 1; }
