@@ -754,6 +754,7 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             for (int pass = 0; pass < kRefinePasses; ++pass) {
                 const gyrocal_status s2 = wls(P, y, beta, false, where);
                 if (s2 != GYROCAL_OK) return s2;
+                double moved = 0.0;  // Hz: the largest step taken in this pass
                 for (int l = first; l < n_lines; ++l) {
                     const int o = Pb + kLineColumns * l;
                     const std::complex<double> xl(beta[o] + beta[o + 6] * ubar_, -(beta[o + 1] + beta[o + 7] * ubar_));
@@ -761,13 +762,16 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                     if (std::abs(xl) > 0.0) {
                         const double step = (x1 / xl).imag() / (2.0 * M_PI * T0);
                         const double f_new = lines[l] + std::max(-df_fine_, std::min(df_fine_, step));
-                        if (kept(f_new, lines, n_lines, l)) lines[l] = f_new;
-                        else if (l >= n_declared)
+                        if (kept(f_new, lines, n_lines, l)) {
+                            moved = std::max(moved, std::abs(f_new - lines[l]));
+                            lines[l] = f_new;
+                        } else if (l >= n_declared)
                             return where.set(GYROCAL_E_INSUFFICIENT_DATA,
                                              "ls at sea: line at %.6g Hz refined into the spacing rule", lines[l]);
                     }
                 }
                 for (int l = first; l < n_lines; ++l) add_line(l);
+                if (!(moved > kRefineTol * df_fine_)) break;  // converged (or nothing moves)
             }
             return GYROCAL_OK;
         };

@@ -185,6 +185,11 @@ def test_c_equals_reference_with_spikes(session, method):
     if method == "paper":
         theta0_w0 = np.deg2rad(exp.dither_amplitude_deg) * 2 * np.pi / exp.dither_period_s
         scale = np.maximum(scale, np.sqrt(np.mean(exp.gyro ** 2, axis=0)) / theta0_w0)
+    else:
+        # the z gyro's step leaves its coupling barely determined (sigma ~ 1000"), with a
+        # near-DC line whose refinement converges slowly: there the two agree to a fraction of
+        # its sigma, which is what an implementation difference would break
+        scale = np.maximum(scale, r.coupling_std)
     assert c.n_spikes == r.n_spikes >= 8
     assert c.n_nonfinite == r.n_nonfinite == 1
     assert c.flags == r.flags and c.flags & reference.FLAG_SPIKES

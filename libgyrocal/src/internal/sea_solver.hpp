@@ -25,7 +25,10 @@ constexpr int kLineColumns = 8;         // c, s, c tan.., see sea_solver.cpp
 // frequency-slope columns u c, u s, only the first kFixedLineColumns.
 constexpr int kFixedLineColumns = 6;
 constexpr int kMaxSeaLines = GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES;
-constexpr int kRefinePasses = 10;  // fixed, so C and the reference take the same steps
+constexpr int kRefinePasses = 10;  // at most; fixed, so C and the reference take the same steps
+// The refinement stops after a pass that moved no line by more than this many fine bins:
+// most lines converge geometrically and are there in 3-6 passes (docs/estimators.md).
+constexpr double kRefineTol = 1e-9;
 constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
 // The common columns are evaluated at the dither frequency the dither angle measures, found

@@ -33,8 +33,10 @@ DITHER_FREQUENCY_STEP = 1e-9
 #: f0 (1 +- frequency_tol); a grid of more than ACQUIRE_MAX_STEPS steps is not searched.
 ACQUIRE_STEP = 0.25
 ACQUIRE_MAX_STEPS = 100000
-#: Passes of the joint line-frequency refinement after each new line.
+#: Passes of the joint line-frequency refinement after each new line, at most: it stops after
+#: a pass that moved no line by more than REFINE_TOL fine bins.
 REFINE_PASSES = 10
+REFINE_TOL = 1e-9
 #: Columns of a line whose frequency another channel measured: no u c, u s (docs, "Lines
 #: shared between channels").
 FIXED_LINE_COLUMNS = 6
@@ -550,6 +552,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             # line does (docs): f += Im(X1 / X) / (2 pi T0), at most one fine bin a pass
             for _ in range(REFINE_PASSES):
                 beta = _Wls(X, v).solve(y)
+                moved = 0.0     # Hz: the largest step taken in this pass
                 for l in range(first, len(lines)):
                     o = Pb + LINE_COLUMNS * l
                     Xl = complex(beta[o] + beta[o + 6] * ubar, -(beta[o + 1] + beta[o + 7] * ubar))
@@ -560,11 +563,14 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                         # a step that breaks the spacing rule is not taken: a declared line
                         # keeps its frequency, a found one is not separable (dropped)
                         if _kept(f_new, config, f_top, lines, excl, guard, guard_dc, skip=l):
+                            moved = max(moved, abs(f_new - lines[l]))
                             lines[l] = f_new
                         elif l >= n_declared:
                             raise InsufficientDataError(
                                 f"ls at sea: line at {lines[l]:.6g} Hz refined into the spacing rule")
                 X = design()
+                if not moved > REFINE_TOL * df_fine:
+                    break       # converged (or nothing moves)
             return X
 
         X = design()
