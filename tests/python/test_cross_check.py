@@ -224,7 +224,10 @@ def test_c_equals_reference_with_lines_shared_between_channels():
     exp = sim.simulate("sea_lines", seed=59, duration_s=600.0).experiments[1]
     c, r = run_both(exp, "ls")
     assert set(c.lines_hz[0]) & set(c.lines_hz[2]), "a line was shared"
-    assert_close(c.coupling, r.coupling, 1e-9, "coupling", scale=np.maximum(np.abs(r.coupling), 1e-4))
+    # 1e-8: the reference's own normal equations differ by 1.3e-9 here between one and two
+    # OpenBLAS threads (OPENBLAS_NUM_THREADS=1, measured), so the machine's CPU count alone
+    # could fail a tighter bound; a different offer taken would differ by orders more
+    assert_close(c.coupling, r.coupling, 1e-8, "coupling", scale=np.maximum(np.abs(r.coupling), 1e-4))
     assert_close(c.quadrature, r.quadrature, 1e-11, "quadrature", scale=np.ones(3))
     assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
     assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
