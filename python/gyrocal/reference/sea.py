@@ -550,6 +550,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         def refine(X, first):
             # lines[first:] take their frequency from their own slope phasor, as the dither
             # line does (docs): f += Im(X1 / X) / (2 pi T0), at most one fine bin a pass
+            # (X: the current design, a fresh array of its own, updated in place)
             for _ in range(REFINE_PASSES):
                 beta = _Wls(X, v).solve(y)
                 moved = 0.0     # Hz: the largest step taken in this pass
@@ -568,7 +569,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                         elif l >= n_declared:
                             raise InsufficientDataError(
                                 f"ls at sea: line at {lines[l]:.6g} Hz refined into the spacing rule")
-                X = design()
+                for l in range(first, len(lines)):     # the moved lines' columns, in place
+                    X[:, Pb + LINE_COLUMNS * l:Pb + LINE_COLUMNS * (l + 1)] = line_columns(config, bt, lines[l])
                 if not moved > REFINE_TOL * df_fine:
                     break       # converged (or nothing moves)
             return X
