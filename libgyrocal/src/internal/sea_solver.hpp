@@ -26,8 +26,8 @@ constexpr int kLineColumns = 8;         // c, s, c tan.., see sea_solver.cpp
 constexpr int kFixedLineColumns = 6;
 constexpr int kMaxSeaLines = GYROCAL_MAX_DISTURBANCES + GYROCAL_MAX_FOUND_LINES;
 constexpr int kRefinePasses = 10;  // at most; fixed, so C and the reference take the same steps
-// The refinement stops after a pass that moved no line by more than this many fine bins:
-// most lines converge geometrically and are there in 3-6 passes (docs/estimators.md).
+// The refinement stops after a pass that moved no line by more than this many fine bins (the
+// steps shrink geometrically; 7.3 passes on average on sea_lines, docs/estimators.md).
 constexpr double kRefineTol = 1e-9;
 constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
