@@ -37,8 +37,15 @@ include(GNUInstallDirs)
 
 set(GYROCAL_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
 if(GYROCAL_SANITIZE)
-  add_compile_options(-fsanitize=${GYROCAL_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
-  add_link_options(-fsanitize=${GYROCAL_SANITIZE})
+  set(_gyrocal_sanitizers "${GYROCAL_SANITIZE}")
+  # GCC's "undefined" leaves out float-cast-overflow (a double beyond the integer range
+  # converted to it), which clang's includes. GCC at -O2 still misses a conversion it folds
+  # with floor (sea_solver.cpp's acquisition grid, found by the clang fuzz build, was one).
+  if(_gyrocal_sanitizers MATCHES "undefined" AND NOT _gyrocal_sanitizers MATCHES "float-cast-overflow")
+    string(APPEND _gyrocal_sanitizers ",float-cast-overflow")
+  endif()
+  add_compile_options(-fsanitize=${_gyrocal_sanitizers} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${_gyrocal_sanitizers})
 endif()
 
 # One set of objects, built position-independent, feeds both the shared and the static library.

@@ -482,8 +482,11 @@ double SeaSolver::acquire_dither_frequency(double f0) {
     double *s = s_.data();
     for (int64_t b = 0; b < n_; ++b) s[b] = v_[b] * theta_[b];
     const double lo = f0 * (1.0 - tol);
-    const int64_t m = static_cast<int64_t>(std::floor(2.0 * tol * f0 / df));
-    if (!(m >= 1) || m > kAcquireMaxSteps) return f0;
+    // The count is bounded as a double first: a hostile frequency_tol (any finite value > 0 is
+    // valid) would overflow int64_t, which is undefined behaviour.
+    const double steps = std::floor(2.0 * tol * f0 / df);
+    if (!(steps >= 1.0) || steps > static_cast<double>(kAcquireMaxSteps)) return f0;
+    const int64_t m = static_cast<int64_t>(steps);
     double best = -1.0, f_best = f0;
     for (int64_t k = 0; k <= m; ++k) {
         const double f = lo + static_cast<double>(k) * df;

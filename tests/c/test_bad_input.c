@@ -735,6 +735,28 @@ static void test_compensator_inverse_overflow(void) {
     }
 }
 
+/* F4: frequency_tol has no upper bound (any finite value > 0 is valid); a huge one made the ls
+ * dither-frequency acquisition convert its grid size, 2 tol f0 T / 0.25 = 1e190, to int64_t:
+ * undefined behaviour (UBSan; on x86-64 it happened to skip the search). Documented: a grid of
+ * more than 1e5 steps is not searched, so 1e188 must give what 1e6 gives, bitwise. */
+static void test_huge_frequency_tol_skips_the_acquisition(void) {
+    signal_data d = make_signal(20.0 + 400.0, 1.0, 1.0);
+    gyrocal_dither_result r[2];
+    const double tol[2] = {1e6, 1e188};
+    for (int k = 0; k < 2; ++k) {
+        gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+        cfg.frequency_tol = tol[k];
+        gyrocal_estimator *e;
+        CHECK_STATUS(run(&cfg, &d, &e, &r[k]), GYROCAL_OK);
+        gyrocal_estimator_destroy(e);
+    }
+    CHECK(memcmp(r[0].coupling, r[1].coupling, sizeof r[0].coupling) == 0 &&
+              r[0].dither_frequency_hz == r[1].dither_frequency_hz,
+          "frequency_tol 1e188 gives what 1e6 gives");
+    CHECK_CLOSE(r[1].coupling[0], 62 * ARCSEC, 0.0, 0.05 * ARCSEC, "frequency_tol 1e188: the coupling");
+    signal_free(&d);
+}
+
 /* Handle-less failures (every create, gyrocal_butter_sos) report through the per-thread
  * create-error slot, and *_last_error(NULL) -- the handle of a failed create -- returns that
  * message for every handle type (it used to be "" for two and a fixed text for the others). */
@@ -796,5 +818,6 @@ int main(void) {
     test_solver_tiny_std();
     test_compensator_inverse_overflow();
     test_huge_times_are_rejected_or_honoured();
+    test_huge_frequency_tol_skips_the_acquisition();
     return gyrocal_test_finish("test_bad_input");
 }
