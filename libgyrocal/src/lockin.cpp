@@ -27,11 +27,16 @@ void LockIn::configure(const EstimatorSetup &setup) {
     // Odd orders: Butterworth's real pole gives a section with a2 = 0, and scipy's pairing puts
     // the lone zero (b2 = 0) in the last one; the AVX-512 loop skips those exact-zero products.
     odd_ = (c.lpf_order % 2 == 1) && a2_[0] == 0.0 && b2_[sections_ - 1] == 0.0;
-    // k_e: the first period that starts at least lpf_settle_s after t_start.
-    window_first_period_ = 0;
-    while (round_half_away(static_cast<double>(window_first_period_) * setup.samples_per_period) <
-           setup.lpf_settle_samples)
-        ++window_first_period_;
+    // k_e: the first period that starts at least lpf_settle_s after t_start, the smallest
+    // k >= 0 with round(k N0) >= n_settle. It is a few steps from floor(n_settle / N0): counting
+    // up from 0 took n_settle / N0 steps, up to 2^52 for a valid lpf_settle_s (a fuzzer's
+    // timeout). round(k N0) is nondecreasing in k, so the two walks end at the smallest k.
+    const double n0 = setup.samples_per_period;
+    const int64_t n_settle = setup.lpf_settle_samples;
+    int64_t k = n_settle > 0 ? static_cast<int64_t>(std::floor(static_cast<double>(n_settle) / n0)) : 0;
+    while (k > 0 && round_half_away(static_cast<double>(k - 1) * n0) >= n_settle) --k;
+    while (round_half_away(static_cast<double>(k) * n0) < n_settle) ++k;
+    window_first_period_ = k;
     step_cos_ = std::cos(setup.w0 * setup.dt);
     step_sin_ = std::sin(setup.w0 * setup.dt);
     reset();

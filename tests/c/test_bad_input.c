@@ -757,6 +757,34 @@ static void test_huge_frequency_tol_skips_the_acquisition(void) {
     signal_free(&d);
 }
 
+/* F5: the paper method's read-out start k_e (the first period at least lpf_settle_s after the
+ * start) was counted up one period at a time: a valid lpf_settle_s of 2^52 samples at 2000
+ * samples per period took 2.3e12 steps in create (a fuzzer's timeout). Create must return at
+ * once, and the estimator is never settled. */
+static void test_long_lpf_settle_is_immediate(void) {
+    signal_data d = make_signal(20.0 + 200.0, 1.0, 1.0);
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_PAPER);
+    cfg.lpf_settle_s = 4503599627370496.0 / cfg.sample_rate_hz;  /* 2^52 samples, the limit */
+    gyrocal_estimator *e;
+    gyrocal_dither_result r;
+    CHECK_STATUS(run(&cfg, &d, &e, &r), GYROCAL_OK);
+    CHECK(r.flags & GYROCAL_FLAG_NOT_SETTLED, "lpf_settle_s of 2^52 samples: never settled");
+    gyrocal_estimator_destroy(e);
+    /* k_e itself: a settle time of 5 periods (2000 samples each) reads out from period 5, one
+     * sample more from period 6, one sample less still from period 5 */
+    const double settle[3] = {100.0, 100.01, 99.99};
+    int64_t used[3];
+    for (int k = 0; k < 3; ++k) {
+        cfg.lpf_settle_s = settle[k];
+        CHECK_STATUS(run(&cfg, &d, &e, &r), GYROCAL_OK);
+        used[k] = r.samples_used;
+        gyrocal_estimator_destroy(e);
+    }
+    CHECK(used[0] > 2000 && used[1] == used[0] - 2000 && used[2] == used[0],
+          "the read-out starts at the first period boundary at or after lpf_settle_s");
+    signal_free(&d);
+}
+
 /* Handle-less failures (every create, gyrocal_butter_sos) report through the per-thread
  * create-error slot, and *_last_error(NULL) -- the handle of a failed create -- returns that
  * message for every handle type (it used to be "" for two and a fixed text for the others). */
@@ -819,5 +847,6 @@ int main(void) {
     test_compensator_inverse_overflow();
     test_huge_times_are_rejected_or_honoured();
     test_huge_frequency_tol_skips_the_acquisition();
+    test_long_lpf_settle_is_immediate();
     return gyrocal_test_finish("test_bad_input");
 }
