@@ -140,7 +140,9 @@ gyrocal_estimator_config make_config(Reader &in) {
             cfg.coupling_prior[j] = j == 1 ? -1.0 : 0.0;
             cfg.coupling_prior_std[j] = cfg.min_periods % 4 == 0 ? 1e-3 : 1e-9;
         }
-    if (cfg.min_periods % 7 == 3) cfg.coupling_prior_std[static_cast<unsigned>(cfg.taper_periods) % 3u] = -1.0;
+    // (not at the default min_periods of 10: at % 7 == 3 every hand-written seed, which keeps
+    // the default, failed create and fuzzed nothing past it)
+    if (cfg.min_periods % 7 == 6) cfg.coupling_prior_std[static_cast<unsigned>(cfg.taper_periods) % 3u] = -1.0;
     return cfg;
 }
 
