@@ -494,8 +494,12 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
                         r->quadrature_std[c] = qs2[c];
                     r->noise_rad_s[c] = std::sqrt(ch.sigma2);
                     r->bias_rad_s[c] = ss.ch[c].bias;
-                    r->n_lines[c] = ch.n_lines;
-                    for (int l = 0; l < ch.n_lines; ++l) r->lines_hz[c][l] = ch.lines_hz[l];
+                    // The lines are the channel's own search's (the first pass): in the second
+                    // pass a line the lenders' columns explain is not searched for, though it
+                    // is in the channel's motion.
+                    const gyrocal::SeaChannel &own = ss.ch[c];
+                    r->n_lines[c] = own.n_lines;
+                    for (int l = 0; l < own.n_lines; ++l) r->lines_hz[c][l] = own.lines_hz[l];
                 }
                 r->samples_used = ss.samples_used;
                 return GYROCAL_OK;

@@ -17,15 +17,14 @@
 namespace gyrocal {
 
 void SeaSolver::second_pass(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out) {
-    // Lenders: every channel with a prior and white noise, its columns from its first-pass
-    // design (before any references of its own).
-    const auto &cfg = setup_->cfg;
+    // Lenders: every channel with white noise, its columns from its first-pass design (before
+    // any references of its own). One without a prior is composed with its own estimate.
     const size_t n = static_cast<size_t>(cap_);
     if (!(std::abs(out.theta) > 0.0) || nch_ < 2) return;  // (one channel: nobody to lend to)
     int n_lenders = 0;
     for (int j = 0; j < nch_; ++j) {
         lenders_[j] = false;
-        if (!(cfg.coupling_prior_std[j] > 0.0 && floor_[nch_ + j] > 0.0)) continue;
+        if (!(floor_[nch_ + j] > 0.0)) continue;
         double *rate = lend_.data() + static_cast<size_t>(2 * j) * n;
         if (!lend_columns(rec, j, rate, rate + n, lend_pc_[j], lend_ps_[j], floor_[kLentIds + 2 * j + 1])) return;
         floor_[kLentIds + 2 * j] = floor_[nch_ + j];

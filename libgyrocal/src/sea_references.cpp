@@ -184,9 +184,9 @@ void compose_references(const gyrocal_estimator_config &cfg, const SeaChannel *c
             const double b = cfg.coupling_prior_std[j];
             double est[2], var[2];
             for (int k = 0; k < 2; ++k) {
-                if (!(sd[k] > 0.0 && std::isfinite(sd[k])) ||
+                if (!(b > 0.0) || !(sd[k] > 0.0 && std::isfinite(sd[k])) ||
                     std::fabs(own[k] - mean[k]) > kPriorConflictSigmas * std::hypot(sd[k], b)) {
-                    est[k] = own[k];  // the data rule (or there is nothing to weigh)
+                    est[k] = own[k];  // the data rule (no prior, or nothing to weigh)
                     var[k] = sd[k] * sd[k];
                 } else {
                     const double wt = b * b / (b * b + sd[k] * sd[k]);

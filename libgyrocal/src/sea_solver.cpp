@@ -681,8 +681,8 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
         // their own references), which the second pass composes with too.
         st = references(rec, nb, B, out);
         if (st != GYROCAL_OK) return st;
-        second_pass(rec, nb, B, out);
     }
+    second_pass(rec, nb, B, out);  // with or without priors
     return GYROCAL_OK;
 }
 

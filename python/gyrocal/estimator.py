@@ -69,7 +69,8 @@ class DitherResult:
         Samples skipped: non-finite, saturated, isolated spikes (finite values far off their
         neighbours' trend, docs/estimators.md "Spikes").
     lines_hz : list of list of float
-        ``ls`` at sea: the narrow lines the search found in each channel (Hz).
+        ``ls`` at sea: the narrow lines the search found in each channel (Hz), by its own
+        first pass (docs/estimators.md, "Lent columns").
     """
 
     coupling: NDArray[np.float64]

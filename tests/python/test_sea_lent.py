@@ -9,6 +9,10 @@ roll lines there: seed 12 read m_xy 1.99" off with a sigma of 1.98", seed 37 0.9
 5.4" (the white-noise bound is 0.063"). The vertical gyro's rate and angle, as base columns,
 explain that content at every frequency with two coefficients. Truth is the simulator's
 misalignment matrix.
+
+Until the thirteenth round only a channel with a prior lent its columns, so a C caller with the
+default configuration (no priors) still read those 1.99" and 0.95". A lender without a prior is
+now composed with its own estimate.
 """
 from __future__ import annotations
 
@@ -19,6 +23,7 @@ import pytest
 
 import gyrocal
 from gyrocal import reference
+from gyrocal.reference import sea as reference_sea
 from gyrocal.calibration import plan_coupling_prior
 
 sim = pytest.importorskip("gyrocal.sim")
@@ -50,24 +55,48 @@ def east(request):
     return session, session.experiments[0]
 
 
-def test_the_horizontal_gyro_takes_the_vertical_gyros_heading_lines(east):
+def reference_result(session, exp, priors: bool = True, second_pass: bool = True):
+    """The reference estimator's result; ``second_pass=False``: its first pass alone (the
+    reference's fit_sea with its second pass's SeaFit.lent dropped)."""
+    config = reference.EstimatorConfig(**options(session, exp, priors))
+    if second_pass:
+        return reference.estimate(config, exp.t, exp.dither, exp.gyro)
+    full = reference_sea.fit_sea
+
+    def first_pass_only(*args, **kwargs):
+        fit = full(*args, **kwargs)
+        fit.lent = None
+        return fit
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(reference_sea, "fit_sea", first_pass_only)
+        return reference.estimate(config, exp.t, exp.dither, exp.gyro)
+
+
+def test_the_first_pass_alone_misplaces_the_heading_lines(east):
+    # the case: without the other channels' columns the x gyro's sigma is above 1"
+    session, exp = east
+    alone = reference_result(session, exp, priors=False, second_pass=False)
+    assert alone.coupling_std[0] > 1.0 * ARCSEC, alone.coupling_std[0] / ARCSEC
+
+
+@pytest.mark.parametrize("priors", [True, False], ids=["priors", "no priors"])
+def test_the_horizontal_gyro_takes_the_vertical_gyros_heading_lines(east, priors):
+    # with the lent columns, within 3x the white-noise bound (0.063"), and the error within 3
+    # sigma; with or without the plan's priors (without them: the C default configuration)
     session, exp = east
     truth = session.true_coupling(exp)
-    alone = c_result(session, exp, priors=False)
-    lent = c_result(session, exp)
-    # the case: without the other channels' columns the x gyro's sigma is above 1"
-    assert alone.coupling_std[0] > 1.0 * ARCSEC, alone.coupling_std[0] / ARCSEC
-    # with them, within 3x the white-noise bound (0.063"), and the error within 3 sigma
+    lent = c_result(session, exp, priors)
     assert lent.coupling_std[0] < 0.2 * ARCSEC, lent.coupling_std[0] / ARCSEC
     err = lent.coupling - truth
     assert np.all(np.abs(err) < 3.0 * lent.coupling_std), (err / ARCSEC, lent.coupling_std / ARCSEC)
 
 
-def test_c_equals_reference_where_the_second_pass_is_taken(east):
+@pytest.mark.parametrize("priors", [True, False], ids=["priors", "no priors"])
+def test_c_equals_reference_where_the_second_pass_is_taken(east, priors):
     session, exp = east
-    kw = options(session, exp)
-    c = c_result(session, exp)
-    r = reference.estimate(reference.EstimatorConfig(**kw), exp.t, exp.dither, exp.gyro)
+    c = c_result(session, exp, priors)
+    r = reference_result(session, exp, priors)
     scale = np.maximum(np.abs(r.coupling), 1e-4)
     assert np.max(np.abs(c.coupling - r.coupling) / scale) < 1e-10
     assert np.max(np.abs(c.quadrature - r.quadrature)) < 1e-11
@@ -77,10 +106,15 @@ def test_c_equals_reference_where_the_second_pass_is_taken(east):
 
 @pytest.mark.parametrize("index", [0, 1, 2])
 def test_where_the_data_resolve_every_channel_the_first_pass_stands(index):
-    # paper2003: the lines are found in every channel, the second pass halves no variance, and
-    # the result with the plan's priors is bitwise the one without them
+    # paper2003: the lines are found in every channel and the second pass halves no variance:
+    # the result with the plan's priors is bitwise the one without them, and (east, in the
+    # reference) the one of the first pass alone
     session = sim.simulate("paper2003", seed=0)
     exp = session.experiments[index]
     with_priors, without = c_result(session, exp), c_result(session, exp, priors=False)
     for name in ("coupling", "quadrature", "coupling_std", "noise_rad_s", "bias_rad_s"):
         assert np.array_equal(getattr(with_priors, name), getattr(without, name)), name
+    if index == 0:
+        full, first = reference_result(session, exp), reference_result(session, exp, second_pass=False)
+        for name in ("coupling", "quadrature", "coupling_std", "noise_rad_s"):
+            assert np.array_equal(getattr(full, name), getattr(first, name)), name

@@ -221,8 +221,11 @@ typedef struct gyrocal_estimator_config {
                                                           (-): the ideal gyro's input axis . the
                                                           dither axis, e.g. 1, 0, 0 (default 0) */
     double coupling_prior_std[GYROCAL_MAX_CHANNELS]; /**< ls: its 1-sigma, (-), finite, >= 0;
-                                                          0 = no prior: the channel lends
-                                                          nothing (default 0, every channel) */
+                                                          0 = no prior: the channel lends no
+                                                          reference columns, and its lent
+                                                          columns (the second pass) are
+                                                          composed with its own estimate
+                                                          (default 0, every channel) */
     /* Gyro sampling aperture (docs/estimators.md, "Sampling aperture"), both methods: each gyro
        sample is the mean rate over [t_n + gyro_aperture_end_s - gyro_aperture_s,
        t_n + gyro_aperture_end_s], t_n its time stamp; the encoder angle is read at t_n. The
@@ -258,7 +261,8 @@ typedef struct gyrocal_dither_result {
     uint32_t flags;                           /**< GYROCAL_FLAG_* */
     int64_t n_nonfinite;                      /**< samples skipped as non-finite */
     int64_t n_saturated;                      /**< samples skipped as saturated */
-    int n_lines[GYROCAL_MAX_CHANNELS];        /**< ls at sea: lines found per channel */
+    int n_lines[GYROCAL_MAX_CHANNELS];        /**< ls at sea: lines found per channel (its
+                                                   own search, the first pass) */
     double lines_hz[GYROCAL_MAX_CHANNELS][GYROCAL_MAX_FOUND_LINES]; /**< their frequencies, Hz */
     int64_t n_spikes;                         /**< samples skipped as isolated spikes (finite,
                                                    unsaturated, far off their neighbours'

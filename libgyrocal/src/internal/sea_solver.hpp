@@ -4,7 +4,7 @@
 // added one at a time, and the noise at the dither frequency from batch projections of the
 // residual; then the references (sea_references.cpp): a channel the plan knows better than
 // its data lends the others its rate and angle; then the second pass (sea_lent.cpp): every
-// channel with a prior lends them, and every channel is fitted again. Every buffer is
+// channel with white noise lends them, and every channel is fitted again. Every buffer is
 // allocated by configure(); solve() allocates nothing.
 #pragma once
 

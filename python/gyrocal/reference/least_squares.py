@@ -274,11 +274,14 @@ def compose_references(config: EstimatorConfig, channels, lenders, kappa: comple
     c_var, q_var = c_std ** 2, q_std ** 2
     for i, ch in enumerate(channels):
         for j, (b_rate, b_angle, ang_phasor) in ch.refs.items():
-            mu, b = config.coupling_prior[j], config.coupling_prior_std[j]
+            # (a lender of the second pass may have no prior: b = 0, its own estimate)
+            mu, b = ((config.coupling_prior[j], config.coupling_prior_std[j]) if config.coupling_prior_std
+                     else (0.0, 0.0))
             est, var = [], []
             for val, sd, mean in ((own[j][0], own[j][2], mu), (own[j][1], own[j][3], 0.0)):
-                if not (sd > 0 and math.isfinite(sd)) or abs(val - mean) > PRIOR_CONFLICT_SIGMAS * math.hypot(sd, b):
-                    est.append(val)                  # the data rule (or nothing to weigh)
+                if (not b > 0 or not (sd > 0 and math.isfinite(sd))
+                        or abs(val - mean) > PRIOR_CONFLICT_SIGMAS * math.hypot(sd, b)):
+                    est.append(val)                  # the data rule (no prior, or nothing to weigh)
                     var.append(sd * sd)
                 else:
                     w = b * b / (b * b + sd * sd)

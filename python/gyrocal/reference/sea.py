@@ -693,8 +693,10 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             sd = math.sqrt(max(float(jc @ channels[j].cov_pc_ps @ jc), 0.0))
             if config.coupling_prior_std[j] > 0 and floor_ch[j] > 0 and sd > config.coupling_prior_std[j]:
                 refs.append(j)
-        # every channel with a prior lends its columns to the second pass (docs, "Lent columns")
-        lenders = [j for j in range(nch) if config.coupling_prior_std[j] > 0 and floor_ch[j] > 0]
+    if amp > 0:
+        # every channel with white noise lends its columns to the second pass (docs, "Lent
+        # columns"), with or without a prior
+        lenders = [j for j in range(nch) if floor_ch[j] > 0]
     ref_cols = {}
     for j in lenders:
         rate = np.where(bt.good, bt.g[:, j] - Xc[:, 0:4] @ finals[j][2][0:4], 0.0)
