@@ -1,8 +1,9 @@
 """result() of two builds of the package on one session (seed 0, with the plan's priors, as
-calibrate gives them), the two run alternately in fresh interpreters, medians over the runs,
-and their ratio per experiment. Use it for a change to the sea stage (docs/performance.md):
+calibrate gives them, or with none, as the C default configuration is), the two run
+alternately in fresh interpreters, medians over the runs, and their ratio per experiment. Use it
+for a change to the sea stage (docs/performance.md):
 
-    python bench/result_builds.py BEFORE_PYTHONPATH AFTER_PYTHONPATH [scenario] [runs]
+    python bench/result_builds.py BEFORE_PYTHONPATH AFTER_PYTHONPATH [scenario] [runs] [priors|none]
 
 Each PYTHONPATH holds a built `gyrocal` package (its _core extension beside it).
 """
@@ -22,18 +23,19 @@ s = sim.simulate(sys.argv[1], seed=0)
 out = {}
 for e in s.experiments:
     mu, sd = plan_coupling_prior(e.dither_axis, e.psi_deg)
+    priors = dict(coupling_prior=mu, coupling_prior_std=sd) if sys.argv[2] == "priors" else {}
     est = gyrocal.DitherEstimator(s.sample_rate_hz, e.dither_period_s, math.radians(e.dither_amplitude_deg),
-                                  settle_s=e.settle_s, coupling_prior=mu, coupling_prior_std=sd)
+                                  settle_s=e.settle_s, **priors)
     est.push(e.t, e.dither, e.gyro)
     t0 = time.perf_counter(); est.result(); out[e.name] = time.perf_counter() - t0
 print(json.dumps(out))
 """
 
 
-def run(pythonpath: str, scenario: str) -> dict:
+def run(pythonpath: str, scenario: str, priors: str) -> dict:
     env = {**os.environ, "PYTHONPATH": pythonpath}
-    proc = subprocess.run([sys.executable, "-c", CHILD, scenario], env=env, capture_output=True, text=True,
-                          check=True)
+    proc = subprocess.run([sys.executable, "-c", CHILD, scenario, priors], env=env, capture_output=True,
+                          text=True, check=True)
     return json.loads(proc.stdout)
 
 
@@ -41,14 +43,17 @@ def main() -> None:
     before, after = sys.argv[1], sys.argv[2]
     scenario = sys.argv[3] if len(sys.argv) > 3 else "sea_lines"
     runs = int(sys.argv[4]) if len(sys.argv) > 4 else 3
+    priors = sys.argv[5] if len(sys.argv) > 5 else "priors"
+    if priors not in ("priors", "none"):
+        sys.exit(f"result_builds.py: the fifth argument is priors or none, not {priors!r}")
     times = {"before": [], "after": []}
     for _ in range(runs):
-        times["before"].append(run(before, scenario))
-        times["after"].append(run(after, scenario))
+        times["before"].append(run(before, scenario, priors))
+        times["after"].append(run(after, scenario, priors))
     for name in times["before"][0]:
         b = float(np.median([t[name] for t in times["before"]]))
         a = float(np.median([t[name] for t in times["after"]]))
-        print(f"{scenario} {name}: result() before {b:.2f} s, after {a:.2f} s, after/before {a / b:.2f}")
+        print(f"{scenario} ({priors}) {name}: result() before {b:.2f} s, after {a:.2f} s, after/before {a / b:.2f}")
 
 
 if __name__ == "__main__":
