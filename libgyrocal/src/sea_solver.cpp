@@ -810,17 +810,30 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             if (!(power_[best] > eta * mu)) break;
             const double f_hat = golden_max(s, fk - df_fine_, fk + df_fine_);
             if (!kept(f_hat, lines, n_lines)) break;
+            double before[kMaxSeaLines];
+            std::memcpy(before, lines, sizeof(double) * static_cast<size_t>(n_lines));
             lines[n_lines++] = f_hat;
             P += kLineColumns;
             add_line(n_lines - 1);
             ErrorSlot quiet;  // a line that does not fit is not an error of the result
             if (refine(n_lines - 1, quiet) != GYROCAL_OK) {
-                // Not separable from the columns already there: drop the line and stop. (Searching
-                // on without its peak was measured worse on sea_lines: the budget then fills with
-                // the dither line's own leakage and noise, 30 runs of 120 off by > 1.5" against 7.)
-                --n_lines;
-                P -= kLineColumns;
-                break;
+                // Two close lines whose merged peak placed the first found between them: the
+                // new one, refined alone, walks onto it. Refine every found line together, the
+                // new one from its peak (sea_lines seed 31 east: the vertical gyro's heading
+                // lines 1.3 bins apart, 81" off with a sigma of 645" -> 0.03" with 0.06").
+                lines[n_lines - 1] = f_hat;
+                add_line(n_lines - 1);
+                if (refine(n_declared, quiet) != GYROCAL_OK) {
+                    // Not separable from the columns already there: drop the line and stop,
+                    // the others where they were. (Searching on without its peak was measured
+                    // worse on sea_lines: the budget then fills with the dither line's own
+                    // leakage and noise, 30 runs of 120 off by > 1.5" against 7.)
+                    --n_lines;
+                    P -= kLineColumns;
+                    std::memcpy(lines, before, sizeof(double) * static_cast<size_t>(n_lines));
+                    for (int l = n_declared; l < n_lines; ++l) add_line(l);
+                    break;
+                }
             }
             just_added = true;
         }

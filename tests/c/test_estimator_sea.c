@@ -124,6 +124,33 @@ static void test_two_close_lines_below_the_dither_frequency(void) {
     signal_free(&d);
 }
 
+/* Two strong lines of equal amplitude 1.3 bins apart (600 s record), above f0: on channel 2,
+ * whose second line's phase is 1.5 rad from the first's, their periodogram peaks merge and the
+ * first line found lands between them (0.0702 Hz). The second, refined alone, walked onto it and
+ * was dropped, so the search stopped there: 80" off with a sigma of 5000" (sea_lines seed 31
+ * east's vertical gyro, heading lines 1.3 bins apart: 81" with 645"). Now every found line is
+ * refined together with it, and both are found. */
+static void test_two_strong_lines_whose_peaks_merge(void) {
+    const double f1 = 0.0691, f2 = f1 + 1.3 / 600.0;
+    const signal_spec s = line_spec(0.6, f1, 9);
+    const double w0 = 2.0 * M_PI / 20.0;
+    const double *c = kCoupling;
+    signal_data d = signal_make(&s);
+    for (size_t m = 0; m < d.n; ++m)
+        for (int k = 0; k < 3; ++k)
+            d.gyro[3 * m + k] += 0.6 * s.theta0 * w0 * sin(2.0 * M_PI * f2 * d.t[m] + 0.7 + 0.4 * k);
+    gyrocal_dither_result sea;
+    gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+    CHECK_STATUS(signal_run(&cfg, &d, &sea), GYROCAL_OK);
+    const double bound = coupling_bound(1.45e-6, 100.0, 600.0, s.theta0, w0);
+    for (int k = 0; k < 3; ++k) {
+        CHECK(has_line(&sea, k, f1, 1e-4) && has_line(&sea, k, f2, 1e-4), "merged peaks: both lines found");
+        CHECK_CLOSE(sea.coupling[k], c[k], 0.0, 4.0 * sea.coupling_std[k], "merged peaks: within 4 sigma");
+        CHECK(sea.coupling_std[k] < 2.0 * bound, "merged peaks: sigma near the white-noise bound");
+    }
+    signal_free(&d);
+}
+
 /* A broadband vertical rate omega_v (200 random tones over 0.01-1 Hz plus the earth's
  * vertical rate, none declared): the vertical gyro 2 reads omega_v cos(theta), the horizontal
  * gyro 0, perpendicular to the dither axis, omega_v sin(theta) through the dither tilt. The
@@ -223,6 +250,7 @@ int main(void) {
     test_undeclared_line_is_found_and_removed();
     test_line_close_to_the_dither_frequency_is_found();
     test_two_close_lines_below_the_dither_frequency();
+    test_two_strong_lines_whose_peaks_merge();
     test_kinematic_product_removes_the_tilted_vertical_rate();
     test_record_past_max_record_s_is_the_plain_fit();
     return gyrocal_test_finish("test_estimator_sea");

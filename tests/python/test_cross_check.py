@@ -248,3 +248,23 @@ def test_c_equals_reference_with_lines_shared_between_channels():
     assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
     assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
     assert c.flags == r.flags
+
+
+def test_c_equals_reference_where_merged_peaks_are_refined_together():
+    # sea_lines seed 31, east: the vertical gyro's heading lines at 0.06915 and 0.07135 Hz (1.3
+    # bins) merge into one periodogram peak; the first line found lands between them, and the
+    # second, refined alone, runs into it. Both codes must then refine every found line
+    # together and find both (docs/estimators.md, "Line search", step 7).
+    exp = sim.simulate("sea_lines", seed=31, duration_s=600.0).experiments[0]
+    c, r = run_both(exp, "ls")
+    for f in (0.06915, 0.07135):
+        assert any(abs(x - f) < 1e-4 for x in c.lines_hz[2]), (f, sorted(c.lines_hz[2]))
+    # 5e-9 on the vertical gyro: the reference alone moves by 3.7e-10 of that coupling when its
+    # input moves by 4 ulps (reference_jitter.py), C is 5.8e-10 from it (4.2e-10 with one BLAS
+    # thread); the other two within 1e-10
+    assert_close(c.coupling, r.coupling, 1.0, "coupling",
+                 scale=np.array([1e-10, 1e-10, 5e-9]) * np.maximum(np.abs(r.coupling), 1e-4))
+    assert_close(c.quadrature, r.quadrature, 1e-11, "quadrature", scale=np.ones(3))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
+    assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
+    assert c.flags == r.flags

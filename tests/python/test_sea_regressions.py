@@ -9,7 +9,11 @@ session (600 s, nothing declared) where the estimator used to be many sigma off:
   alone settled off its frequency, the y gyro was off by 10 sigma and the vertical one by
   14000" (sigma 110");
 - seed 10, pitch dither (east): a heading line 0.93 bins above f0, not searched with a guard of
-  one bin: an honest but useless sigma of 8000" on the vertical gyro.
+  one bin: an honest but useless sigma of 8000" on the vertical gyro;
+- seed 31, pitch dither (east): heading lines of 2.2 and 1.6 deg, 1.3 bins apart, whose peaks
+  merge in the vertical gyro; the first line found landed between them, the second was dropped
+  when refined alone, and the search stopped: 81" off with a sigma of 645" (now every found line
+  is refined together with it).
 """
 from __future__ import annotations
 
@@ -36,7 +40,7 @@ def calibrate_experiment(session, exp):
     return r, (r.coupling - session.true_coupling(exp)) / ARCSEC, r.coupling_std / ARCSEC
 
 
-@pytest.mark.parametrize("seed,index,max_sigma_arcsec", [(18, 2, 5.0), (20, 0, 5.0), (10, 0, 5.0)])
+@pytest.mark.parametrize("seed,index,max_sigma_arcsec", [(18, 2, 5.0), (20, 0, 5.0), (10, 0, 5.0), (31, 0, 0.5)])
 def test_sea_lines_seed_within_four_sigma_with_a_useful_sigma(seed, index, max_sigma_arcsec):
     session = sim.simulate("sea_lines", seed=seed, duration_s=600)
     _, err, sd = calibrate_experiment(session, session.experiments[index])

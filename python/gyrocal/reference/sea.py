@@ -611,15 +611,22 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             f_hat = _golden_max(lambda f: line_power(sres, f), fk - df_fine, fk + df_fine)
             if not _kept(f_hat, config, f_top, lines, excl, guard, guard_dc):
                 break
+            before = list(lines)
             lines.append(f_hat)
             try:
                 X = refine(design(), len(lines) - 1)
             except InsufficientDataError:
-                # the new line's columns are not separable from the others (or it was refined
-                # into the spacing rule): drop it, stop
-                lines.pop()
-                X = design()
-                break
+                # two close lines whose merged peak placed the first found between them: the new
+                # one, refined alone, walks onto it. Every found line together, the new one from
+                # its peak (docs); if that fails too, its columns are not separable from the
+                # others: drop it, the others where they were, stop
+                lines[:] = before + [f_hat]
+                try:
+                    X = refine(design(), n_declared)
+                except InsufficientDataError:
+                    lines[:] = before
+                    X = design()
+                    break
             just_added = True
         # joint refinement of every found line; should it fail, the frequencies before it stay
         if len(lines) > n_declared:
