@@ -28,10 +28,12 @@ namespace {
 using fuzz::Reader;
 
 // Per input, to keep one execution in the millisecond range (a result with a long taper and
-// one-sample blocks costs ~1e7 flops under the sanitizers).
+// one-sample blocks costs ~1e7 flops under the sanitizers). Four results (there were 12: an
+// input with as many sea results of 1024 samples, 4.5 s each under ASan, hit libFuzzer's 30 s
+// timeout once every channel lent to the second pass).
 constexpr size_t kMaxSamples = 1u << 15;
 constexpr int kMaxOps = 256;
-constexpr int kMaxResults = 12;
+constexpr int kMaxResults = 4;
 // GYROCAL_FLAG_* up to SPIKES (0x100), SEA_OFF (0x80) included.
 constexpr uint32_t kKnownFlags = 0x1FFu;
 
@@ -127,11 +129,12 @@ gyrocal_estimator_config make_config(Reader &in) {
     // The ls at sea costs O(lines x passes x columns x blocks) in result() (docs/estimators.md):
     // with the defaults, a long record and 16 lines took longer than libFuzzer's 30 s timeout
     // under ASan, and 4 declared lines refined over 3800 samples took 5 s of CPU per result.
-    // Four lines and at most 1024 samples in the sea record keep one input to about a second;
-    // the search still runs, and a longer record takes the SEA_OFF fallback, fuzzed too.
+    // Four lines and at most 512 samples in the sea record keep one result to about a second
+    // (1024 samples took 4.5 s with the second pass); the search still runs, and a longer
+    // record takes the SEA_OFF fallback, fuzzed too.
     cfg.max_lines = 4;
     const double fs = (cfg.sample_rate_hz > 0.0 && std::isfinite(cfg.sample_rate_hz)) ? cfg.sample_rate_hz : 100.0;
-    cfg.max_record_s = std::fmin(cfg.max_record_s, 1024.0 / fs);
+    cfg.max_record_s = std::fmin(cfg.max_record_s, 512.0 / fs);
     // The plan's priors (the references stage of the ls at sea) in half of the inputs, and a
     // bad one now and then, chosen from bytes already read so the committed corpus keeps its
     // meaning. A prior std below most fuzzed sigmas makes every channel a reference.
