@@ -6,7 +6,9 @@ only through its misalignment to the vertical and through the earth rate turned 
 heading, some 1e-4 of that. On sea_lines east (pitch dither at psi = 90 deg) two such lines
 lie 1-3 bins from f0 in the x gyro, and its own line search placed them among the platform's
 roll lines there: seed 12 read m_xy 1.99" off with a sigma of 1.98", seed 37 0.95" with
-5.4" (the white-noise bound is 0.063"). The vertical gyro's rate and angle, as base columns,
+5.4" (the white-noise bound is 0.063"; since the thirteenth round's joint refinement of a line
+that runs into another, seed 37's first pass alone reads 0.18" with 0.44"). The vertical
+gyro's rate and angle, as base columns,
 explain that content at every frequency with two coefficients. Truth is the simulator's
 misalignment matrix.
 
@@ -74,10 +76,14 @@ def reference_result(session, exp, priors: bool = True, second_pass: bool = True
 
 
 def test_the_first_pass_alone_misplaces_the_heading_lines(east):
-    # the case: without the other channels' columns the x gyro's sigma is above 1"
+    # the case: without the other channels' columns the x gyro's sigma is 3x or more what it is
+    # with them (seed 12: 1.98" against 0.105"; seed 37: 0.44" against 0.121", 5.4" before the
+    # thirteenth round refined a line that runs into another together with it)
     session, exp = east
     alone = reference_result(session, exp, priors=False, second_pass=False)
-    assert alone.coupling_std[0] > 1.0 * ARCSEC, alone.coupling_std[0] / ARCSEC
+    lent = c_result(session, exp, priors=False)
+    assert alone.coupling_std[0] > 3.0 * lent.coupling_std[0], (alone.coupling_std[0] / ARCSEC,
+                                                                 lent.coupling_std[0] / ARCSEC)
 
 
 @pytest.mark.parametrize("priors", [True, False], ids=["priors", "no priors"])
