@@ -30,9 +30,13 @@ def jitter(config: reference.EstimatorConfig, t: np.ndarray, dither: np.ndarray,
 
 
 def bounds(config: reference.EstimatorConfig, t: np.ndarray, dither: np.ndarray, gyro: np.ndarray,
-           r: reference.EstimatorResult, c_tol: np.ndarray, s_rtol: float,
-           margin: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
-    """The C-vs-reference bounds: ``c_tol`` (rad, per channel) and ``s_rtol``, widened to
-    ``margin`` times the reference's own jitter (computed only when asked, it costs two runs)."""
+           c, r: reference.EstimatorResult, c_tol: np.ndarray, s_rtol: float,
+           margin: float = 10.0) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The C-vs-reference bounds for C's result ``c``: ``c_tol`` (rad, per channel) and
+    ``s_rtol`` where C meets them; else widened to ``margin`` times the reference's own jitter
+    (computed only then, it costs two reference runs). The third value says which."""
+    if (np.all(np.abs(c.coupling - r.coupling) <= c_tol)
+            and np.all(np.abs(c.coupling_std / r.coupling_std - 1.0) <= s_rtol)):
+        return np.asarray(c_tol), np.asarray(s_rtol), False
     d_c, d_s = jitter(config, t, dither, gyro, r)
-    return np.maximum(c_tol, margin * d_c), np.maximum(s_rtol, margin * d_s)
+    return np.maximum(c_tol, margin * d_c), np.maximum(s_rtol, margin * d_s), True

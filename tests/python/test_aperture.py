@@ -146,13 +146,12 @@ def test_c_equals_reference(paper2003, method, aperture):
         theta0_w0 = np.deg2rad(exp.dither_amplitude_deg) * 2 * np.pi / exp.dither_period_s
         scale = np.maximum(scale, np.sqrt(np.mean(exp.gyro ** 2, axis=0)) / theta0_w0)
     c_tol, s_rtol = 1e-10 * scale, 1e-6
-    if method == "ls" and not (np.all(np.abs(c.coupling - r.coupling) <= c_tol)
-                               and np.all(np.abs(c.coupling_std / r.coupling_std - 1.0) <= s_rtol)):
+    if method == "ls":
         # the vertical gyro's second pass is ill-conditioned here (test_cross_check): C must
         # agree with the reference as well as the reference agrees with itself
         opts = estimator_options(exp, method, gyro_aperture_s=a, gyro_aperture_end_s=end)
-        c_tol, s_rtol = reference_jitter.bounds(reference.EstimatorConfig(**opts), exp.t, exp.dither,
-                                                exp.gyro, r, c_tol, s_rtol)
+        c_tol, s_rtol, _ = reference_jitter.bounds(reference.EstimatorConfig(**opts), exp.t, exp.dither,
+                                                   exp.gyro, c, r, c_tol, s_rtol)
     assert np.all(np.abs(c.coupling - r.coupling) <= c_tol), (c.coupling - r.coupling) / c_tol
     qscale = np.ones(3) if method == "ls" else np.maximum(scale, np.hypot(r.coupling, r.quadrature))
     assert np.max(np.abs(c.quadrature - r.quadrature) / qscale) <= (1e-11 if method == "ls" else 1e-10)

@@ -66,14 +66,14 @@ def test_c_equals_reference(session, method, index):
     if method == "paper":
         scale = np.maximum(scale, np.sqrt(np.mean(exp.gyro ** 2, axis=0)) / theta0_w0)
     c_tol, s_rtol = 1e-10 * scale, 1e-6
-    if method == "ls" and not (np.all(np.abs(c.coupling - r.coupling) <= c_tol)
-                               and np.all(np.abs(c.coupling_std / r.coupling_std - 1.0) <= s_rtol)):
+    if method == "ls":
         # North's vertical gyro takes the second pass, which finds weak lines on a flat
         # objective: the reference itself moves by 3e-9 of that coupling and 6e-6 of its std
         # when its input moves by 4 ulps. C must agree with it as well as it agrees with itself.
-        c_tol, s_rtol = reference_jitter.bounds(reference.EstimatorConfig(**estimator_options(exp, method)),
-                                                exp.t, exp.dither, exp.gyro, r, c_tol, s_rtol)
-        assert index == 1, "only north's vertical gyro is known to need the reference's own jitter"
+        c_tol, s_rtol, widened = reference_jitter.bounds(
+            reference.EstimatorConfig(**estimator_options(exp, method)), exp.t, exp.dither, exp.gyro,
+            c, r, c_tol, s_rtol)
+        assert index == 1 or not widened, "only north's vertical gyro is known to need the reference's own jitter"
     assert_close(c.coupling, r.coupling, 1.0, "coupling", scale=c_tol)
     # A quadrature is a second component of the same phasor: relative to the channel's phasor.
     # (ls at sea: to 1e-11 absolute, 2e-6 arcsec: its line frequencies are refined
