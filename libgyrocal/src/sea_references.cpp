@@ -31,7 +31,7 @@ constexpr double kPriorConflictSigmas = 3.0;
 int SeaSolver::rebuild_design(int i) {
     const ChannelDesign &dz = design_[i];
     const size_t n = static_cast<size_t>(cap_);
-    int P = pc_;
+    int P = pg_;
     for (int c = 0; c < dz.n_kin; ++c, ++P)
         std::memcpy(X_.data() + static_cast<size_t>(P) * n, base_column(dz.kin[c]),
                     sizeof(double) * static_cast<size_t>(n_));
@@ -40,7 +40,7 @@ int SeaSolver::rebuild_design(int i) {
                     sizeof(double) * static_cast<size_t>(n_));
         ++P;
     }
-    set_column_products(pc_, P - pc_, P);
+    set_column_products(pg_, P - pg_, P);
     return place_lines(P, dz, 0);
 }
 
@@ -58,22 +58,22 @@ bool SeaSolver::lend_columns(const SeaRecord &rec, int j, double *rate, double *
     for (int64_t b = 0; b < n_; ++b) {
         const bool good = rec_good_[static_cast<size_t>(b)] != 0;
         double line = 0.0;
-        for (int p = 0; p < 4; ++p) line += Xc_[static_cast<size_t>(p) * n + b] * dj[p];
+        for (int p = 0; p < 2; ++p) line += Xg_[static_cast<size_t>(p) * n + b] * dj[p];
         rate[b] = good ? g[b] - line : 0.0;
         const double step = filled[b] * L_[b] * dt;  // the block's rotation, rad
         sum += step;
         angle[b] = good ? sum - 0.5 * step : 0.0;
     }
     ErrorSlot quiet;
-    if (wls(pc_, angle, beta, false, quiet) != GYROCAL_OK) return false;
+    if (wls(pg_, angle, beta, false, quiet) != GYROCAL_OK) return false;
     for (int64_t b = 0; b < n_; ++b) {
         if (!rec_good_[static_cast<size_t>(b)]) continue;
         double line = 0.0;
-        for (int p = 0; p < 4; ++p) line += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
+        for (int p = 0; p < 2; ++p) line += Xg_[static_cast<size_t>(p) * n + b] * beta[p];
         angle[b] -= line;
     }
-    ang_pc = beta[0] + beta[2] * ubar_;
-    ang_ps = beta[1] + beta[3] * ubar_;
+    ang_pc = beta[0];
+    ang_ps = beta[1];
     floor_angle = noise_floor(angle);
     return true;
 }

@@ -15,7 +15,7 @@
 // - a line it did not find is added when the residual's periodogram at that frequency passes
 //   the search's own test, with the multiplicity of the lines offered instead of the bins.
 // A shared line keeps the other channel's frequency: it is not refined on the weak data, and it
-// has no frequency-slope columns (u c, u s), which near f0 are almost the dither line's own and
+// has no frequency-slope columns (u c, u s), which near f0 trade with the dither line and
 // multiplied the coupling's variance (seed 60: the x gyro's sigma 2.9" -> 13" with them).
 // Naively imposing the vertical gyro's lines on every channel instead was measured and broke
 // the others (docs/accuracy.md).

@@ -55,6 +55,8 @@ void SeaSolver::configure(const EstimatorSetup &setup, int channels) {
     kin_.assign(cap * static_cast<size_t>(channels), 0.0);
     pc_ = 4 + 2 * (setup.cfg.harmonics - 1) + setup.cfg.drift_order + 1;
     Xc_.assign(cap * static_cast<size_t>(pc_), 0.0);
+    pg_ = pc_ - 2;
+    Xg_.assign(cap * static_cast<size_t>(pg_), 0.0);
     const size_t PP = static_cast<size_t>(kMaxDesignColumns) * kMaxDesignColumns;
     for (auto *vec : {&A_, &Ae_, &chol_, &inv_}) vec->assign(PP, 0.0);
     for (auto *vec : {&d_, &rhs_, &tmp_, &beta_}) vec->assign(kMaxDesignColumns, 0.0);
@@ -217,6 +219,24 @@ void SeaSolver::common_columns() {
     for (int p = 0; p <= c.drift_order; ++p, ++col)
         for (int64_t b = 0; b < n_; ++b)
             x[col * n + b] = p == 0 ? 1.0 : p == 1 ? u_[b] : u_[b] * u_[b];
+}
+
+// A gyro senses c dtheta/dt + q w theta: its dither response has the dither's shape, so its
+// dither line is the angle's, with the angle's own slope, and has two coefficients, the centre
+// phasor. Free slope columns u c1, u s1 in every gyro channel (as the plain ls has) let a ship
+// line a bin from f0 trade its amplitude drift for the coupling's: 4-8x the Cramer-Rao bound
+// of the coupling at 0.6-0.7 bins (docs/estimators.md).
+void SeaSolver::gyro_columns(std::complex<double> r) {
+    const size_t n = static_cast<size_t>(cap_);
+    const double *c1 = Xc_.data(), *s1 = Xc_.data() + n;
+    double *x = Xg_.data();
+    for (int64_t b = 0; b < n_; ++b) {
+        const double du = u_[b] - ubar_;
+        const double a = 1.0 + r.real() * du, bb = r.imag() * du;
+        x[b] = a * c1[b] - bb * s1[b];
+        x[n + b] = bb * c1[b] + a * s1[b];
+    }
+    std::memcpy(x + 2 * n, Xc_.data() + 4 * n, sizeof(double) * n * static_cast<size_t>(pg_ - 2));
 }
 
 double SeaSolver::line_power(const double *s, double f) const {
@@ -391,17 +411,18 @@ gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, 
     if (st != GYROCAL_OK) return st;
     residual(rec, y, P, e);
     const size_t ld = static_cast<size_t>(kMaxDesignColumns);
-    // cov_unit[0..3][0..3] = (G X' diag(v^2/L) X G) via r_j = X G[:, j].
+    // cov_unit[0..1][0..1] = (G X' diag(v^2/L) X G) via r_j = X G[:, j]: the gyro columns'
+    // coefficients are the centre phasor (pc, ps).
     double *r4 = tmp2_.data();
-    for (int j = 0; j < 4; ++j)
+    for (int j = 0; j < 2; ++j)
         for (int64_t b = 0; b < n_; ++b) {
             double t = 0.0;
             for (int p = 0; p < P; ++p) t += X_[static_cast<size_t>(p) * n + b] * inv_[p * ld + j];
             r4[static_cast<size_t>(j) * n + b] = t;
         }
-    double cu[4][4];
-    for (int a = 0; a < 4; ++a)
-        for (int c = 0; c < 4; ++c) {
+    double cu[2][2];
+    for (int a = 0; a < 2; ++a)
+        for (int c = 0; c < 2; ++c) {
             double t = 0.0;
             for (int64_t b = 0; b < n_; ++b) {
                 const double lg = Lg_[b] > 0.0 ? Lg_[b] : 1.0;
@@ -453,20 +474,18 @@ gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, 
         }
     }
     ch.sigma2 = E > 0.0 ? Z / E : NAN;
-    const double ub2 = ubar_ * ubar_;
-    ch.cov[0][0] = ch.sigma2 * (cu[0][0] + 2.0 * ubar_ * cu[0][2] + ub2 * cu[2][2]);
-    ch.cov[0][1] = ch.cov[1][0] =
-        ch.sigma2 * (cu[0][1] + ubar_ * cu[0][3] + ubar_ * cu[2][1] + ub2 * cu[2][3]);
-    ch.cov[1][1] = ch.sigma2 * (cu[1][1] + 2.0 * ubar_ * cu[1][3] + ub2 * cu[3][3]);
+    ch.cov[0][0] = ch.sigma2 * cu[0][0];
+    ch.cov[0][1] = ch.cov[1][0] = ch.sigma2 * cu[0][1];
+    ch.cov[1][1] = ch.sigma2 * cu[1][1];
     // The tilt column this design could not hold (sea_tilt.cpp): its part at f0 and the
     // systematic of that correction.
     ch.cov[0][0] += ch.tilt_sys[0] * ch.tilt_sys[0];
     ch.cov[0][1] += ch.tilt_sys[0] * ch.tilt_sys[1];
     ch.cov[1][0] = ch.cov[0][1];
     ch.cov[1][1] += ch.tilt_sys[1] * ch.tilt_sys[1];
-    ch.pc = beta[0] + beta[2] * ubar_ - ch.tilt_shift[0];
-    ch.ps = beta[1] + beta[3] * ubar_ - ch.tilt_shift[1];
-    const int po = 4 + 2 * (setup_->cfg.harmonics - 1);
+    ch.pc = beta[0] - ch.tilt_shift[0];
+    ch.ps = beta[1] - ch.tilt_shift[1];
+    const int po = 2 + 2 * (setup_->cfg.harmonics - 1);
     double bias = 0.0, upow = 1.0;
     for (int p = 0; p <= setup_->cfg.drift_order; ++p, upow *= ubar_) bias += beta[po + p] * upow;
     ch.bias = bias;
@@ -499,7 +518,7 @@ double SeaSolver::acquire_dither_frequency(double f0) {
 }
 
 void SeaSolver::record_design(ChannelDesign &dz, SeaChannel &ch) {
-    for (int p = 0; p < 4; ++p) dz.dither[p] = beta_[static_cast<size_t>(p)];
+    for (int p = 0; p < 2; ++p) dz.dither[p] = beta_[static_cast<size_t>(p)];
     ch.n_lines = dz.n_lines - dz.n_declared;
     for (int l = 0; l < ch.n_lines; ++l) ch.lines_hz[l] = dz.lines[dz.n_declared + l];
     ch.pc1 = ch.pc, ch.ps1 = ch.ps;
@@ -509,7 +528,7 @@ void SeaSolver::record_design(ChannelDesign &dz, SeaChannel &ch) {
     for (int c = 0; c < dz.n_kin; ++c) {
         if (dz.kin[c] < kLentIds) continue;
         const int j = (dz.kin[c] - kLentIds) / 2;
-        const double b = beta_[static_cast<size_t>(pc_ + c)];
+        const double b = beta_[static_cast<size_t>(pg_ + c)];
         int q = 0;
         while (q < ch.n_refs && ch.ref[q] != j) ++q;
         if (q == ch.n_refs) {
@@ -617,8 +636,12 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     // projected off the dither columns, they could not change the coupling at all
     // (Frisch-Waugh) and would only hide from the residual, and so from sigma, the motion
     // they leave in it.
-    // The channel's own bias and drift (its polynomial on the common columns) are taken out of
-    // the product first: times tan(theta) they would lie at f0.
+    // The channel's own bias (its fit's polynomial at the centre) is taken out of
+    // the product first: times tan(theta) it would lie at f0. Only the constant: the fit has
+    // no lines yet, so its drift terms hold the ship lines' leakage (a heading line 2.4 bins
+    // from f0 leaked a slope that, times tan(theta), put a ramp at f0 into the horizontal
+    // gyro's residual: 330 times its white level, sea_lines seed 29 east), and a slow vertical
+    // rate (the autopilot) is one the other gyros sense, so it belongs in the column.
     const bool kin = cfg.kinematic_regressors != 0;
     if (kin) {
         const int po = 4 + 2 * (H - 1);
@@ -626,13 +649,16 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
             st = wls(pc_, rec.g[j].data(), beta, false, slot);
             if (st != GYROCAL_OK) return st;
             double *col = kin_.data() + static_cast<size_t>(j) * n;
-            for (int64_t b = 0; b < n_; ++b) {
-                double poly = 0.0;
-                for (int p = po; p < pc_; ++p) poly += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
-                col[b] = rec.gt[j][static_cast<size_t>(b)] - poly * rec.tan_theta[static_cast<size_t>(b)];
-            }
+            double bias = 0.0, upow = 1.0;
+            for (int p = 0; p <= cfg.drift_order; ++p, upow *= ubar_) bias += beta[po + p] * upow;
+            for (int64_t b = 0; b < n_; ++b)
+                col[b] = rec.gt[j][static_cast<size_t>(b)] - bias * rec.tan_theta[static_cast<size_t>(b)];
         }
     }
+    // From here on the design's first columns are the gyro channels' (X_ held the common ones).
+    gyro_columns(std::abs(out.theta) > 0.0 ? out.theta_slope / out.theta : std::complex<double>(0.0, 0.0));
+    std::memcpy(X_.data(), Xg_.data(), sizeof(double) * n * static_cast<size_t>(pg_));
+    set_column_products(0, pg_, pg_);
 
     // The periodogram's grid and its searchable bins.
     const int64_t n_grid = n_ > 0 ? grid_[static_cast<size_t>(n_ - 1)] + 1 : 1;
@@ -710,7 +736,7 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
         // scaled copy of a disturbance is no regressor: errors in variables, docs).
         // In the second pass the other channels' lent columns (rate, then angle, by channel)
         // follow: the same rule.
-        int Pb = pc_;
+        int Pb = pg_;
         int kin_used[kMaxBaseIds] = {0};  // the ids of the base columns kept
         int *cand = kin_used, n_cand = 0;
         if (kin)
@@ -721,16 +747,16 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                 if (j != i && lenders_[j]) cand[n_cand++] = kLentIds + 2 * j, cand[n_cand++] = kLentIds + 2 * j + 1;
         if (n_cand > 0) {
             for (;;) {
-                Pb = pc_;
+                Pb = pg_;
                 for (int c2 = 0; c2 < n_cand; ++c2, ++Pb)
                     std::memcpy(X_.data() + static_cast<size_t>(Pb) * n, base_column(cand[c2]),
                                 sizeof(double) * static_cast<size_t>(n_));
-                set_column_products(pc_, Pb - pc_, Pb);
+                set_column_products(pg_, Pb - pg_, Pb);
                 // (noise-free channel: nothing to amplify, every column stays)
                 if (n_cand == 0 || !(floor_[nch_ + i] > 0.0)) break;
                 st = wls(Pb, y, beta, false, slot);
                 if (st != GYROCAL_OK) return st;
-                const int worst = costliest_column(beta + pc_, cand, n_cand, floor_, floor_[nch_ + i]);
+                const int worst = costliest_column(beta + pg_, cand, n_cand, floor_, floor_[nch_ + i]);
                 if (worst < 0) break;
                 for (int c2 = worst; c2 + 1 < n_cand; ++c2) cand[c2] = cand[c2 + 1];
                 --n_cand;
@@ -854,7 +880,7 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
         st = finish_channel(rec, y, P, nb, B, ch, slot);
         if (st != GYROCAL_OK) return st;
         ChannelDesign &dz = design_[i];
-        dz.n_kin = Pb - pc_;
+        dz.n_kin = Pb - pg_;
         dz.tilt = false;
         for (int p = 0; p < dz.n_kin; ++p) dz.kin[p] = kin_used[p];
         dz.n_lines = n_lines;

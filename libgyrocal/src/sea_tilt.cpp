@@ -20,7 +20,9 @@
 //   integral of the gyro has and which, times the vertical rate, lies on f0 (it broke
 //   paper2003, docs/accuracy.md);
 // - the column replaces the found lines it explains (their free columns would take those
-//   lines away from its coefficient) where the residual agrees (a chi-square test);
+//   lines away from its coefficient) where the residual agrees (a chi-square test), and is
+//   read at the physical coefficient where its own agrees with it (its part near f0 trades
+//   with the coupling);
 // - where it does not (another line beside an explained one: paper2003's f_K + f_r lies on
 //   2 f_K - f0 when f_K - f_r is near f0), the column's part at f0 is taken out at the
 //   physical coefficient (-1 for x, +1 for y) if the trial's own coefficient agrees, leaving
@@ -60,7 +62,7 @@ double chi2_99(int k) {
 
 void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out) {
     const size_t n = static_cast<size_t>(cap_);
-    const int po = 4 + 2 * (setup_->cfg.harmonics - 1);
+    const int po = 2 + 2 * (setup_->cfg.harmonics - 1);
     double *beta = beta_.data();
     ErrorSlot quiet;  // a trial that does not fit is not an error of the result
     const ChannelDesign &dv = design_[kVertical];
@@ -75,8 +77,8 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
         if (wls(P, rec.g[kVertical].data(), beta, false, quiet) != GYROCAL_OK) return;
         for (int64_t b = 0; b < n_; ++b) {
             double fit = 0.0;
-            for (int p = 0; p < 4; ++p) fit += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
-            for (int p = po; p < pc_; ++p) fit += Xc_[static_cast<size_t>(p) * n + b] * beta[p];
+            for (int p = 0; p < 2; ++p) fit += Xg_[static_cast<size_t>(p) * n + b] * beta[p];
+            for (int p = po; p < pg_; ++p) fit += Xg_[static_cast<size_t>(p) * n + b] * beta[p];
             rate[b] = rec_good_[static_cast<size_t>(b)] ? rec.g[kVertical][static_cast<size_t>(b)] - fit : 0.0;
         }
         // The yaw lines: the vertical lines of at least kYawLine times the strongest one's
@@ -217,10 +219,10 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
         dz = trial;
         const int P_b = rebuild_design(i);
         bool accept = wls(P_b, y, beta, false, quiet) == GYROCAL_OK;
-        const double beta_t = accept ? beta[pc_ + dz.n_kin] : NAN;  // the column's coefficient
+        const double beta_t = accept ? beta[pg_ + dz.n_kin] : NAN;  // the column's coefficient
         if (accept) {
             const int at = 0;
-            accept = costliest_column(beta + pc_ + dz.n_kin, &at, 1, &floor_col, floor_[nch_ + i]) < 0;
+            accept = costliest_column(beta + pg_ + dz.n_kin, &at, 1, &floor_col, floor_[nch_ + i]) < 0;
         }
         if (accept) {
             const double rss_b = weighted_rss(rec, y, P_b);
@@ -238,7 +240,7 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
             // and kTiltSystematic of it is a systematic; otherwise all of it is.
             dz = kept_design;
             if (rebuild_design(i) != P_a || wls(P_a, col, beta, false, quiet) != GYROCAL_OK) continue;
-            const double delta[2] = {beta[0] + beta[2] * ubar_, beta[1] + beta[3] * ubar_};
+            const double delta[2] = {beta[0], beta[1]};
             const double s = kTiltSign[i];
             const bool agrees = beta_t * s > 1.0 - kTiltAgree && beta_t * s < 1.0 + kTiltAgree;
             SeaChannel c = out.ch[i];
@@ -251,6 +253,28 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
             std::memcpy(c.cov1, c.cov, sizeof c.cov);
             out.ch[i] = c;
             continue;
+        }
+        // A kept column whose coefficient agrees with the physical one: the read-out as if it
+        // had been fixed there. Its part near f0 is the dither line over the record, and the
+        // free coefficient trades with the coupling along it (paper2003, a product 0.2 bins
+        // above f0: the x gyro's coefficient -0.90, the coupling 0.42" off at 4.8 sigma).
+        // Frisch-Waugh: the fixed fit's dither phasor is the free one plus (beta_t - s) delta,
+        // delta the column's on the design without it; kTiltSystematic of delta a systematic.
+        const double s = kTiltSign[i];
+        if (beta_t * s > 1.0 - kTiltAgree && beta_t * s < 1.0 + kTiltAgree) {
+            dz.tilt = false;
+            const int P_w = rebuild_design(i);
+            const bool fits_col = wls(P_w, col, beta, false, quiet) == GYROCAL_OK;
+            const double delta[2] = {beta[0], beta[1]};
+            dz.tilt = true;
+            if (fits_col && rebuild_design(i) == P_b) {
+                SeaChannel c = ch;
+                for (int k = 0; k < 2; ++k) {
+                    c.tilt_shift[k] = (s - beta_t) * delta[k];
+                    c.tilt_sys[k] = kTiltSystematic * delta[k];
+                }
+                if (finish_channel(rec, y, P_b, nb, B, c, quiet) == GYROCAL_OK) ch = c;
+            }
         }
         record_design(dz, ch);
         out.ch[i] = ch;

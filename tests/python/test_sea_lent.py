@@ -7,10 +7,10 @@ heading, some 1e-4 of that. On sea_lines east (pitch dither at psi = 90 deg) two
 lie 1-3 bins from f0 in the x gyro, and its own line search placed them among the platform's
 roll lines there: seed 12 read m_xy 1.99" off with a sigma of 1.98", seed 37 0.95" with
 5.4" (the white-noise bound is 0.063"; since the thirteenth round's joint refinement of a line
-that runs into another, seed 37's first pass alone reads 0.18" with 0.44"). The vertical
-gyro's rate and angle, as base columns,
-explain that content at every frequency with two coefficients. Truth is the simulator's
-misalignment matrix.
+that runs into another, seed 37's first pass alone read 0.18" with 0.44"; since the
+fourteenth round's gyro columns the first pass alone reads 0.09" with 0.18" and 0.13" with
+0.12"). The vertical gyro's rate and angle, as base columns, explain that content at every
+frequency with two coefficients. Truth is the simulator's misalignment matrix.
 
 Until the thirteenth round only a channel with a prior lent its columns, so a C caller with the
 default configuration (no priors) still read those 1.99" and 0.95". A lender without a prior is
@@ -75,15 +75,20 @@ def reference_result(session, exp, priors: bool = True, second_pass: bool = True
         return reference.estimate(config, exp.t, exp.dither, exp.gyro)
 
 
-def test_the_first_pass_alone_misplaces_the_heading_lines(east):
-    # the case: without the other channels' columns the x gyro's sigma is 3x or more what it is
-    # with them (seed 12: 1.98" against 0.105"; seed 37: 0.44" against 0.121", 5.4" before the
-    # thirteenth round refined a line that runs into another together with it)
+def test_the_first_pass_alone_places_the_heading_lines_and_the_second_takes_no_more(east):
+    # the case: without the other channels' columns the x gyro's sigma was 1.98" (seed 12) and
+    # 0.44" (seed 37, 5.4" before the thirteenth round); since the fourteenth round's gyro
+    # columns (a gyro's dither line shaped as the dither angle, docs/estimators.md "Data") the
+    # first pass alone resolves both (0.175" and 0.122"), and the second pass is taken only
+    # where it halves the variance (seed 12: 0.107")
     session, exp = east
+    truth = session.true_coupling(exp)
     alone = reference_result(session, exp, priors=False, second_pass=False)
     lent = c_result(session, exp, priors=False)
-    assert alone.coupling_std[0] > 3.0 * lent.coupling_std[0], (alone.coupling_std[0] / ARCSEC,
-                                                                 lent.coupling_std[0] / ARCSEC)
+    assert alone.coupling_std[0] < 0.2 * ARCSEC, alone.coupling_std[0] / ARCSEC
+    assert abs(alone.coupling[0] - truth[0]) < 3.0 * alone.coupling_std[0]
+    sd_ratio = lent.coupling_std[0] / alone.coupling_std[0]
+    assert sd_ratio < math.sqrt(0.5) or sd_ratio == pytest.approx(1.0, rel=1e-6), sd_ratio
 
 
 @pytest.mark.parametrize("priors", [True, False], ids=["priors", "no priors"])

@@ -98,3 +98,22 @@ def test_a_heading_line_the_vertical_gyro_measures_is_not_misplaced_by_the_weak_
     # the x gyro's line near f0 is the vertical gyro's, to the bit: it was shared, not refit
     near = [f for f in r.lines_hz[0] if abs(f - 0.052) < 0.001]
     assert near and near[0] in list(r.lines_hz[2]), (r.lines_hz[0], r.lines_hz[2])
+
+
+@pytest.mark.parametrize("seed,index", [(45, 1), (12, 1), (29, 0)])
+def test_a_ship_line_under_a_bin_from_f0_leaves_every_coupling_within_target(seed, index):
+    # A ship line 0.66-0.74 Rayleigh bins from f0 (the simulator allows them from 0.6): seed 45
+    # north, a roll line at 0.05121 Hz in the y gyro; seed 12 north, a heading line at 0.05123 Hz
+    # in the vertical gyro; seed 29 east, a roll line at 0.05110 Hz and a heading line 2.4 bins
+    # below f0 in the x gyro. With free slope columns on every gyro's dither line, the line's
+    # amplitude drift traded with the coupling's (4-8x its Cramer-Rao bound,
+    # bench/line_near_f0_crb.py): 3.2" off with a sigma of 1.9", 1.8" with 0.9", 0.6" with 0.6".
+    # Now a gyro's dither line has the dither angle's shape (docs/estimators.md, "Data"); and
+    # the kinematic column keeps the other gyro's drift terms, which without the slope columns
+    # put the heading line's leakage into the x gyro at f0 (2.4" off at 11 sigma). The issue's
+    # target: every run within 1.5".
+    session = sim.simulate("sea_lines", seed=seed, duration_s=600)
+    _, err, sd = calibrate_experiment(session, session.experiments[index])
+    assert np.all(np.abs(err) < 1.0), (err, sd)
+    assert np.all(np.abs(err) < 3.0 * sd), (err, sd)
+    assert np.all(sd < 0.6), (err, sd)

@@ -45,7 +45,7 @@ size_t state_config_bytes();
 // Sizes (bytes, x86-64 Linux) of the structures as their save()/load() know them: static
 // asserts compare them, so adding a field without saving it fails the build (a missed field
 // would break bitwise resumption silently).
-constexpr size_t kSavedHandleSize = 125504;
+constexpr size_t kSavedHandleSize = 125440;
 constexpr size_t kSavedRegressionSize = 115264;
 constexpr size_t kSavedClockSize = 88;
 // The regression's part of the blob (regression_state.cpp) as the layout hash names it: the

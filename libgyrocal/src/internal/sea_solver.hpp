@@ -108,11 +108,11 @@ private:
         double lines[kMaxSeaLines] = {0};
         unsigned char fixed[kMaxSeaLines] = {0};  // taken from another channel: kFixedLineColumns
         double snr[kMaxSeaLines] = {0};  // |line phasor|^2 / the channel's white floor (first stage)
-        double dither[4] = {0};               // its dither line's coefficients
+        double dither[2] = {0};               // its dither columns' coefficients (pc, ps)
         bool tilt = false;  // the tilt stage's column (tilt_) follows the kinematic columns
     };
-    // The columns before the lines: common, kinematic, the tilt column.
-    int base_columns(const ChannelDesign &dz) const { return pc_ + dz.n_kin + (dz.tilt ? 1 : 0); }
+    // The columns before the lines: the gyro columns, kinematic, the tilt column.
+    int base_columns(const ChannelDesign &dz) const { return pg_ + dz.n_kin + (dz.tilt ? 1 : 0); }
     // The base column of an id (kLentIds), n_ blocks.
     const double *base_column(int id) const;
     // Every channel's first stage (base columns, line search), the shared lines and the tilt
@@ -160,6 +160,10 @@ private:
     void set_column_products(int first, int count, int P);
     void line_columns(int col, double f, int count = kLineColumns);
     void common_columns();
+    // The gyro channels' common columns (docs/estimators.md, "Data"): the dither line shaped as
+    // the dither angle is, Re[(1 + r (u - ubar)) (c1 + i s1)] and its quadrature, r = the
+    // angle's slope over centre phasor, then the harmonics and polynomial of Xc_; into Xg_.
+    void gyro_columns(std::complex<double> r);
     // The dither frequency to start the passes from: f0, or where the dither angle's power
     // peaks within frequency_tol if that is more than a grid step from f0 (Hz).
     double acquire_dither_frequency(double f0);
@@ -182,7 +186,8 @@ private:
     int nch_ = 0;
     int64_t cap_ = 0;     // blocks
     int64_t n_ = 0;       // blocks of the current solve
-    int pc_ = 0;          // common columns
+    int pc_ = 0;          // common columns (the dither angle's fit)
+    int pg_ = 0;          // the gyro channels' common columns, pc_ - 2 (gyro_columns)
     double f_ref_ = 0.0;  // Hz: the frequency of the common columns (common_columns)
     double f_top_ = 0.0, T_rec_ = 0.0, df_fine_ = 0.0, guard_ = 0.0, guard_dc_ = 0.0, excl_ = 0.0, ubar_ = 0.0;
 
@@ -191,7 +196,7 @@ private:
     std::vector<unsigned char> rec_good_;  // the record's good flags of the current solve
     std::vector<int64_t> period_, grid_;
     // Design matrix (column-major, cap_ rows, kMaxDesignColumns columns) and common columns.
-    std::vector<double> X_, Xc_, kin_;  // kin_: each channel's rate * tan(theta)
+    std::vector<double> X_, Xc_, Xg_, kin_;  // kin_: each channel's rate * tan(theta)
     std::vector<double> ref_;           // (rate, angle) columns of each reference channel
     std::vector<double> lend_;          // (rate, angle) columns of each lender, second pass
     double lend_pc_[GYROCAL_MAX_CHANNELS] = {0}, lend_ps_[GYROCAL_MAX_CHANNELS] = {0};  // angles' dither phasors

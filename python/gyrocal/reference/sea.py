@@ -122,6 +122,25 @@ def common_columns(config: EstimatorConfig, bt: BlockTable, f_ref: float | None 
     return np.column_stack(cols)
 
 
+def gyro_columns(Xc: np.ndarray, u: np.ndarray, ubar: float, r: complex) -> np.ndarray:
+    """The gyro channels' common columns: the dither line shaped as the dither angle is,
+    ``Re[(1 + r (u - ubar)) (c1 + i s1)]`` and its quadrature, ``r = X1 / Theta`` (coefficients:
+    the centre phasor ``p_c, p_s``), then the harmonics and the polynomial of ``Xc``."""
+    a = 1.0 + r.real * (u - ubar)
+    b = r.imag * (u - ubar)
+    c1, s1 = Xc[:, 0], Xc[:, 1]
+    return np.column_stack([a * c1 - b * s1, b * c1 + a * s1, Xc[:, 4:]])
+
+
+def _centre_value(coef: np.ndarray, ubar: float) -> float:
+    """The polynomial ``sum_p coef[p] u^p`` at ``u = ubar``, summed in order (as the C library)."""
+    value, upow = 0.0, 1.0
+    for c in coef:
+        value += float(c) * upow
+        upow *= ubar
+    return value
+
+
 def line_columns(config: EstimatorConfig, bt: BlockTable, f: float) -> np.ndarray:
     """The 8 columns of a line at f: cos, sin, their products with the measured dither angle
     and its square (the dither's kinematic sidebands f +- f0, f +- 2 f0), u cos, u sin."""
@@ -326,13 +345,21 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         if not abs((f_ref + step) / f0 - 1.0) <= config.frequency_tol:
             break       # an unmeasurable dither keeps the configured frequency
         f_ref = f_ref + step
+    # a gyro's dither response has the dither's shape: its columns are the dither line
+    # with the dither angle's own slope (Theta(u) = Theta + X1 (u - ubar)), two of them, whose
+    # coefficients are the centre phasor (docs, "Data": the gyro columns)
+    Xg = gyro_columns(Xc, u, ubar, X1 / Theta if abs(Theta) > 0 else 0j)
+    gcommon = _Wls(Xg, v)
     Pc = Xc.shape[1]
+    Pg = Xg.shape[1]
 
     # kinematic columns: every channel's rate * tan(dither angle), as it is (docs: why the
     # rates themselves are no columns)
-    # (less the channel's own polynomial times tan(theta), which would lie at f0)
+    # (less the channel's own bias, its polynomial at the centre, times tan(theta), which would
+    # lie at f0; only that constant: the drift terms of a fit without the lines hold their
+    # leakage, docs)
     poly = slice(4 + 2 * (config.harmonics - 1), Pc)
-    kin = [bt.gt[:, j] - (Xc[:, poly] @ common.solve(bt.g[:, j])[poly]) * bt.tt
+    kin = [bt.gt[:, j] - _centre_value(common.solve(bt.g[:, j])[poly], ubar) * bt.tt
            for j in range(nch)] if config.kinematic_regressors else []
 
     # noise batches (as plain ls): B = 2^l periods, the largest l leaving >= 8 batches
@@ -496,13 +523,11 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             MQ = Qk - Vx @ (G @ (X.T @ Qk))
             E += float(np.sum(MQ[bt.good] ** 2 / Lg[bt.good, None]))
         sigma2 = Z / E if E > 0 else float("nan")
-        W = np.zeros((2, X.shape[1]))
-        W[0, 0], W[0, 2], W[1, 1], W[1, 3] = 1.0, ubar, 1.0, ubar
         shift, sys_ = tilt
-        cov = sigma2 * (W @ cov_unit @ W.T) + np.outer(sys_, sys_)
-        pc = beta[0] + beta[2] * ubar - shift[0]
-        ps = beta[1] + beta[3] * ubar - shift[1]
-        poly = slice(4 + 2 * (config.harmonics - 1), 4 + 2 * (config.harmonics - 1) + config.drift_order + 1)
+        cov = sigma2 * cov_unit[0:2, 0:2] + np.outer(sys_, sys_)
+        pc = beta[0] - shift[0]
+        ps = beta[1] - shift[1]
+        poly = slice(2 + 2 * (config.harmonics - 1), 2 + 2 * (config.harmonics - 1) + config.drift_order + 1)
         bias = float(beta[poly] @ (ubar ** np.arange(config.drift_order + 1)))
         return ChannelFit(beta=beta, phasor=complex(pc - 1j * ps), cov_pc_ps=cov,
                           sigma2=sigma2, bias=bias, lines_hz=found, n_regressors=X.shape[1],
@@ -527,17 +552,17 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                     offered[(j, k)] = cols[k]
                     cand.append((j, k))
         while True:
-            Xb = np.column_stack([Xc] + [offered[j][0] for j in cand])
+            Xb = np.column_stack([Xg] + [offered[j][0] for j in cand])
             if not cand or not floor_ch[i] > 0:   # noise-free channel: nothing to amplify
                 break
             beta = _Wls(Xb, v).solve(y)
-            gains = [beta[Pc + c] ** 2 * offered[j][1] / floor_ch[i] for c, j in enumerate(cand)]
+            gains = [beta[Pg + c] ** 2 * offered[j][1] / floor_ch[i] for c, j in enumerate(cand)]
             worst = int(np.argmax(gains))
             if not gains[worst] > 0.5:
                 break
             del cand[worst]
         Pb = Xb.shape[1]
-        lent_at.append([(j, Pc + c) for c, j in enumerate(cand) if isinstance(j, tuple)])
+        lent_at.append([(j, Pg + c) for c, j in enumerate(cand) if isinstance(j, tuple)])
         lines = []
         for f in declared:
             if _kept(f, config, f_top, lines, excl, guard, guard_dc):
@@ -671,7 +696,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         def floor_of(x):
             return float(np.median(periodogram(filled(x), vf)[upper]))
 
-        tilted = tilt_stage(config, bt.good, tau, u, v, Xc, bt.g, ubar, guard, floor_ch, designs,
+        tilted = tilt_stage(config, bt.good, tau, u, v, Xg, bt.g, ubar, guard, floor_ch, designs,
                             finals, line_block, floor_of, read)
         for i, (X, fit, beta, e, found, ch) in tilted.items():
             finals[i] = (X, fit, beta, e, found)
@@ -706,12 +731,12 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         lenders = [j for j in range(nch) if floor_ch[j] > 0]
     ref_cols = {}
     for j in lenders:
-        rate = np.where(bt.good, bt.g[:, j] - Xc[:, 0:4] @ finals[j][2][0:4], 0.0)
+        rate = np.where(bt.good, bt.g[:, j] - Xg[:, 0:2] @ finals[j][2][0:2], 0.0)
         step = filled(bt.g[:, j]) * Lf * dt          # the rotation of each block, rad
         angle = np.where(bt.good, np.cumsum(step) - 0.5 * step, 0.0)
-        gamma = common.solve(angle)[0:4]
-        angle = np.where(bt.good, angle - Xc[:, 0:4] @ gamma, 0.0)
-        ang_phasor = complex((gamma[0] + gamma[2] * ubar) - 1j * (gamma[1] + gamma[3] * ubar))
+        gamma = gcommon.solve(angle)[0:2]
+        angle = np.where(bt.good, angle - Xg[:, 0:2] @ gamma, 0.0)
+        ang_phasor = complex(gamma[0] - 1j * gamma[1])
         floor_angle = float(np.median(periodogram(filled(angle), vf)[upper]))
         ref_cols[j] = ((rate, floor_ch[j]), (angle, floor_angle), ang_phasor)
     for i in range(nch):

@@ -60,7 +60,7 @@ class ChannelDesign:
 
 
 def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np.ndarray,
-               v: np.ndarray, Xc: np.ndarray, g: np.ndarray, ubar: float, guard: float,
+               v: np.ndarray, Xg: np.ndarray, g: np.ndarray, ubar: float, guard: float,
                floor_ch: list, designs: list, finals: list,
                line_block: Callable[[float, bool], np.ndarray],
                floor_of: Callable[[np.ndarray], float],
@@ -69,7 +69,8 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
     with ``designs[i]`` updated in place where the column is kept (docs/estimators.md, "The
     yaw seen through the residual tilt").
 
-    ``finals[i] = (X, fit, beta, e, found)`` is each channel's current fit, ``line_block(f,
+    ``Xg`` are the gyro channels' common columns (``sea.gyro_columns``),
+    ``finals[i] = (X, fit, beta, e, found)`` each channel's current fit, ``line_block(f,
     fixed)`` a line's columns, ``floor_of(x)`` a block series' white floor, ``read(X, fit,
     beta, e, found, tilt)`` the channel read-out of the sea fit, ``tilt = (shift, sys)`` the
     dither phasor taken out at the physical coefficient and the systematic.
@@ -80,10 +81,10 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
         return {}
     harmonics = config.harmonics
     f0 = config.f0
-    po = 4 + 2 * (harmonics - 1)
-    Pc = Xc.shape[1]
+    po = 2 + 2 * (harmonics - 1)
+    Pg = Xg.shape[1]
     bv = finals[VERTICAL][2]
-    rate = np.where(good, g[:, VERTICAL] - Xc[:, 0:4] @ bv[0:4] - Xc[:, po:Pc] @ bv[po:Pc], 0.0)
+    rate = np.where(good, g[:, VERTICAL] - Xg[:, 0:2] @ bv[0:2] - Xg[:, po:Pg] @ bv[po:Pg], 0.0)
     # the yaw lines: the vertical lines of at least YAW_LINE times the strongest amplitude
     dv = designs[VERTICAL]
     amp = []
@@ -157,13 +158,29 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
         # a unit coefficient, taken out at the physical coefficient where the trial's agrees
         # (TILT_SYSTEMATIC of it a systematic), else all of it a systematic
         gamma = finals[i][1].solve(col)
-        delta = np.array([gamma[0] + gamma[2] * ubar, gamma[1] + gamma[3] * ubar])
+        delta = np.array([gamma[0], gamma[1]])
         sgn = TILT_SIGN[i]
         agrees = beta_t is not None and 1.0 - TILT_AGREE < beta_t * sgn < 1.0 + TILT_AGREE
         shift = sgn * delta if agrees else np.zeros(2)
         sys_ = TILT_SYSTEMATIC * delta if agrees else delta
         X, fit, beta, e, found = finals[i]
         changed[i] = (X, fit, beta, e, found, read(X, fit, beta, e, found, (tuple(shift), tuple(sys_))))
+
+    def fixed_at_physical(i, col, beta_t, X_without):
+        # a kept column whose coefficient agrees with the physical one: the read-out as if it
+        # had been fixed there (Frisch-Waugh: the fixed fit's dither phasor is the free one plus
+        # (beta_t - s) delta, delta the column's on the design without it), with TILT_SYSTEMATIC
+        # of delta a systematic. Its part near f0 is the dither line over the record, and the
+        # free coefficient trades with the coupling along it (docs)
+        sgn = TILT_SIGN[i]
+        if not 1.0 - TILT_AGREE < beta_t * sgn < 1.0 + TILT_AGREE:
+            return (0.0, 0.0), (0.0, 0.0)
+        try:
+            gamma = _Wls(X_without, v).solve(col)
+        except InsufficientDataError:
+            return (0.0, 0.0), (0.0, 0.0)
+        delta = np.array([gamma[0], gamma[1]])
+        return tuple((sgn - beta_t) * delta), tuple(TILT_SYSTEMATIC * delta)
 
     for i in range(_HORIZONTAL):
         j = 1 - i
@@ -205,5 +222,6 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
             continue
         found = lines[d.n_declared:]
         designs[i] = ChannelDesign(Xb, lines, d.n_declared, fixed, tilt=True)
-        changed[i] = (X, fit, beta, e, found, read(X, fit, beta, e, found))
+        changed[i] = (X, fit, beta, e, found, read(X, fit, beta, e, found, fixed_at_physical(
+            i, col, beta_t, np.column_stack([d.Xb] + [line_block(f, fx) for f, fx in zip(lines, fixed)]))))
     return changed
