@@ -11,6 +11,13 @@ namespace gyrocal {
 namespace {
 
 constexpr double kGold = 0.6180339887498949;  // (sqrt(5) - 1) / 2
+
+// The polynomial sum_p coef[p] u^p, p = 0..order, at u (rad/s): a channel's bias at the centre.
+double polynomial_at(const double *coef, int order, double u) {
+    double value = 0.0, upow = 1.0;
+    for (int p = 0; p <= order; ++p, upow *= u) value += coef[p] * upow;
+    return value;
+}
 constexpr double kRcondMin = 1e-12;
 
 // Mean of e^{i w k dt}, k = 0..L-1, relative to the block centre.
@@ -486,9 +493,7 @@ gyrocal_status SeaSolver::finish_channel(const SeaRecord &rec, const double *y, 
     ch.pc = beta[0] - ch.tilt_shift[0];
     ch.ps = beta[1] - ch.tilt_shift[1];
     const int po = 2 + 2 * (setup_->cfg.harmonics - 1);
-    double bias = 0.0, upow = 1.0;
-    for (int p = 0; p <= setup_->cfg.drift_order; ++p, upow *= ubar_) bias += beta[po + p] * upow;
-    ch.bias = bias;
+    ch.bias = polynomial_at(beta + po, setup_->cfg.drift_order, ubar_);
     ch.n_regressors = P;
     return GYROCAL_OK;
 }
@@ -649,8 +654,7 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
             st = wls(pc_, rec.g[j].data(), beta, false, slot);
             if (st != GYROCAL_OK) return st;
             double *col = kin_.data() + static_cast<size_t>(j) * n;
-            double bias = 0.0, upow = 1.0;
-            for (int p = 0; p <= cfg.drift_order; ++p, upow *= ubar_) bias += beta[po + p] * upow;
+            const double bias = polynomial_at(beta + po, cfg.drift_order, ubar_);
             for (int64_t b = 0; b < n_; ++b)
                 col[b] = rec.gt[j][static_cast<size_t>(b)] - bias * rec.tan_theta[static_cast<size_t>(b)];
         }

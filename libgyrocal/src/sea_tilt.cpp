@@ -44,6 +44,12 @@ constexpr double kTiltSign[kVertical] = {-1.0, 1.0};
 constexpr double kTiltAgree = 0.5;
 // The correction at the physical coefficient leaves this fraction of it as a systematic.
 constexpr double kTiltSystematic = 0.03;
+
+// A trial coefficient beta_t agrees with the physical one s: its sign, and within kTiltAgree
+// of its size (false for NaN, a trial that did not fit).
+bool agrees_with_physical(double beta_t, double s) {
+    return beta_t * s > 1.0 - kTiltAgree && beta_t * s < 1.0 + kTiltAgree;
+}
 // A vertical line of at least this fraction of the strongest one's amplitude is a yaw line.
 constexpr double kYawLine = 0.01;
 // Two lines at a yaw line's mirrored dither sidebands whose squared amplitudes are within this
@@ -231,6 +237,24 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
             accept = saved > 1 ? grow < chi2_99(saved - 1) : -grow > kTiltChi2One;
         }
         SeaChannel ch = out.ch[i];
+        const double s = kTiltSign[i];
+        if (accept && agrees_with_physical(beta_t, s)) {
+            // A kept column whose coefficient agrees with the physical one: the read-out as if
+            // it had been fixed there. Its part near f0 is the dither line over the record, and
+            // the free coefficient trades with the coupling along it (paper2003, a product 0.2
+            // bins above f0: the x gyro's coefficient -0.90, the coupling 0.42" off at 4.8
+            // sigma). Frisch-Waugh: the fixed fit's dither phasor is the free one plus
+            // (beta_t - s) delta, delta the column's on the design without it; kTiltSystematic
+            // of delta a systematic (finish_channel applies both).
+            dz.tilt = false;
+            const bool fits_col = wls(rebuild_design(i), col, beta, false, quiet) == GYROCAL_OK;
+            for (int k = 0; k < 2 && fits_col; ++k) {
+                ch.tilt_shift[k] = (s - beta_t) * beta[k];
+                ch.tilt_sys[k] = kTiltSystematic * beta[k];
+            }
+            dz.tilt = true;
+            rebuild_design(i);  // the trial's design again, for its final fit
+        }
         if (accept) accept = finish_channel(rec, y, P_b, nb, B, ch, quiet) == GYROCAL_OK;
         if (!accept) {
             // The column stays out, and with it whatever it holds near f0, which no fit can
@@ -241,8 +265,7 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
             dz = kept_design;
             if (rebuild_design(i) != P_a || wls(P_a, col, beta, false, quiet) != GYROCAL_OK) continue;
             const double delta[2] = {beta[0], beta[1]};
-            const double s = kTiltSign[i];
-            const bool agrees = beta_t * s > 1.0 - kTiltAgree && beta_t * s < 1.0 + kTiltAgree;
+            const bool agrees = agrees_with_physical(beta_t, s);
             SeaChannel c = out.ch[i];
             for (int k = 0; k < 2; ++k) {
                 c.tilt_shift[k] = agrees ? s * delta[k] : 0.0;
@@ -253,28 +276,6 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
             std::memcpy(c.cov1, c.cov, sizeof c.cov);
             out.ch[i] = c;
             continue;
-        }
-        // A kept column whose coefficient agrees with the physical one: the read-out as if it
-        // had been fixed there. Its part near f0 is the dither line over the record, and the
-        // free coefficient trades with the coupling along it (paper2003, a product 0.2 bins
-        // above f0: the x gyro's coefficient -0.90, the coupling 0.42" off at 4.8 sigma).
-        // Frisch-Waugh: the fixed fit's dither phasor is the free one plus (beta_t - s) delta,
-        // delta the column's on the design without it; kTiltSystematic of delta a systematic.
-        const double s = kTiltSign[i];
-        if (beta_t * s > 1.0 - kTiltAgree && beta_t * s < 1.0 + kTiltAgree) {
-            dz.tilt = false;
-            const int P_w = rebuild_design(i);
-            const bool fits_col = wls(P_w, col, beta, false, quiet) == GYROCAL_OK;
-            const double delta[2] = {beta[0], beta[1]};
-            dz.tilt = true;
-            if (fits_col && rebuild_design(i) == P_b) {
-                SeaChannel c = ch;
-                for (int k = 0; k < 2; ++k) {
-                    c.tilt_shift[k] = (s - beta_t) * delta[k];
-                    c.tilt_sys[k] = kTiltSystematic * delta[k];
-                }
-                if (finish_channel(rec, y, P_b, nb, B, c, quiet) == GYROCAL_OK) ch = c;
-            }
         }
         record_design(dz, ch);
         out.ch[i] = ch;

@@ -528,7 +528,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         pc = beta[0] - shift[0]
         ps = beta[1] - shift[1]
         poly = slice(2 + 2 * (config.harmonics - 1), 2 + 2 * (config.harmonics - 1) + config.drift_order + 1)
-        bias = float(beta[poly] @ (ubar ** np.arange(config.drift_order + 1)))
+        bias = _centre_value(beta[poly], ubar)
         return ChannelFit(beta=beta, phasor=complex(pc - 1j * ps), cov_pc_ps=cov,
                           sigma2=sigma2, bias=bias, lines_hz=found, n_regressors=X.shape[1],
                           tilt=tilt)

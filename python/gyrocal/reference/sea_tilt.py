@@ -153,6 +153,10 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
     n_good = int(np.count_nonzero(good))
     changed: dict = {}
 
+    def agrees_with_physical(i, beta_t):
+        # the trial's coefficient has the physical one's sign and is within TILT_AGREE of its size
+        return beta_t is not None and 1.0 - TILT_AGREE < beta_t * TILT_SIGN[i] < 1.0 + TILT_AGREE
+
     def unmodelled(i, col, beta_t):
         # the column stays out, and with it what it holds near f0: delta, its dither phasor at
         # a unit coefficient, taken out at the physical coefficient where the trial's agrees
@@ -160,7 +164,7 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
         gamma = finals[i][1].solve(col)
         delta = np.array([gamma[0], gamma[1]])
         sgn = TILT_SIGN[i]
-        agrees = beta_t is not None and 1.0 - TILT_AGREE < beta_t * sgn < 1.0 + TILT_AGREE
+        agrees = agrees_with_physical(i, beta_t)
         shift = sgn * delta if agrees else np.zeros(2)
         sys_ = TILT_SYSTEMATIC * delta if agrees else delta
         X, fit, beta, e, found = finals[i]
@@ -173,7 +177,7 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
         # of delta a systematic. Its part near f0 is the dither line over the record, and the
         # free coefficient trades with the coupling along it (docs)
         sgn = TILT_SIGN[i]
-        if not 1.0 - TILT_AGREE < beta_t * sgn < 1.0 + TILT_AGREE:
+        if not agrees_with_physical(i, beta_t):
             return (0.0, 0.0), (0.0, 0.0)
         try:
             gamma = _Wls(X_without, v).solve(col)
@@ -222,6 +226,7 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
             continue
         found = lines[d.n_declared:]
         designs[i] = ChannelDesign(Xb, lines, d.n_declared, fixed, tilt=True)
-        changed[i] = (X, fit, beta, e, found, read(X, fit, beta, e, found, fixed_at_physical(
-            i, col, beta_t, np.column_stack([d.Xb] + [line_block(f, fx) for f, fx in zip(lines, fixed)]))))
+        without = np.delete(X, d.Xb.shape[1], axis=1)     # the trial's design less the column
+        changed[i] = (X, fit, beta, e, found, read(X, fit, beta, e, found,
+                                                   fixed_at_physical(i, col, beta_t, without)))
     return changed
