@@ -257,7 +257,8 @@ double SeaSolver::line_power(const double *s, double f) const {
     return re * re + im * im;
 }
 
-size_t SeaSolver::residual_periodogram(const double *lines, int n_lines) {
+size_t SeaSolver::residual_periodogram(const double *lines, int n_lines, const double *passed,
+                                       int n_passed) {
     const double *e = e_.data();
     double *s = s_.data();
     for (size_t q = 0; q < nfft_; ++q) spec_[q] = 0.0;
@@ -272,6 +273,8 @@ size_t SeaSolver::residual_periodogram(const double *lines, int n_lines) {
         bool ok = base_mask_[q] != 0;
         for (int l = 0; l < n_lines && ok; ++l)
             if (std::fabs(freqs_[q] - lines[l]) < excl_) ok = false;
+        for (int l = 0; l < n_passed && ok; ++l)
+            if (std::fabs(freqs_[q] - passed[l]) < kPassedWidth * excl_) ok = false;
         if (ok) idx_[count++] = static_cast<int64_t>(q);
     }
     return count;
@@ -815,6 +818,9 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
         double *e = e_.data();
         double *s = s_.data();
         bool just_added = false;
+        double passed[kMaxPassedPeaks];  // Hz: peaks not separable, searched past (step 7)
+        int n_passed = 0;
+        double bar = 0.0;  // their largest I / mu: a later peak must be more significant
         for (;;) {
             st = wls(P, y, beta, false, slot);
             if (st != GYROCAL_OK && just_added) {
@@ -829,7 +835,7 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             just_added = false;
             residual(rec, y, P, e);
             if (n_lines - n_declared >= cfg.max_lines || P + kLineColumns > kMaxSeaRegressors) break;
-            const size_t count = residual_periodogram(lines, n_lines);
+            const size_t count = residual_periodogram(lines, n_lines, passed, n_passed);
             if (count < 8) break;
             size_t best = static_cast<size_t>(idx_[0]);
             for (size_t r = 1; r < count; ++r)
@@ -837,7 +843,8 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             const double fk = freqs_[best];
             const double mu = background(fk, count);
             const double eta = std::log((static_cast<double>(count) / kZeroPad) / cfg.line_false_alarm);
-            if (!(power_[best] > eta * mu)) break;
+            const double peak = power_[best];
+            if (!(peak > eta * mu) || !(peak > bar * mu)) break;
             const double f_hat = golden_max(s, fk - df_fine_, fk + df_fine_);
             if (!kept(f_hat, lines, n_lines)) break;
             double before[kMaxSeaLines];
@@ -854,15 +861,22 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                 lines[n_lines - 1] = f_hat;
                 add_line(n_lines - 1);
                 if (refine(n_declared, quiet) != GYROCAL_OK) {
-                    // Not separable from the columns already there: drop the line and stop,
-                    // the others where they were. (Searching on without its peak was measured
-                    // worse on sea_lines: the budget then fills with the dither line's own
-                    // leakage and noise, 30 runs of 120 off by > 1.5" against 7.)
+                    // Not separable from the columns already there: drop the line, the others
+                    // where they were. The peak is structure beside a strong line that no line
+                    // of its own explains, and the search picks the largest power, not the
+                    // most significant: a strong line elsewhere can wait behind it (sea_lines
+                    // seed 70 north, the vertical gyro's 0.062 Hz heading line, 5.1" off with
+                    // a sigma of 14"). Go past it, but only to a more significant peak: going
+                    // on to any peak took the dither line's own leakage for lines (sea_lines
+                    // seeds 0-39: the vertical couplings' RMS 0.09" -> 7.8").
                     --n_lines;
                     P -= kLineColumns;
                     std::memcpy(lines, before, sizeof(double) * static_cast<size_t>(n_lines));
                     for (int l = n_declared; l < n_lines; ++l) add_line(l);
-                    break;
+                    if (n_passed >= kMaxPassedPeaks || !(mu > 0.0)) break;
+                    passed[n_passed++] = f_hat;
+                    bar = std::fmax(bar, peak / mu);
+                    continue;
                 }
             }
             just_added = true;

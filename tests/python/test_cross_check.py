@@ -268,3 +268,21 @@ def test_c_equals_reference_where_merged_peaks_are_refined_together():
     assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
     assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
     assert c.flags == r.flags
+
+
+def test_c_equals_reference_where_the_search_passes_over_a_peak():
+    # sea_lines seed 70, north: the vertical gyro's peak 1.3 bins above its 0.1611 Hz heading
+    # line is not separable; both codes must pass over it to the more significant 0.0621 Hz
+    # heading line behind it, with the same excluded band and bar (docs/estimators.md, "Line
+    # search", step 7), and then take the same further lines.
+    exp = sim.simulate("sea_lines", seed=70, duration_s=600.0).experiments[1]
+    c, r = run_both(exp, "ls")
+    assert any(abs(x - 0.0621) < 1e-4 for x in c.lines_hz[2]), sorted(c.lines_hz[2])
+    # (the reference's result has no line list: a different line taken would move the
+    # coupling by orders more than the bounds below). 1e-9 on the vertical gyro: measured
+    # 1.6e-10 (8e-10 of its sigma), the refinement's rounding as in the merged-peaks case
+    assert_close(c.coupling, r.coupling, 1.0, "coupling",
+                 scale=np.array([1e-10, 1e-10, 1e-9]) * np.maximum(np.abs(r.coupling), 1e-4))
+    assert_close(c.quadrature, r.quadrature, 1e-11, "quadrature", scale=np.ones(3))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
+    assert c.flags == r.flags

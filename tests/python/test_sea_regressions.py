@@ -13,7 +13,10 @@ session (600 s, nothing declared) where the estimator used to be many sigma off:
 - seed 31, pitch dither (east): heading lines of 2.2 and 1.6 deg, 1.3 bins apart, whose peaks
   merge in the vertical gyro; the first line found landed between them, the second was dropped
   when refined alone, and the search stopped: 81" off with a sigma of 645" (now every found line
-  is refined together with it).
+  is refined together with it);
+- seed 70, pitch dither (north): a peak beside a heading line that could not be separated
+  stopped the search before a stronger heading line: 5.1" off with a sigma of 14" (the search
+  now goes past such a peak to a more significant one).
 """
 from __future__ import annotations
 
@@ -114,6 +117,23 @@ def test_a_ship_line_under_a_bin_from_f0_leaves_every_coupling_within_target(see
     # target: every run within 1.5".
     session = sim.simulate("sea_lines", seed=seed, duration_s=600)
     _, err, sd = calibrate_experiment(session, session.experiments[index])
+    assert np.all(np.abs(err) < 1.0), (err, sd)
+    assert np.all(np.abs(err) < 3.0 * sd), (err, sd)
+    assert np.all(sd < 0.6), (err, sd)
+
+
+def test_a_peak_that_is_not_separable_does_not_hide_a_stronger_line_behind_it():
+    # sea_lines seed 70 north (pitch dither): the vertical gyro's heading lines at 0.1611 and
+    # 0.1123 Hz are found, then the largest residual peak is 1.3 bins above the first, structure
+    # beside a strong line that no line of its own explains (refined alone and with every line,
+    # it walks onto 0.1611 Hz). The search used to stop there, and the third heading line
+    # (0.0621 Hz, 1.25 deg, more significant against its own background than that peak) was
+    # never searched for: the vertical gyro 5.1" off with a sigma of 14". The search now goes
+    # past such a peak to a more significant one (docs/estimators.md, "Line search", step 7).
+    session = sim.simulate("sea_lines", seed=70, duration_s=600)
+    exp = session.experiments[1]
+    assert exp.dither_axis == "x" and exp.psi_deg == 0.0
+    _, err, sd = calibrate_experiment(session, exp)
     assert np.all(np.abs(err) < 1.0), (err, sd)
     assert np.all(np.abs(err) < 3.0 * sd), (err, sd)
     assert np.all(sd < 0.6), (err, sd)

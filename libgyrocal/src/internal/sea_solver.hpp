@@ -29,6 +29,10 @@ constexpr int kRefinePasses = 10;  // at most; fixed, so C and the reference tak
 // The refinement stops after a pass that moved no line by more than this many fine bins (the
 // steps shrink geometrically; 7.3 passes on average on sea_lines, docs/estimators.md).
 constexpr double kRefineTol = 1e-9;
+// A channel's search goes past at most this many peaks that are not separable (step 7), each
+// with a band of this many line spacings max(0.01 f0, 1/T_rec) either side excluded.
+constexpr int kMaxPassedPeaks = 2;
+constexpr double kPassedWidth = 2.0;
 constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
 // The common columns are evaluated at the dither frequency the dither angle measures, found
@@ -171,8 +175,10 @@ private:
     // |sum_b s_b e^{-i 2 pi f tau_b}|^2 (docs, "Line search", step 6).
     double line_power(const double *s, double f) const;
     // The line search's periodogram (steps 3-4) of the residual e_: s_ = v e_, power_, and the
-    // searchable bins idx_ given lines[0..n_lines); returns their count.
-    size_t residual_periodogram(const double *lines, int n_lines);
+    // searchable bins idx_ given lines[0..n_lines) and the peaks passed over,
+    // passed[0..n_passed) (step 7); returns their count.
+    size_t residual_periodogram(const double *lines, int n_lines, const double *passed = nullptr,
+                                int n_passed = 0);
     // The background mu around f over the searchable bins idx_[0..count) (step 4).
     double background(double f, size_t count);
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against

@@ -37,6 +37,10 @@ ACQUIRE_MAX_STEPS = 100000
 #: a pass that moved no line by more than REFINE_TOL fine bins.
 REFINE_PASSES = 10
 REFINE_TOL = 1e-9
+#: Peaks not separable that a channel's search goes past, at most, and the half-width of the
+#: band excluded around each, in units of the line spacing max(0.01 f0, 1/T_rec).
+MAX_PASSED = 2
+PASSED_WIDTH = 2.0
 #: Columns of a line whose frequency another channel measured: no u c, u s (docs, "Lines
 #: shared between channels").
 FIXED_LINE_COLUMNS = 6
@@ -407,11 +411,14 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     floor_kin = [float(np.median(periodogram(filled(col), vf)[upper])) for col in kin]
     floor_ch = [float(np.median(periodogram(filled(bt.g[:, j]), vf)[upper])) for j in range(nch)]
 
-    def searchable(lines):
-        # the searchable bins given the lines so far (docs, "Line search", step 3)
+    def searchable(lines, passed=()):
+        # the searchable bins given the lines so far and the peaks passed over (docs, "Line
+        # search", steps 3 and 7)
         mask = base_mask.copy()
         for g in lines:
             mask &= ~_collides(freqs, g, excl)
+        for g in passed:
+            mask &= ~_collides(freqs, g, PASSED_WIDTH * excl)
         return np.flatnonzero(mask)
 
     def background(P, idx, f):
@@ -604,6 +611,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         if lines:
             X = refine(X, 0)
         just_added = False
+        passed = []         # peaks not separable, searched past (step 7)
+        bar = 0.0           # their largest I / mu: a later peak must be more significant
         while True:
             try:
                 fit = _Wls(X, v)
@@ -624,14 +633,14 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                 break
             sres = v * e
             P = periodogram(e)
-            idx = searchable(lines)
+            idx = searchable(lines, passed)
             if idx.size < 8:
                 break
             k = int(idx[np.argmax(P[idx])])
             fk = freqs[k]
             mu = background(P, idx, fk)
             eta = math.log((idx.size / ZERO_PAD) / config.line_false_alarm)
-            if not P[k] > eta * mu:
+            if not P[k] > eta * mu or not P[k] > bar * mu:
                 break
             f_hat = _golden_max(lambda f: line_power(sres, f), fk - df_fine, fk + df_fine)
             if not _kept(f_hat, config, f_top, lines, excl, guard, guard_dc):
@@ -644,14 +653,20 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                 # two close lines whose merged peak placed the first found between them: the new
                 # one, refined alone, walks onto it. Every found line together, the new one from
                 # its peak (docs); if that fails too, its columns are not separable from the
-                # others: drop it, the others where they were, stop
+                # others: drop it, the others where they were. The peak is structure next to a
+                # strong line that no line of its own explains; the search goes past it (at most
+                # MAX_PASSED times) only to a peak more significant than it (docs)
                 lines[:] = before + [f_hat]
                 try:
                     X = refine(design(), n_declared)
                 except InsufficientDataError:
                     lines[:] = before
                     X = design()
-                    break
+                    if len(passed) >= MAX_PASSED or not mu > 0.0:
+                        break
+                    passed.append(f_hat)
+                    bar = max(bar, P[k] / mu)
+                    continue
             just_added = True
         # joint refinement of every found line; should it fail, the frequencies before it stay
         if len(lines) > n_declared:
