@@ -228,9 +228,14 @@ def test_c_equals_reference_with_spikes(session, method):
     assert_close(c.quadrature, r.quadrature, 2e-8 if method == "ls" else 1e-10,
                  f"{method} quadrature with spikes",
                  scale=np.ones(3) if method == "ls" else np.maximum(scale, np.hypot(r.coupling, r.quadrature)))
-    # (ls at sea: 1e-5; measured 1.6e-6 on the dither-axis gyro once the floors fill dropped
-    # blocks -- the same refinement rounding as above, seen through sigma)
-    assert_close(c.coupling_std, r.coupling_std, 1e-5 if method == "ls" else 1e-6, f"{method} std with spikes")
+    # (ls at sea: 3e-5; measured 1.6e-6 on the dither-axis gyro once the floors fill dropped
+    # blocks -- the same refinement rounding as above, seen through sigma. Since the search
+    # passes over a peak it cannot separate (docs/estimators.md, "Line search", step 7), the x
+    # gyro goes past one at 1.117 Hz and finds its near-DC line at 0.005174 Hz instead, whose
+    # golden-section brackets end 1.8e-8 Hz apart in the two codes (every other line within
+    # 1e-13 Hz); shared to the vertical gyro, whose sigma is 537" with the step, that sigma
+    # differs by 1.4e-5 of itself and its coupling by 5e-8 of it)
+    assert_close(c.coupling_std, r.coupling_std, 3e-5 if method == "ls" else 1e-6, f"{method} std with spikes")
 
 
 def test_c_equals_reference_with_lines_shared_between_channels():
