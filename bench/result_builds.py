@@ -1,9 +1,9 @@
-"""result() of two builds of the package on one session (seed 0, with the plan's priors, as
+"""result() of two builds of the package on one session (seed 0 unless given, with the plan's priors, as
 calibrate gives them, or with none, as the C default configuration is), the two run
 alternately in fresh interpreters, medians over the runs, and their ratio per experiment. Use it
 for a change to the sea stage (docs/performance.md):
 
-    python bench/result_builds.py BEFORE_PYTHONPATH AFTER_PYTHONPATH [scenario] [runs] [priors|none]
+    python bench/result_builds.py BEFORE_PYTHONPATH AFTER_PYTHONPATH [scenario] [runs] [priors|none] [seed]
 
 Each PYTHONPATH holds a built `gyrocal` package (its _core extension beside it).
 """
@@ -19,7 +19,7 @@ import json, math, sys, time
 import gyrocal
 from gyrocal import sim
 from gyrocal.calibration import plan_coupling_prior
-s = sim.simulate(sys.argv[1], seed=0)
+s = sim.simulate(sys.argv[1], seed=int(sys.argv[3]))
 out = {}
 for e in s.experiments:
     mu, sd = plan_coupling_prior(e.dither_axis, e.psi_deg)
@@ -32,9 +32,9 @@ print(json.dumps(out))
 """
 
 
-def run(pythonpath: str, scenario: str, priors: str) -> dict:
+def run(pythonpath: str, scenario: str, priors: str, seed: int) -> dict:
     env = {**os.environ, "PYTHONPATH": pythonpath}
-    proc = subprocess.run([sys.executable, "-c", CHILD, scenario, priors], env=env, capture_output=True,
+    proc = subprocess.run([sys.executable, "-c", CHILD, scenario, priors, str(seed)], env=env, capture_output=True,
                           text=True, check=True)
     return json.loads(proc.stdout)
 
@@ -46,14 +46,15 @@ def main() -> None:
     priors = sys.argv[5] if len(sys.argv) > 5 else "priors"
     if priors not in ("priors", "none"):
         sys.exit(f"result_builds.py: the fifth argument is priors or none, not {priors!r}")
+    seed = int(sys.argv[6]) if len(sys.argv) > 6 else 0
     times = {"before": [], "after": []}
     for _ in range(runs):
-        times["before"].append(run(before, scenario, priors))
-        times["after"].append(run(after, scenario, priors))
+        times["before"].append(run(before, scenario, priors, seed))
+        times["after"].append(run(after, scenario, priors, seed))
     for name in times["before"][0]:
         b = float(np.median([t[name] for t in times["before"]]))
         a = float(np.median([t[name] for t in times["after"]]))
-        print(f"{scenario} ({priors}) {name}: result() before {b:.2f} s, after {a:.2f} s, after/before {a / b:.2f}")
+        print(f"{scenario} seed {seed} ({priors}) {name}: result() before {b:.2f} s, after {a:.2f} s, after/before {a / b:.2f}")
 
 
 if __name__ == "__main__":
