@@ -295,6 +295,24 @@ double SeaSolver::background(double f, size_t count) {
     return median_of(scratch_.data(), m) / std::log(2.0);
 }
 
+double SeaSolver::pair_partner(double f_hat, double eta, size_t count) {
+    size_t m = 0;
+    for (size_t r = 0; r < count; ++r)
+        if (!(std::fabs(freqs_[static_cast<size_t>(idx_[r])] - f_hat) < excl_)) idx_[m++] = idx_[r];
+    const double width = kPairWidth / T_rec_;
+    int64_t best = -1;
+    for (size_t r = 0; r < m; ++r) {
+        const int64_t q = idx_[r];
+        if (std::fabs(freqs_[static_cast<size_t>(q)] - f_hat) <= width &&
+            (best < 0 || power_[static_cast<size_t>(q)] > power_[static_cast<size_t>(best)]))
+            best = q;
+    }
+    if (best < 0) return NAN;
+    const double fk = freqs_[static_cast<size_t>(best)];
+    if (!(power_[static_cast<size_t>(best)] > eta * background(fk, m))) return NAN;
+    return golden_max(s_.data(), fk - df_fine_, fk + df_fine_);
+}
+
 double SeaSolver::golden_max(const double *s, double lo, double hi) const {
     auto J = [&](double f) { return line_power(s, f); };
     double a = lo, b = hi;
@@ -734,6 +752,8 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
     const bool kin = cfg.kinematic_regressors != 0;
     const bool share = cfg.max_lines > 0 && nch_ > 1;
     gyrocal_status st = GYROCAL_OK;
+    int64_t n_good = 0;
+    for (int64_t b = 0; b < n_; ++b) n_good += rec_good_[static_cast<size_t>(b)] ? 1 : 0;
     for (int i = 0; i < nch_; ++i) {
         SeaChannel &ch = out.ch[i];
         ch.tilt_shift[0] = ch.tilt_shift[1] = ch.tilt_sys[0] = ch.tilt_sys[1] = 0.0;
@@ -815,6 +835,43 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             st = refine(0, slot);
             if (st != GYROCAL_OK) return st;
         }
+        // A new line at f_hat (lines[n_before], after the n_before lines before it), within
+        // kPairWidth bins of f0, that walked more than kPairWalk bins off its peak when refined
+        // alone: something not modelled beside it pulled it, and beside f0 its misfit is read
+        // as coupling. (Farther out, the search's next line and the joint refinement take care
+        // of it.) The line and its partner, refined with every found line, replace it if they
+        // fit better by more than kPairChi2 (test_sea_line_pair.py, one channel,
+        // lines 0.94 bins below and 0.76 above f0: the first settled 0.14 bins off its
+        // frequency, its dither-sideband columns took part of the other line, which was never
+        // found, 24700" off with a sigma of 2500"). Uses the periodogram of the residual before
+        // the line (count searchable bins).
+        auto walked = [&](int n_before, double f_hat, double eta, size_t count) {
+            if (!(n_before - n_declared + 2 <= cfg.max_lines && P + kLineColumns <= kMaxSeaRegressors)) return;
+            double single[kMaxSeaLines];
+            std::memcpy(single, lines, sizeof(double) * static_cast<size_t>(n_lines));
+            const double f_pair = pair_partner(f_hat, eta, count);
+            lines[n_before] = f_hat;
+            const bool ok = std::isfinite(f_pair) && kept(f_pair, lines, n_before + 1);
+            lines[n_before] = single[n_before];
+            ErrorSlot quiet;
+            if (!ok || wls(P, y, beta, false, quiet) != GYROCAL_OK) return;
+            const double rss_single = weighted_rss(rec, y, P);
+            lines[n_before] = f_hat;
+            lines[n_before + 1] = f_pair;
+            n_lines = n_before + 2;
+            P += kLineColumns;
+            add_line(n_before);
+            add_line(n_before + 1);
+            if (refine(n_declared, quiet) == GYROCAL_OK && wls(P, y, beta, false, quiet) == GYROCAL_OK) {
+                const double rss_pair = weighted_rss(rec, y, P);
+                const double s2 = rss_pair / static_cast<double>(std::max<int64_t>(n_good - P, 1));
+                if ((rss_single - rss_pair) / s2 > kPairChi2) return;
+            }
+            n_lines = n_before + 1;
+            P -= kLineColumns;
+            std::memcpy(lines, single, sizeof(double) * static_cast<size_t>(n_lines));
+            for (int l = n_declared; l < n_lines; ++l) add_line(l);
+        };
         double *e = e_.data();
         double *s = s_.data();
         bool just_added = false;
@@ -853,7 +910,11 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             P += kLineColumns;
             add_line(n_lines - 1);
             ErrorSlot quiet;  // a line that does not fit is not an error of the result
-            if (refine(n_lines - 1, quiet) != GYROCAL_OK) {
+            if (refine(n_lines - 1, quiet) == GYROCAL_OK) {
+                if (std::fabs(lines[n_lines - 1] - f_hat) > kPairWalk / T_rec_ &&
+                    std::fabs(f_hat - 1.0 / T0) <= kPairWidth / T_rec_)
+                    walked(n_lines - 1, f_hat, eta, count);
+            } else {
                 // Two close lines whose merged peak placed the first found between them: the
                 // new one, refined alone, walks onto it. Refine every found line together, the
                 // new one from its peak (sea_lines seed 31 east: the vertical gyro's heading
@@ -862,17 +923,42 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                 add_line(n_lines - 1);
                 if (refine(n_declared, quiet) != GYROCAL_OK) {
                     // Not separable from the columns already there: drop the line, the others
-                    // where they were. The peak is structure beside a strong line that no line
-                    // of its own explains, and the search picks the largest power, not the
-                    // most significant: a strong line elsewhere can wait behind it (sea_lines
-                    // seed 70 north, the vertical gyro's 0.062 Hz heading line, 5.1" off with
-                    // a sigma of 14"). Go past it, but only to a more significant peak: going
-                    // on to any peak took the dither line's own leakage for lines (sea_lines
-                    // seeds 0-39: the vertical couplings' RMS 0.09" -> 7.8").
+                    // where they were.
                     --n_lines;
                     P -= kLineColumns;
                     std::memcpy(lines, before, sizeof(double) * static_cast<size_t>(n_lines));
                     for (int l = n_declared; l < n_lines; ++l) add_line(l);
+                    // A second line not found yet beside it can be what pulls it away: two
+                    // strong lines straddling f0 within a bin of it, each walking into the
+                    // spacing rule with the other absent (sea_lines seed 105 north: the
+                    // vertical gyro had no line of its own, 1497" off with a sigma of 319").
+                    // Refine the two together, with every found line.
+                    if (n_lines - n_declared + 2 <= cfg.max_lines && P + 2 * kLineColumns <= kMaxSeaRegressors) {
+                        const double f_pair = pair_partner(f_hat, eta, count);
+                        lines[n_lines] = f_hat;
+                        if (std::isfinite(f_pair) && kept(f_pair, lines, n_lines + 1)) {
+                            lines[n_lines + 1] = f_pair;
+                            n_lines += 2;
+                            P += 2 * kLineColumns;
+                            add_line(n_lines - 2);
+                            add_line(n_lines - 1);
+                            if (refine(n_declared, quiet) == GYROCAL_OK) {
+                                just_added = true;
+                                continue;
+                            }
+                            n_lines -= 2;
+                            P -= 2 * kLineColumns;
+                            std::memcpy(lines, before, sizeof(double) * static_cast<size_t>(n_lines));
+                            for (int l = n_declared; l < n_lines; ++l) add_line(l);
+                        }
+                    }
+                    // Then the peak is structure beside a strong line that no line of its own
+                    // explains, and the search picks the largest power, not the most
+                    // significant: a strong line elsewhere can wait behind it (sea_lines seed
+                    // 70 north, the vertical gyro's 0.062 Hz heading line, 5.1" off with a
+                    // sigma of 14"). Go past it, but only to a more significant peak: going on
+                    // to any peak took the dither line's own leakage for lines (sea_lines seeds
+                    // 0-39: the RMS over channel z's couplings 0.09" -> 7.8").
                     if (n_passed >= kMaxPassedPeaks || !(mu > 0.0)) break;
                     passed[n_passed++] = f_hat;
                     bar = std::fmax(bar, peak / mu);

@@ -245,12 +245,54 @@ static void test_one_channel_line_search(void) {
     signal_free(&d);
 }
 
+/* Two strong lines straddling f0 on one channel (10 Hz, 31 periods, 1e-5 rad/s white noise):
+ * 1.2e-2 and 1e-2 rad/s at 0.94 bins below and 0.76 above f0. Refined with the other absent,
+ * the first line found either walks into the spacing rule around f0 (phases 2.78, 2.04 rad: no
+ * line at all, 7000" off with a sigma of 19000") or settles off its frequency (phases 0, 1.57:
+ * its dither-sideband columns fit part of the other line, which was never found, 24700" off
+ * with a sigma of 2500"). The line is now tried with its partner, the largest significant peak
+ * within 4 bins, and both are found (tests/python/test_sea_line_pair.py; the whole phase grid in
+ * bench/line_pair_phases.py). */
+static void test_two_lines_straddling_f0_are_found_as_a_pair(void) {
+    const double phases[4][2] = {{2.78, 2.04}, {0.0, 1.57}, {0.0, 0.0}, {4.71, 0.79}};
+    const double T = 620.0, f0 = 0.05;
+    const double f1 = f0 - 0.94 / T, f2 = f0 + 0.76 / T;
+    for (int c = 0; c < 4; ++c) {
+        signal_spec s;
+        signal_default(&s);
+        s.fs = 10.0;
+        s.duration_s = T;
+        s.coupling[0] = kCoupling[0];
+        s.noise[0] = 1e-5;
+        s.seed = 3 + (unsigned)c;
+        signal_data d = signal_make(&s);
+        for (size_t m = 0; m < d.n; ++m)
+            d.gyro[3 * m] += 1.2e-2 * cos(2.0 * M_PI * f1 * d.t[m] + phases[c][0]) +
+                             1.0e-2 * cos(2.0 * M_PI * f2 * d.t[m] + phases[c][1]);
+        gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
+        cfg.sample_rate_hz = 10.0;
+        cfg.settle_s = 0.0;
+        cfg.channels = 1;
+        gyrocal_estimator *e = NULL;
+        CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_OK);
+        CHECK_STATUS(gyrocal_estimator_push(e, d.n, d.t, 1, d.dither, 1, d.gyro, 3, 1), GYROCAL_OK);
+        gyrocal_dither_result r;
+        CHECK_STATUS(gyrocal_estimator_result(e, &r), GYROCAL_OK);
+        CHECK(has_line(&r, 0, f1, 0.01 / T) && has_line(&r, 0, f2, 0.01 / T), "straddling pair: both lines found");
+        CHECK_CLOSE(r.coupling[0], s.coupling[0], 0.0, 3.0 * r.coupling_std[0], "straddling pair: within 3 sigma");
+        CHECK(r.coupling_std[0] < 20.0 * ARCSEC, "straddling pair: a useful sigma");
+        gyrocal_estimator_destroy(e);
+        signal_free(&d);
+    }
+}
+
 int main(void) {
     test_one_channel_line_search();
     test_undeclared_line_is_found_and_removed();
     test_line_close_to_the_dither_frequency_is_found();
     test_two_close_lines_below_the_dither_frequency();
     test_two_strong_lines_whose_peaks_merge();
+    test_two_lines_straddling_f0_are_found_as_a_pair();
     test_kinematic_product_removes_the_tilted_vertical_rate();
     test_record_past_max_record_s_is_the_plain_fit();
     return gyrocal_test_finish("test_estimator_sea");

@@ -275,6 +275,27 @@ def test_c_equals_reference_where_merged_peaks_are_refined_together():
     assert c.flags == r.flags
 
 
+def test_c_equals_reference_where_two_lines_are_refined_as_a_pair():
+    # sea_lines seed 105, north: the vertical gyro's heading lines 0.94 bins below and 0.76
+    # above f0 are not separable one at a time; both codes must try the first peak with the
+    # same partner and keep the pair, and later try another peak with a partner and fail
+    # (docs/estimators.md, "Line search", step 7).
+    exp = sim.simulate("sea_lines", seed=105, duration_s=600.0).experiments[1]
+    c, r = run_both(exp, "ls")
+    for f in (0.04850, 0.05126):
+        assert any(abs(x - f) < 1e-4 for x in c.lines_hz[2]), sorted(c.lines_hz[2])
+    # Ill-conditioned: the reference alone moves by 4.1e-10 of the vertical coupling and 1.2e-7
+    # of the y one (1.1e-6 of its std) when its input moves by 4 ulps (reference_jitter.py); C
+    # is 1.2e-9 and 6.7e-8 from it. C must agree with it as well as it agrees with itself.
+    c_tol, s_rtol, _ = reference_jitter.bounds(
+        reference.EstimatorConfig(**estimator_options(exp, "ls")), exp.t, exp.dither, exp.gyro,
+        c, r, 1e-10 * np.maximum(np.abs(r.coupling), 1e-4), 1e-6)
+    assert_close(c.coupling, r.coupling, 1.0, "coupling", scale=c_tol)
+    assert_close(c.quadrature, r.quadrature, 1e-11, "quadrature", scale=np.ones(3))
+    assert_close(c.coupling_std, r.coupling_std, 1.0, "coupling_std", scale=s_rtol * np.abs(r.coupling_std))
+    assert c.flags == r.flags
+
+
 def test_c_equals_reference_where_the_search_passes_over_a_peak():
     # sea_lines seed 70, north: the vertical gyro's peak 1.3 bins above its 0.1611 Hz heading
     # line is not separable; both codes must pass over it to the more significant 0.0621 Hz

@@ -16,7 +16,11 @@ session (600 s, nothing declared) where the estimator used to be many sigma off:
   is refined together with it);
 - seed 70, pitch dither (north): a peak beside a heading line that could not be separated
   stopped the search before a stronger heading line: 5.1" off with a sigma of 14" (the search
-  now goes past such a peak to a more significant one).
+  now goes past such a peak to a more significant one);
+- seed 105, pitch dither (north): heading lines 0.94 bins below and 0.76 bins above f0 (2.3 and
+  1.8 deg); each pulls the other away when refined alone, so the vertical gyro found no line of
+  its own, took the other channels' (not as well measured) frequencies, and was 1497" off with a
+  sigma of 319" (a peak that is not separable is now tried with a partner beside it).
 """
 from __future__ import annotations
 
@@ -137,3 +141,25 @@ def test_a_peak_that_is_not_separable_does_not_hide_a_stronger_line_behind_it():
     assert np.all(np.abs(err) < 1.0), (err, sd)
     assert np.all(np.abs(err) < 3.0 * sd), (err, sd)
     assert np.all(sd < 0.6), (err, sd)
+
+
+def test_two_lines_straddling_f0_are_refined_as_a_pair():
+    # sea_lines seed 105 north (pitch dither): the vertical gyro's heading lines at 0.04850 and
+    # 0.05126 Hz, 0.94 bins below and 0.76 bins above f0. The first peak, refined alone (the
+    # other line absent) and then with every found line (none), walks into the spacing rule;
+    # the second was never more significant than it, and the vertical gyro ended with no line
+    # of its own: the lines other channels measured (0.04849 and 0.05123 Hz, without their
+    # frequency columns) left the heading's misfit at f0, 1497" off with a sigma of 319". A
+    # peak that is not separable is now refined together with the largest significant peak
+    # within 4 Rayleigh bins of it (docs/estimators.md, "Line search", step 7).
+    session = sim.simulate("sea_lines", seed=105, duration_s=600)
+    exp = session.experiments[1]
+    assert exp.dither_axis == "x" and exp.psi_deg == 0.0
+    r, err, sd = calibrate_experiment(session, exp)
+    lines = np.asarray(r.lines_hz[2])
+    for f in sorted(exp.sea["heading"]["freq_hz"])[:2]:     # the two beside f0
+        assert np.min(np.abs(lines - f)) < 1e-5, (f, sorted(lines))
+    assert np.all(np.abs(err) < 3.0 * sd), (err, sd)
+    # measured: the vertical gyro 0.99" off with a sigma of 1.41"
+    assert np.all(np.abs(err) < 2.0), (err, sd)
+    assert sd[2] < 3.0, (err, sd)

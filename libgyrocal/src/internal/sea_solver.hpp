@@ -33,6 +33,15 @@ constexpr double kRefineTol = 1e-9;
 // with a band of this many line spacings max(0.01 f0, 1/T_rec) either side excluded.
 constexpr int kMaxPassedPeaks = 2;
 constexpr double kPassedWidth = 2.0;
+// A new line that is not separable, or (within kPairWidth Rayleigh bins of f0) that walks more
+// than kPairWalk Rayleigh bins from its peak when refined, is tried with a partner: the largest
+// searchable peak within kPairWidth Rayleigh bins (kPairWidth / T_rec) of it that passes the
+// threshold (step 7). A walked line's pair replaces it if its fit is better by more than
+// kPairChi2, the 99 % point of chi-square with 8 degrees of freedom (the partner's columns;
+// scipy.stats.chi2.ppf(0.99, 8)).
+constexpr double kPairWidth = 4.0;
+constexpr double kPairWalk = 0.05;
+constexpr double kPairChi2 = 20.090235029663233;
 constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
 // The common columns are evaluated at the dither frequency the dither angle measures, found
@@ -181,6 +190,11 @@ private:
                                 int n_passed = 0);
     // The background mu around f over the searchable bins idx_[0..count) (step 4).
     double background(double f, size_t count);
+    // The partner of a new line at f_hat that is not separable or walked (step 7), Hz, or NaN
+    // if no bin within kPairWidth / T_rec of it passes the threshold eta. Reads the
+    // periodogram of the last residual_periodogram call (count searchable bins) and compacts
+    // idx_ to the bins f_hat's line leaves searchable.
+    double pair_partner(double f_hat, double eta, size_t count);
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
     // lines[0..n_lines) other than lines[skip].
     bool kept(double f, const double *lines, int n_lines, int skip = -1) const;

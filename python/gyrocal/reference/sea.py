@@ -41,6 +41,14 @@ REFINE_TOL = 1e-9
 #: band excluded around each, in units of the line spacing max(0.01 f0, 1/T_rec).
 MAX_PASSED = 2
 PASSED_WIDTH = 2.0
+#: A new line that is not separable, or (within PAIR_WIDTH Rayleigh bins of f0) that walks more
+#: than PAIR_WALK Rayleigh bins from its peak when refined, is tried with a partner: the largest
+#: searchable peak within PAIR_WIDTH Rayleigh bins of it that passes the threshold. A walked
+#: line's pair replaces it if its fit is better by more than PAIR_CHI2, the 99 % point of
+#: chi-square with 8 degrees of freedom (the partner's columns; scipy.stats.chi2.ppf(0.99, 8)).
+PAIR_WIDTH = 4.0
+PAIR_WALK = 0.05
+PAIR_CHI2 = 20.090235029663233
 #: Columns of a line whose frequency another channel measured: no u c, u s (docs, "Lines
 #: shared between channels").
 FIXED_LINE_COLUMNS = 6
@@ -433,6 +441,22 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         # J(f) (step 6)
         return _dft_power(sres, tau, f)
 
+    def partner(P, sres, lines, passed, f_hat, eta, n_cols, n_found):
+        # the partner of a peak at f_hat that is not separable (step 7): the largest searchable
+        # peak (f_hat's band excluded) within PAIR_WIDTH / T_rec of it, if it passes the
+        # threshold and two more lines fit; its frequency as step 6
+        if n_found + 2 > config.max_lines or n_cols + 2 * LINE_COLUMNS > MAX_SEA_REGRESSORS:
+            return None
+        idx = searchable(lines + [f_hat], passed)
+        near = idx[np.abs(freqs[idx] - f_hat) <= PAIR_WIDTH / T_rec]
+        if near.size == 0:
+            return None
+        k = int(near[np.argmax(P[near])])
+        if not P[k] > eta * background(P, idx, freqs[k]):
+            return None
+        f = _golden_max(lambda x: line_power(sres, x), freqs[k] - df_fine, freqs[k] + df_fine)
+        return f if _kept(f, config, f_top, lines + [f_hat], excl, guard, guard_dc) else None
+
     def line_significant(e, lines, f, eta):
         # the search's periodogram test of the residual e, at a given frequency f
         idx = searchable(lines)
@@ -540,6 +564,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                           sigma2=sigma2, bias=bias, lines_hz=found, n_regressors=X.shape[1],
                           tilt=tilt)
 
+    n_good = int(np.count_nonzero(bt.good))
     channels = []
     lent_at = []    # per channel: ((lender, 0 rate | 1 angle), column) of its lent columns
     finals = []
@@ -607,6 +632,34 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                     break       # converged (or nothing moves)
             return X
 
+        def rss_of(X):
+            beta = _Wls(X, v).solve(y)
+            e = np.where(bt.good, y - X @ beta, 0.0)
+            return float(np.sum(v * e * e))
+
+        def walked(X, before, f_hat, P, sres, passed, eta):
+            # a new line that walked off its peak when refined alone was pulled by something
+            # not modelled beside it (docs, step 7): with a partner, refined with every found
+            # line, if that fits better by more than PAIR_CHI2; returns the design taken
+            pair = partner(P, sres, before, passed, f_hat, eta, X.shape[1] - LINE_COLUMNS,
+                           len(before) - n_declared)
+            if pair is None:
+                return X
+            single = list(lines)
+            rss_single = rss_of(X)
+            lines[:] = before + [f_hat, pair]
+            try:
+                Xp = refine(design(), n_declared)
+                rss_pair = rss_of(Xp)
+            except InsufficientDataError:
+                lines[:] = single
+                return X
+            s2 = rss_pair / max(n_good - Xp.shape[1], 1)
+            if (rss_single - rss_pair) / s2 > PAIR_CHI2:
+                return Xp
+            lines[:] = single
+            return X
+
         X = design()
         if lines:
             X = refine(X, 0)
@@ -649,6 +702,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             lines.append(f_hat)
             try:
                 X = refine(design(), len(lines) - 1)
+                if abs(lines[-1] - f_hat) > PAIR_WALK / T_rec and abs(f_hat - f0) <= PAIR_WIDTH / T_rec:
+                    X = walked(X, before, f_hat, P, sres, passed, eta)
             except InsufficientDataError:
                 # two close lines whose merged peak placed the first found between them: the new
                 # one, refined alone, walks onto it. Every found line together, the new one from
@@ -662,6 +717,19 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                 except InsufficientDataError:
                     lines[:] = before
                     X = design()
+                    # a second line not found yet beside it (sea_lines seed 105 north): the
+                    # two refined together (docs, step 7)
+                    pair = partner(P, sres, lines, passed, f_hat, eta, X.shape[1],
+                                   len(lines) - n_declared)
+                    if pair is not None:
+                        lines[:] = before + [f_hat, pair]
+                        try:
+                            X = refine(design(), n_declared)
+                            just_added = True
+                            continue
+                        except InsufficientDataError:
+                            lines[:] = before
+                            X = design()
                     if len(passed) >= MAX_PASSED or not mu > 0.0:
                         break
                     passed.append(f_hat)
@@ -693,7 +761,6 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
 
     # lines shared between channels (docs), each channel against the others' first-stage lines
     if config.max_lines > 0 and nch > 1:
-        n_good = int(np.count_nonzero(bt.good))
         shared = {i: share(i) for i in range(nch) if floor_ch[i] > 0}
         for i, new in shared.items():
             if new is not None:
