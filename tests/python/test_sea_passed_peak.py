@@ -9,8 +9,12 @@ power than a sideband but far more significant against its own background (about
 the threshold against the sidebands' 140-210 times).
 
 Truth: the coupling put in, and B's frequency. The search used to stop at the first sideband
-and never found B, whose leakage moved the coupling by 40-50" with a useless sigma of 835". It
-now passes over a peak that is not separable, to a more significant one.
+and never found B, whose leakage moved the coupling by 40-50" with a useless sigma of 835". The
+fifteenth round passed over a peak that is not separable, to a more significant one: B found,
+the sidebands left in the residual (a sigma of 25"). Since the sixteenth, a peak that is not
+separable alone is first tried with its partner, the largest significant peak within 4 bins:
+here the other sideband. The two are separable together, so A's sidebands are modelled as a
+pair of lines, B is still found, and the sigma is 3.0-3.2" (seeds 0-3).
 """
 from __future__ import annotations
 
@@ -56,11 +60,11 @@ def test_a_line_behind_a_peak_that_is_not_separable_is_found(seed):
     assert np.min(np.abs(lines - LINE_A[1])) < 0.1 / T, lines
     # B is found, where it is (the old search stopped before it: lines were [0.1599])
     assert np.min(np.abs(lines - LINE_B[1])) < 0.1 / T, lines
-    # neither sideband was taken as a line of its own
+    # A's sidebands are modelled: a line within a bin of each
     for side in (LINE_A[1] - 1.3 / T, LINE_A[1] + 1.3 / T):
-        assert np.min(np.abs(lines - side)) > 0.5 / T, lines
+        assert np.min(np.abs(lines - side)) < 1.0 / T, lines
     err = (r.coupling[0] - COUPLING) / ARCSEC
     sd = r.coupling_std[0] / ARCSEC
     assert abs(err) < 4.0 * sd, (err, sd)
-    # 25" measured (A's sidebands, not modelled, stay in the noise estimate); 835" without B
-    assert sd < 100.0, (err, sd)
+    # 3.0-3.2" measured; 25" with the sidebands left in the residual, 835" without B
+    assert sd < 10.0, (err, sd)
