@@ -835,6 +835,37 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             st = refine(0, slot);
             if (st != GYROCAL_OK) return st;
         }
+        // Lines[0..n_saved) from saved, the found ones' columns rebuilt: undoes a trial.
+        auto restore_lines = [&](const double *saved, int n_saved) {
+            n_lines = n_saved;
+            P = Pb + kLineColumns * n_saved;
+            std::memcpy(lines, saved, sizeof(double) * static_cast<size_t>(n_saved));
+            for (int l = n_declared; l < n_lines; ++l) add_line(l);
+        };
+        // The partner (Hz) of a new line at f_hat after lines[0..n_before), if two more lines
+        // are allowed and it keeps the spacing rule with f_hat among them; NaN otherwise. Uses
+        // the periodogram of the residual before the line (count searchable bins).
+        auto partner_of = [&](int n_before, double f_hat, double eta, size_t count) -> double {
+            if (!(n_before - n_declared + 2 <= cfg.max_lines &&
+                  Pb + kLineColumns * (n_before + 2) <= kMaxSeaRegressors))
+                return NAN;
+            const double f_pair = pair_partner(f_hat, eta, count);
+            const double was = lines[n_before];
+            lines[n_before] = f_hat;
+            const bool ok = std::isfinite(f_pair) && kept(f_pair, lines, n_before + 1);
+            lines[n_before] = was;
+            return ok ? f_pair : NAN;
+        };
+        // Lines[0..n_before), f_hat and its partner, every found line refined together.
+        auto refine_pair = [&](int n_before, double f_hat, double f_pair, ErrorSlot &where) {
+            lines[n_before] = f_hat;
+            lines[n_before + 1] = f_pair;
+            n_lines = n_before + 2;
+            P = Pb + kLineColumns * n_lines;
+            add_line(n_before);
+            add_line(n_before + 1);
+            return refine(n_declared, where);
+        };
         // A new line at f_hat (lines[n_before], after the n_before lines before it), within
         // kPairWidth bins of f0, that walked more than kPairWalk bins off its peak when refined
         // alone: something not modelled beside it pulled it, and beside f0 its misfit is read
@@ -843,34 +874,21 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
         // fit better by more than kPairChi2 (test_sea_line_pair.py, one channel,
         // lines 0.94 bins below and 0.76 above f0: the first settled 0.14 bins off its
         // frequency, its dither-sideband columns took part of the other line, which was never
-        // found, 24700" off with a sigma of 2500"). Uses the periodogram of the residual before
-        // the line (count searchable bins).
+        // found, 24700" off with a sigma of 2500").
         auto walked = [&](int n_before, double f_hat, double eta, size_t count) {
-            if (!(n_before - n_declared + 2 <= cfg.max_lines && P + kLineColumns <= kMaxSeaRegressors)) return;
+            const double f_pair = partner_of(n_before, f_hat, eta, count);
+            ErrorSlot quiet;
+            if (!std::isfinite(f_pair) || wls(P, y, beta, false, quiet) != GYROCAL_OK) return;
+            const double rss_single = weighted_rss(rec, y, P);
             double single[kMaxSeaLines];
             std::memcpy(single, lines, sizeof(double) * static_cast<size_t>(n_lines));
-            const double f_pair = pair_partner(f_hat, eta, count);
-            lines[n_before] = f_hat;
-            const bool ok = std::isfinite(f_pair) && kept(f_pair, lines, n_before + 1);
-            lines[n_before] = single[n_before];
-            ErrorSlot quiet;
-            if (!ok || wls(P, y, beta, false, quiet) != GYROCAL_OK) return;
-            const double rss_single = weighted_rss(rec, y, P);
-            lines[n_before] = f_hat;
-            lines[n_before + 1] = f_pair;
-            n_lines = n_before + 2;
-            P += kLineColumns;
-            add_line(n_before);
-            add_line(n_before + 1);
-            if (refine(n_declared, quiet) == GYROCAL_OK && wls(P, y, beta, false, quiet) == GYROCAL_OK) {
+            if (refine_pair(n_before, f_hat, f_pair, quiet) == GYROCAL_OK &&
+                wls(P, y, beta, false, quiet) == GYROCAL_OK) {
                 const double rss_pair = weighted_rss(rec, y, P);
                 const double s2 = rss_pair / static_cast<double>(std::max<int64_t>(n_good - P, 1));
                 if ((rss_single - rss_pair) / s2 > kPairChi2) return;
             }
-            n_lines = n_before + 1;
-            P -= kLineColumns;
-            std::memcpy(lines, single, sizeof(double) * static_cast<size_t>(n_lines));
-            for (int l = n_declared; l < n_lines; ++l) add_line(l);
+            restore_lines(single, n_before + 1);
         };
         double *e = e_.data();
         double *s = s_.data();
@@ -924,33 +942,20 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                 if (refine(n_declared, quiet) != GYROCAL_OK) {
                     // Not separable from the columns already there: drop the line, the others
                     // where they were.
-                    --n_lines;
-                    P -= kLineColumns;
-                    std::memcpy(lines, before, sizeof(double) * static_cast<size_t>(n_lines));
-                    for (int l = n_declared; l < n_lines; ++l) add_line(l);
+                    const int n_before = n_lines - 1;
+                    restore_lines(before, n_before);
                     // A second line not found yet beside it can be what pulls it away: two
                     // strong lines straddling f0 within a bin of it, each walking into the
                     // spacing rule with the other absent (sea_lines seed 105 north: the
                     // vertical gyro had no line of its own, 1497" off with a sigma of 319").
                     // Refine the two together, with every found line.
-                    if (n_lines - n_declared + 2 <= cfg.max_lines && P + 2 * kLineColumns <= kMaxSeaRegressors) {
-                        const double f_pair = pair_partner(f_hat, eta, count);
-                        lines[n_lines] = f_hat;
-                        if (std::isfinite(f_pair) && kept(f_pair, lines, n_lines + 1)) {
-                            lines[n_lines + 1] = f_pair;
-                            n_lines += 2;
-                            P += 2 * kLineColumns;
-                            add_line(n_lines - 2);
-                            add_line(n_lines - 1);
-                            if (refine(n_declared, quiet) == GYROCAL_OK) {
-                                just_added = true;
-                                continue;
-                            }
-                            n_lines -= 2;
-                            P -= 2 * kLineColumns;
-                            std::memcpy(lines, before, sizeof(double) * static_cast<size_t>(n_lines));
-                            for (int l = n_declared; l < n_lines; ++l) add_line(l);
+                    const double f_pair = partner_of(n_before, f_hat, eta, count);
+                    if (std::isfinite(f_pair)) {
+                        if (refine_pair(n_before, f_hat, f_pair, quiet) == GYROCAL_OK) {
+                            just_added = true;
+                            continue;
                         }
+                        restore_lines(before, n_before);
                     }
                     // Then the peak is structure beside a strong line that no line of its own
                     // explains, and the search picks the largest power, not the most
@@ -975,10 +980,7 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             double saved[kMaxSeaLines];
             std::memcpy(saved, lines, sizeof(double) * static_cast<size_t>(n_lines));
             ErrorSlot quiet;
-            if (refine(n_declared, quiet) != GYROCAL_OK) {
-                std::memcpy(lines, saved, sizeof(double) * static_cast<size_t>(n_lines));
-                for (int l = n_declared; l < n_lines; ++l) add_line(l);
-            }
+            if (refine(n_declared, quiet) != GYROCAL_OK) restore_lines(saved, n_lines);
         }
         // Final fit with the inverse, its residual, and the noise from batch projections.
         st = finish_channel(rec, y, P, nb, B, ch, slot);
