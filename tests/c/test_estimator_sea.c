@@ -233,15 +233,11 @@ static void test_one_channel_line_search(void) {
     signal_data d = signal_make(&s);
     gyrocal_estimator_config cfg = signal_config(GYROCAL_METHOD_LS);
     cfg.channels = 1;
-    gyrocal_estimator *e = NULL;
-    CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_OK);
-    CHECK_STATUS(gyrocal_estimator_push(e, d.n, d.t, 1, d.dither, 1, d.gyro, 3, 1), GYROCAL_OK);
     gyrocal_dither_result r;
-    CHECK_STATUS(gyrocal_estimator_result(e, &r), GYROCAL_OK);
+    CHECK_STATUS(signal_run(&cfg, &d, &r), GYROCAL_OK);
     CHECK(r.n_lines[0] >= 1 && fabs(r.lines_hz[0][0] - s.dist_hz) < 1e-5, "the line found on one channel");
     CHECK_CLOSE(r.coupling[0], s.coupling[0], 0.0, 4.0 * r.coupling_std[0], "one channel within 4 sigma");
     CHECK(!(r.flags & GYROCAL_FLAG_SEA_OFF), "the sea stage ran");
-    gyrocal_estimator_destroy(e);
     signal_free(&d);
 }
 
@@ -273,15 +269,11 @@ static void test_two_lines_straddling_f0_are_found_as_a_pair(void) {
         cfg.sample_rate_hz = 10.0;
         cfg.settle_s = 0.0;
         cfg.channels = 1;
-        gyrocal_estimator *e = NULL;
-        CHECK_STATUS(gyrocal_estimator_create(&cfg, &e), GYROCAL_OK);
-        CHECK_STATUS(gyrocal_estimator_push(e, d.n, d.t, 1, d.dither, 1, d.gyro, 3, 1), GYROCAL_OK);
         gyrocal_dither_result r;
-        CHECK_STATUS(gyrocal_estimator_result(e, &r), GYROCAL_OK);
+        CHECK_STATUS(signal_run(&cfg, &d, &r), GYROCAL_OK);
         CHECK(has_line(&r, 0, f1, 0.01 / T) && has_line(&r, 0, f2, 0.01 / T), "straddling pair: both lines found");
         CHECK_CLOSE(r.coupling[0], s.coupling[0], 0.0, 3.0 * r.coupling_std[0], "straddling pair: within 3 sigma");
         CHECK(r.coupling_std[0] < 20.0 * ARCSEC, "straddling pair: a useful sigma");
-        gyrocal_estimator_destroy(e);
         signal_free(&d);
     }
 }
