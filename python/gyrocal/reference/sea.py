@@ -637,6 +637,17 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             e = np.where(bt.good, y - X @ beta, 0.0)
             return float(np.sum(v * e * e))
 
+        def refine_pair(before, f_hat, pair):
+            # the lines before, a new one at f_hat and its partner, every found line refined
+            # together (docs, step 7): the design, or None and the lines before restored if
+            # they are not separable
+            lines[:] = before + [f_hat, pair]
+            try:
+                return refine(design(), n_declared)
+            except InsufficientDataError:
+                lines[:] = before
+                return None
+
         def walked(X, before, f_hat, P, sres, passed, eta):
             # a new line that walked off its peak when refined alone was pulled by something
             # not modelled beside it (docs, step 7): with a partner, refined with every found
@@ -647,16 +658,15 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                 return X
             single = list(lines)
             rss_single = rss_of(X)
-            lines[:] = before + [f_hat, pair]
-            try:
-                Xp = refine(design(), n_declared)
-                rss_pair = rss_of(Xp)
-            except InsufficientDataError:
-                lines[:] = single
-                return X
-            s2 = rss_pair / max(n_good - Xp.shape[1], 1)
-            if (rss_single - rss_pair) / s2 > PAIR_CHI2:
-                return Xp
+            Xp = refine_pair(before, f_hat, pair)
+            if Xp is not None:
+                try:
+                    rss_pair = rss_of(Xp)
+                    s2 = rss_pair / max(n_good - Xp.shape[1], 1)
+                    if (rss_single - rss_pair) / s2 > PAIR_CHI2:
+                        return Xp
+                except InsufficientDataError:
+                    pass
             lines[:] = single
             return X
 
@@ -721,15 +731,11 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                     # two refined together (docs, step 7)
                     pair = partner(P, sres, lines, passed, f_hat, eta, X.shape[1],
                                    len(lines) - n_declared)
-                    if pair is not None:
-                        lines[:] = before + [f_hat, pair]
-                        try:
-                            X = refine(design(), n_declared)
-                            just_added = True
-                            continue
-                        except InsufficientDataError:
-                            lines[:] = before
-                            X = design()
+                    Xp = None if pair is None else refine_pair(before, f_hat, pair)
+                    if Xp is not None:
+                        X = Xp
+                        just_added = True
+                        continue
                     if len(passed) >= MAX_PASSED or not mu > 0.0:
                         break
                     passed.append(f_hat)
