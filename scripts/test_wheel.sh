@@ -34,7 +34,17 @@ fi
 "$work/venv/bin/python" -m pip install --quiet "${wheel}[test]"
 cd "$work"
 set +e
-"$work/venv/bin/python" -m pytest -q -p no:cacheprovider -n auto --dist worksteal "$root/tests/python"
+# Not the whole suite: scripts/test.sh (CI's first step) ran it on the same sources. The wheel
+# differs from that build in its Eigen (cmeel-eigen), its build driver (scikit-build-core)
+# and the files it ships, so what runs here is: every module installed and importable, the
+# version and licence metadata (test_packaging), the bindings and the headers' constants, the
+# high-level API and the CLI with its demo, the calibration image, and the C estimator against
+# the numpy reference at 1e-10 on the native dispatch path (test_cross_check). The ISA
+# reruns of the cross-check (test_cross_check_isa, ~6 min here) stay in test.sh only.
+tests=(test_packaging.py test_single_source.py test_bindings.py test_api.py test_cli.py
+       test_calibration_image.py test_cross_check.py)
+"$work/venv/bin/python" -m pytest -q -p no:cacheprovider -n auto --dist worksteal \
+    "${tests[@]/#/$root/tests/python/}"
 status=$?
 set -e
 [ "$status" -ne 5 ] || { echo "pytest collected no tests: that is a failure here" >&2; exit 1; }

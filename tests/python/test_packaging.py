@@ -1,5 +1,5 @@
-"""Packaging: one version number (the C header's) everywhere, the licence shipped, and the
-console entry points."""
+"""Packaging: one version number (the C header's) everywhere, the licence shipped, the
+console entry points, and every module of the source tree installed."""
 from __future__ import annotations
 
 import importlib.metadata
@@ -49,3 +49,22 @@ def test_python_dash_m_gyrocal_runs_the_cli():
     r = subprocess.run([sys.executable, "-m", "gyrocal", "calibrate"], capture_output=True,
                        text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_every_module_of_the_source_tree_is_installed_and_imports():
+    # The wheel step of CI runs only the tests that depend on how the package was built and
+    # shipped (scripts/test_wheel.sh), so a module left out of the wheel must fail here
+    # rather than in a test that no longer runs against it.  In a source-tree run the two
+    # trees are the same directory and the check reduces to importing every module.
+    source = ROOT / "python" / "gyrocal"
+    installed = pathlib.Path(gyrocal.__file__).resolve().parent
+
+    def files(tree: pathlib.Path) -> set[str]:
+        return {p.relative_to(tree).as_posix() for p in tree.rglob("*")
+                if p.suffix in (".py", ".pyi", ".typed") and "__pycache__" not in p.parts}
+    missing = files(source) - files(installed)
+    assert not missing, f"not installed from {source}: {sorted(missing)}"
+    for rel in sorted(files(installed)):
+        if rel.endswith(".py") and not rel.endswith("__main__.py"):
+            name = ("gyrocal." + rel[:-3].replace("/", ".")).removesuffix(".__init__")
+            importlib.import_module(name)
