@@ -1,6 +1,7 @@
 """Per-coupling errors of the C estimator on simulated seas, against the simulator's truth.
 
-    python bench/sea_couplings.py SCENARIO FIRST_SEED END_SEED [--no-priors] [-o OUT.jsonl]
+    python bench/sea_couplings.py SCENARIO FIRST_SEED END_SEED [--no-priors] [--duration S]
+                                  [--set KEY=VALUE ...] [-o OUT.jsonl]
     python bench/sea_couplings.py --compare BEFORE.jsonl AFTER.jsonl
 
 The first form runs ``DitherEstimator`` (with the plan's coupling priors, as ``calibrate``
@@ -8,8 +9,10 @@ gives them, unless ``--no-priors``) on every experiment of seeds ``FIRST_SEED ..
 optionally writes one JSON line per experiment (couplings, stds, truth), and prints, for the
 horizontal and the vertical couplings apart (the dither-axis channel, whose coupling is a scale
 factor, left out): their count, RMS error, largest error, the share within 2 sigma and the
-median sigma, in arcsec. The second compares two such files of the same records: how many
-couplings are bitwise the same, and the largest moves in sigmas.
+median sigma, in arcsec; then, over both, the RMS of error/sigma, the share within 2 sigma and
+the largest |error|/sigma (about 1, 95 % and 3 where sigma is honest). ``--duration`` and
+``--set`` are the simulator's, as in ``gyrocal montecarlo``. The second compares two such files
+of the same records: how many couplings are bitwise the same, and the largest moves in sigmas.
 
 This is the per-coupling view of ``gyrocal montecarlo`` (which reports the solved angles).
 """
@@ -25,14 +28,15 @@ import numpy as np
 ARCSEC = 648000.0 / math.pi
 
 
-def run(scenario: str, first: int, end: int, priors: bool) -> list[dict]:
+def run(scenario: str, first: int, end: int, priors: bool, duration_s: float | None = None,
+        overrides: dict | None = None) -> list[dict]:
     import gyrocal
     from gyrocal import sim
     from gyrocal.calibration import plan_coupling_prior
 
     records = []
     for seed in range(first, end):
-        session = sim.simulate(scenario, seed=seed)
+        session = sim.simulate(scenario, seed=seed, duration_s=duration_s, overrides=overrides)
         for index, exp in enumerate(session.experiments):
             options = dict(settle_s=exp.settle_s, gyro_aperture_s=exp.gyro_aperture_s,
                            gyro_aperture_end_s=exp.gyro_aperture_end_s)
@@ -69,6 +73,12 @@ def summary(records: list[dict]) -> dict:
     return out
 
 
+def z_scores(records: list[dict]) -> np.ndarray:
+    """error / sigma of every off-axis coupling (the dither-axis channel left out)."""
+    return np.array([(rec["c"][k] - rec["truth"][k]) / rec["sd"][k]
+                     for rec in records for k in range(3) if abs(rec["truth"][k]) <= 0.5])
+
+
 def compare(before: list[dict], after: list[dict]) -> None:
     old = {(r["seed"], r["exp"]): r for r in before}
     same, moves = 0, []
@@ -94,8 +104,17 @@ def main(argv: list[str]) -> int:
     p.add_argument("args", nargs="+")
     p.add_argument("--no-priors", action="store_true")
     p.add_argument("--compare", action="store_true")
+    p.add_argument("--duration", type=float, help="seconds of dither per experiment")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a simulator parameter (docs/simulator.md)")
     p.add_argument("-o", "--output")
     a = p.parse_args(argv[1:])
+    overrides = {}
+    for kv in a.set:
+        key, sep, value = kv.partition("=")
+        if not sep:
+            p.error(f"--set {kv!r}: expected KEY=VALUE")
+        overrides[key] = value
     if a.compare:
         if len(a.args) != 2:
             p.error("--compare takes BEFORE.jsonl AFTER.jsonl")
@@ -106,7 +125,8 @@ def main(argv: list[str]) -> int:
         return 0
     if len(a.args) != 3:
         p.error("give SCENARIO FIRST_SEED END_SEED")
-    records = run(a.args[0], int(a.args[1]), int(a.args[2]), priors=not a.no_priors)
+    records = run(a.args[0], int(a.args[1]), int(a.args[2]), priors=not a.no_priors,
+                  duration_s=a.duration, overrides=overrides)
     if a.output:
         with open(a.output, "w") as fh:
             for rec in records:
@@ -114,6 +134,9 @@ def main(argv: list[str]) -> int:
     for name, s in summary(records).items():
         print(f"{name}: {s['n']} couplings, RMS {s['rms']:.3f}\", largest {s['max']:.3f}\", "
               f"within 2 sigma {100 * s['within_2_sigma']:.1f} %, median sigma {s['median_sigma']:.3f}\"")
+    z = z_scores(records)
+    print(f"both: {z.size} couplings, RMS of error/sigma {np.sqrt(np.mean(z ** 2)):.2f}, "
+          f"within 2 sigma {100 * np.mean(np.abs(z) <= 2.0):.1f} %, largest |error|/sigma {np.max(np.abs(z)):.2f}")
     return 0
 
 
