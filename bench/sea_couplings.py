@@ -105,16 +105,13 @@ def main(argv: list[str]) -> int:
     p.add_argument("--no-priors", action="store_true")
     p.add_argument("--compare", action="store_true")
     p.add_argument("--duration", type=float, help="seconds of dither per experiment")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+    # the parser of `gyrocal simulate/montecarlo --set`, so the two read a setting alike
+    from gyrocal.cli._main import _key_value
+    p.add_argument("--set", action="append", type=_key_value, default=[], metavar="KEY=VALUE",
                    help="a simulator parameter (docs/simulator.md)")
     p.add_argument("-o", "--output")
     a = p.parse_args(argv[1:])
-    overrides = {}
-    for kv in a.set:
-        key, sep, value = kv.partition("=")
-        if not sep:
-            p.error(f"--set {kv!r}: expected KEY=VALUE")
-        overrides[key] = value
+    overrides = dict(a.set)
     if a.compare:
         if len(a.args) != 2:
             p.error("--compare takes BEFORE.jsonl AFTER.jsonl")
