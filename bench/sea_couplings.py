@@ -99,14 +99,19 @@ def compare(before: list[dict], after: list[dict]) -> None:
               f"(sigma {s0:.3f}\") -> {e1:+.3f}\" (sigma {s1:.3f}\")")
 
 
+def _key_value(text: str):
+    # the parser of `gyrocal simulate/montecarlo --set`, so the two read a setting alike;
+    # imported when a --set is given, so --compare needs no gyrocal
+    from gyrocal.cli._main import _key_value as parse
+    return parse(text)
+
+
 def main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("args", nargs="+")
     p.add_argument("--no-priors", action="store_true")
     p.add_argument("--compare", action="store_true")
     p.add_argument("--duration", type=float, help="seconds of dither per experiment")
-    # the parser of `gyrocal simulate/montecarlo --set`, so the two read a setting alike
-    from gyrocal.cli._main import _key_value
     p.add_argument("--set", action="append", type=_key_value, default=[], metavar="KEY=VALUE",
                    help="a simulator parameter (docs/simulator.md)")
     p.add_argument("-o", "--output")
