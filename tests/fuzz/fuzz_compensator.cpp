@@ -13,6 +13,7 @@
 // long-double reference.
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <utility>
 #include <vector>
 
@@ -266,22 +267,27 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
                     !(dt < 1e100))
                     continue;
                 for (int r = 0; r < 3; ++r) {
-                    // mag bounds every rounding the double evaluation can make: of b dt, of
-                    // M - I (stored rounded once), and of the products and sums.
-                    long double acc = 0.0L, mag = 0.0L;
+                    // mag bounds every relative rounding the double evaluation can make: of b
+                    // dt, of M - I (stored rounded once), and of the products and sums. A
+                    // subnormal b dt is rounded by up to half the smallest subnormal, not
+                    // relatively, and c multiplies that: sub bounds it (the fuzzer's b =
+                    // 1.4e-309, dt = 0.01, c = 1.5e54: 3.8e-270 off, against 1e-14 mag =
+                    // 2.1e-271; the compensator is right, the bound was not).
+                    long double acc = 0.0L, mag = 0.0L, sub = 0.0L;
                     for (int j = 0; j < 3; ++j) {
                         const long double x_j = x[j];
                         if (which == 1) {
                             const long double c = cal.C[3 * r + j], beta = static_cast<long double>(cal.b[j]) * dt;
                             acc += c * (x_j - beta);
                             mag += fabsl(c) * (fabsl(x_j) + fabsl(beta));
+                            sub += fabsl(c) * std::numeric_limits<double>::denorm_min();
                         } else {
                             const long double m = cal.M[3 * r + j], d = m - (r == j ? 1.0L : 0.0L);
                             acc += d * x_j;
                             mag += (fabsl(d) + fabsl(m)) * fabsl(x_j);
                         }
                     }
-                    FUZZ_CHECK(fabsl(static_cast<long double>(y[r]) - acc) <= 1e-14L * mag + 1e-300L,
+                    FUZZ_CHECK(fabsl(static_cast<long double>(y[r]) - acc) <= 1e-14L * mag + sub + 1e-300L,
                                which == 1 ? "increment vs reference" : "drift-equivalent vs reference");
                 }
             }
