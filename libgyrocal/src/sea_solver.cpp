@@ -926,7 +926,6 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
         // The peaks passed over are tried again there: the spacing rule beside the harmonics
         // is what made a line that walks towards f0 not separable.
         int n_at_near = -1;  // the lines when the search went beside the harmonics
-        const size_t nbins_none = nfft_ / 2 + 1;  // no bin
         auto go_near = [&]() {
             if (tilt_models || near_) return false;
             near_ = true;
@@ -935,16 +934,6 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             n_passed = 0;
             bar = 0.0;
             return true;
-        };
-        // A line found beside the harmonics must stay there (within half a bin): one that its
-        // refinement took farther out is leakage of what the first round searched already
-        // (sea_lines seed 37 east: a peak beside 3 f0 walked onto the heading line's dither
-        // sideband 1.04 bins out, and the vertical gyro was 65" off with a sigma of 8.8").
-        auto strayed = [&]() {
-            if (!near_) return false;
-            for (int l = n_at_near; l < n_lines; ++l)
-                if (!near_harmonic(lines[l], 1.0 / T0, guard_half_)) return true;
-            return false;
         };
         for (;;) {
             st = wls(P, y, beta, false, slot);
@@ -965,18 +954,9 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                 if (go_near()) continue;
                 break;
             }
-            // Beside the harmonics the peak is one of theirs (the bins the half-bin rule
-            // guards), against the background of every searchable bin: the rest of the band
-            // was searched already, and going on there took many more lines on a short swell
-            // record (swell seed 0 north, 60 s: the vertical gyro 16000" off with a sigma of
-            // 1100", against 8500" with 23000").
-            size_t best = nbins_none;
-            for (size_t r = 0; r < count; ++r) {
-                const size_t q = static_cast<size_t>(idx_[r]);
-                if (near_ && base_mask_[q] != 0) continue;
-                if (best == nbins_none || power_[q] > power_[best]) best = q;
-            }
-            if (best == nbins_none) break;
+            size_t best = static_cast<size_t>(idx_[0]);
+            for (size_t r = 1; r < count; ++r)
+                if (power_[static_cast<size_t>(idx_[r])] > power_[best]) best = static_cast<size_t>(idx_[r]);
             const double fk = freqs_[best];
             const double mu = background(fk, count);
             const double eta = std::log((static_cast<double>(count) / kZeroPad) / cfg.line_false_alarm);
@@ -992,7 +972,6 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             }
             double before[kMaxSeaLines];
             std::memcpy(before, lines, sizeof(double) * static_cast<size_t>(n_lines));
-            const int n_prev = n_lines;
             lines[n_lines++] = f_hat;
             P += kLineColumns;
             add_line(n_lines - 1);
@@ -1021,10 +1000,6 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                     const double f_pair = partner_of(n_before, f_hat, eta, count);
                     if (std::isfinite(f_pair)) {
                         if (refine_pair(n_before, f_hat, f_pair, quiet) == GYROCAL_OK) {
-                            if (strayed()) {
-                                restore_lines(before, n_before);
-                                break;
-                            }
                             just_added = true;
                             continue;
                         }
@@ -1045,10 +1020,6 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                     bar = std::fmax(bar, peak / mu);
                     continue;
                 }
-            }
-            if (strayed()) {
-                restore_lines(before, n_prev);
-                break;
             }
             just_added = true;
         }

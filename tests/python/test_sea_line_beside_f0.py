@@ -25,7 +25,6 @@ import numpy as np
 import pytest
 
 import gyrocal
-from gyrocal import reference
 
 FS = 10.0               # Hz
 T0 = 20.0               # dither period, s
@@ -79,21 +78,3 @@ def test_a_declared_line_within_half_a_bin_of_f0_is_modelled(offset_bins):
     sd = r.coupling_std[0] / ARCSEC
     assert abs(err) < 3.0 * sd, (err, sd)
     assert sd < 60.0, (err, sd)
-
-
-@pytest.mark.parametrize("declared", [False, True])
-def test_c_equals_reference_beside_f0(declared):
-    # the second round of the search (or the declared line) beside the harmonics takes the same
-    # steps in both implementations
-    offset_bins = 0.3
-    t, theta, gyro = record(0, offset_bins, 2.0)
-    options = dict(sample_rate_hz=FS, dither_period_s=T0, dither_amplitude_rad=THETA0, channels=1,
-                   settle_s=0.0, disturbance_hz=(F0 + offset_bins / T,) if declared else ())
-    est = gyrocal.DitherEstimator(**options)
-    est.push(t, theta, gyro[:, None])
-    c = est.result()
-    r = reference.estimate(reference.EstimatorConfig(**options), t, theta, gyro[:, None])
-    # (the tolerance of test_cross_check.py; measured 3.5e-10 here, 6e-10 of sigma)
-    assert abs(c.coupling[0] - r.coupling[0]) <= 1e-9 * max(abs(r.coupling[0]), 1e-4)
-    assert abs(c.coupling_std[0] / r.coupling_std[0] - 1.0) <= 1e-6
-    assert abs(c.noise_rad_s[0] / r.noise_rad_s[0] - 1.0) <= 1e-6

@@ -701,11 +701,6 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         def goes_near():
             return near_allowed and not near
 
-        def strayed():
-            # a line found beside the harmonics must stay within half a bin of one (docs)
-            return near and any(not bool(_near_harmonic(f, f0, guard_half, guard_dc, config.harmonics))
-                                for f in lines[n_at_near:])
-
         while True:
             try:
                 fit = _Wls(X, v)
@@ -732,12 +727,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                     guard, near, n_at_near, passed, bar = guard_near, True, len(lines), [], 0.0
                     continue
                 break
-            # beside the harmonics the peak is one of theirs, the background from every
-            # searchable bin (docs)
-            peaks = idx[~base_mask[idx]] if near else idx
-            if peaks.size == 0:
-                break
-            k = int(peaks[np.argmax(P[peaks])])
+            k = int(idx[np.argmax(P[idx])])
             fk = freqs[k]
             mu = background(P, idx, fk)
             eta = math.log((idx.size / ZERO_PAD) / config.line_false_alarm)
@@ -778,10 +768,6 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                     Xp = None if pair is None else refine_pair(before, f_hat, pair)
                     if Xp is not None:
                         X = Xp
-                        if strayed():
-                            lines[:] = before
-                            X = design()
-                            break
                         just_added = True
                         continue
                     if len(passed) >= MAX_PASSED or not mu > 0.0:
@@ -792,10 +778,6 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                     passed.append(f_hat)
                     bar = max(bar, P[k] / mu)
                     continue
-            if strayed():
-                lines[:] = before
-                X = design()
-                break
             just_added = True
         # nothing found beside the harmonics: the spacing rule the lines were found with
         if near and len(lines) == n_at_near:
