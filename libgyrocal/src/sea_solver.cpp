@@ -78,7 +78,7 @@ void SeaSolver::configure(const EstimatorSetup &setup, int channels) {
     freqs_.assign(nfft / 2 + 1, 0.0);
     scratch_.assign(nfft / 2 + 1, 0.0);
     base_mask_.assign(nfft / 2 + 1, 0);
-    near_mask_.assign(nfft / 2 + 1, 0);
+    mask_.assign(nfft / 2 + 1, 0);
     idx_.assign(nfft / 2 + 1, 0);
 }
 
@@ -270,7 +270,7 @@ size_t SeaSolver::residual_periodogram(const double *lines, int n_lines, const d
     size_t count = 0;
     for (size_t q = 0; q < nfft_ / 2 + 1; ++q) {
         power_[q] = std::norm(spec_[q]);
-        bool ok = (near_ ? near_mask_[q] : base_mask_[q]) != 0;
+        bool ok = base_mask_[q] != 0;
         for (int l = 0; l < n_lines && ok; ++l)
             if (std::fabs(freqs_[q] - lines[l]) < excl_) ok = false;
         for (int l = 0; l < n_passed && ok; ++l)
@@ -381,19 +381,19 @@ double SeaSolver::noise_floor(const double *x) {
 // a line out costs nothing: over whole periods it is orthogonal to the dither line. Higher
 // harmonics stay searchable: a line found there has no column near f0 or the harmonics, and
 // guarding them made the search stop early on their leakage (docs, "Line search").
-bool SeaSolver::near_harmonic(double f, double f0, double guard) const {
+bool SeaSolver::near_harmonic(double f, double f0) const {
     if (!(f >= guard_dc_)) return true;
     const double top = setup_->cfg.harmonics + 2.0;
     const double h = std::nearbyint(f / f0);
     for (double k = std::fmax(1.0, h - 1.0); k <= std::fmin(h + 1.0, top); k += 1.0)
-        if (!(std::fabs(f - k * f0) >= guard)) return true;
+        if (!(std::fabs(f - k * f0) >= guard_)) return true;
     return false;
 }
 
 bool SeaSolver::kept(double f, const double *lines, int n_lines, int skip) const {
     const double f0 = 1.0 / setup_->cfg.dither_period_s;
     if (!(f > 0.0 && f < f_top_)) return false;
-    if (near_harmonic(f, f0, guard_)) return false;
+    if (near_harmonic(f, f0)) return false;
     for (int l = 0; l < n_lines; ++l)
         if (l != skip && std::fabs(f - lines[l]) < excl_) return false;
     return true;
@@ -694,29 +694,18 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     const size_t nbins = nfft_ / 2 + 1;
     df_fine_ = 1.0 / (static_cast<double>(nfft_ * static_cast<size_t>(D)) * dt);
     // Lines are searched down to half a Rayleigh bin (0.5/T_rec) from the dither line and its
-    // harmonics, then (beside them) to an eighth: a ship line left out of the fit leaks into
-    // the coupling with a sigma that does not show it, while a modelled one costs variance,
-    // which sigma shows. A line d bins from f0 puts about j0(pi d) of its amplitude on the
-    // coupling (0.64 at half a bin, 0.97 at an eighth), and what it leaves in the residual
-    // turns slowly over the record, where the noise batches take its projections for
-    // independent noise.
-    // Measured on sea_lines: a heading line 1.2 bins from f0, unmodelled, moved the vertical
-    // gyro's scale factor by 8 %; lines 0.6-1 bin away, unmodelled at a guard of one bin, gave
-    // 3000" errors; with 300 s records, lines 0.35-0.43 bins away, unmodelled at half a bin,
-    // up to 37000" with a sigma of 4900". Why in two steps: docs/estimators.md, "Line search".
-    // Near 0 Hz the drift polynomial needs more room.
+    // harmonics: a ship line left out of the fit leaks into the coupling with a sigma that
+    // does not show it (measured on sea_lines: a heading line 1.2 bins from f0, unmodelled,
+    // moved the vertical gyro's scale factor by 8 %; lines 0.6-1 bin away, unmodelled at a
+    // guard of one bin, gave 3000" errors), while a modelled one costs variance, which sigma
+    // shows. Near 0 Hz the drift polynomial needs more room.
     guard_dc_ = std::fmax(0.05 * f0, 2.0 / T_rec_);
-    guard_half_ = kHarmonicGuardBins / T_rec_;
-    guard_near_ = kNearGuardBins / T_rec_;
-    guard_ = guard_half_;
-    near_ = false;
-    match_ = kSameLineBins / T_rec_;
+    guard_ = 0.5 / T_rec_;
     excl_ = std::fmax(0.01 * f0, 1.0 / T_rec_);
     for (size_t q = 0; q < nbins; ++q) {
         const double f = static_cast<double>(q) / (static_cast<double>(nfft_ * static_cast<size_t>(D)) * dt);
         freqs_[q] = f;
-        base_mask_[q] = (f > 0.0 && f < f_top_ && !near_harmonic(f, f0, guard_half_)) ? 1 : 0;
-        near_mask_[q] = (f > 0.0 && f < f_top_ && !near_harmonic(f, f0, guard_near_)) ? 1 : 0;
+        base_mask_[q] = (f > 0.0 && f < f_top_ && !near_harmonic(f, f0)) ? 1 : 0;
     }
 
     // White-noise floors (the median periodogram over the upper half of the block-rate band,
@@ -802,14 +791,8 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
         }
         double lines[kMaxSeaLines];
         int n_lines = 0;
-        // A declared line is taken down to an eighth of a bin from the harmonics, in every
-        // channel: its frequency is the caller's, not a peak the dither line's leakage can
-        // place (sea_lines seed 250 east, 300 s, declared: the heading line 0.35 bins from f0
-        // was dropped, and the vertical gyro 37000" off with a sigma of 4900").
-        guard_ = guard_near_;
         for (int j = 0; j < cfg.n_disturbances; ++j)
             if (kept(cfg.disturbance_hz[j], lines, n_lines)) lines[n_lines++] = cfg.disturbance_hz[j];
-        guard_ = guard_half_;
         const int n_declared = n_lines;
         int P = Pb + kLineColumns * n_lines;
         // A line's columns and their products with every column of the design (both halves
@@ -913,28 +896,6 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
         double passed[kMaxPassedPeaks];  // Hz: peaks not separable, searched past (step 7)
         int n_passed = 0;
         double bar = 0.0;  // their largest I / mu: a later peak must be more significant
-        // Where the search would stop, it goes on beside the harmonics (guard_near_), but only
-        // in a channel the tilt stage does not model. First outside them: a strong line a bin
-        // from f0 leaves its leakage beside f0, where the search took it for a line of its own
-        // (sea_lines seed 20 east, the vertical gyro: 27000" off with a sigma of 3500"). Not in
-        // a horizontal gyro with the tilt stage: its lines beside f0 are mostly the yaw seen
-        // through the tilt, which the tilt column takes out at the physical coefficient, and a
-        // free line there fits the model's error too and wins the trial (test_sea_tilt.py:
-        // 5.4" off with a sigma of 3.3").
-        const bool tilt_models =
-            kin && nch_ == GYROCAL_MAX_CHANNELS && floor_[nch_ + kVertical] > 0.0 && i < kVertical;
-        // The peaks passed over are tried again there: the spacing rule beside the harmonics
-        // is what made a line that walks towards f0 not separable.
-        int n_at_near = -1;  // the lines when the search went beside the harmonics
-        auto go_near = [&]() {
-            if (tilt_models || near_) return false;
-            near_ = true;
-            guard_ = guard_near_;
-            n_at_near = n_lines;
-            n_passed = 0;
-            bar = 0.0;
-            return true;
-        };
         for (;;) {
             st = wls(P, y, beta, false, slot);
             if (st != GYROCAL_OK && just_added) {
@@ -950,10 +911,7 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             residual(rec, y, P, e);
             if (n_lines - n_declared >= cfg.max_lines || P + kLineColumns > kMaxSeaRegressors) break;
             const size_t count = residual_periodogram(lines, n_lines, passed, n_passed);
-            if (count < 8) {
-                if (go_near()) continue;
-                break;
-            }
+            if (count < 8) break;
             size_t best = static_cast<size_t>(idx_[0]);
             for (size_t r = 1; r < count; ++r)
                 if (power_[static_cast<size_t>(idx_[r])] > power_[best]) best = static_cast<size_t>(idx_[r]);
@@ -961,15 +919,9 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             const double mu = background(fk, count);
             const double eta = std::log((static_cast<double>(count) / kZeroPad) / cfg.line_false_alarm);
             const double peak = power_[best];
-            if (!(peak > eta * mu) || !(peak > bar * mu)) {
-                if (go_near()) continue;
-                break;
-            }
+            if (!(peak > eta * mu) || !(peak > bar * mu)) break;
             const double f_hat = golden_max(s, fk - df_fine_, fk + df_fine_);
-            if (!kept(f_hat, lines, n_lines)) {
-                if (go_near()) continue;
-                break;
-            }
+            if (!kept(f_hat, lines, n_lines)) break;
             double before[kMaxSeaLines];
             std::memcpy(before, lines, sizeof(double) * static_cast<size_t>(n_lines));
             lines[n_lines++] = f_hat;
@@ -1012,10 +964,7 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                     // sigma of 14"). Go past it, but only to a more significant peak: going on
                     // to any peak took the dither line's own leakage for lines (sea_lines seeds
                     // 0-39: the RMS over channel z's couplings 0.09" -> 7.8").
-                    if (n_passed >= kMaxPassedPeaks || !(mu > 0.0)) {
-                        if (go_near()) continue;
-                        break;
-                    }
+                    if (n_passed >= kMaxPassedPeaks || !(mu > 0.0)) break;
                     passed[n_passed++] = f_hat;
                     bar = std::fmax(bar, peak / mu);
                     continue;
@@ -1023,9 +972,6 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             }
             just_added = true;
         }
-        // Nothing found beside the harmonics: the spacing rule is the one the lines were found
-        // with.
-        if (near_ && n_lines == n_at_near) guard_ = guard_half_;
         // Joint refinement of every found line: each was refined with the later ones absent,
         // so two lines a few bins apart (or one near f0) settled off their frequencies, and
         // the misfit leaked into the coupling (measured on sea_lines: 3" and 4000" errors with
@@ -1036,8 +982,6 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             ErrorSlot quiet;
             if (refine(n_declared, quiet) != GYROCAL_OK) restore_lines(saved, n_lines);
         }
-        near_ = false;
-        guard_ = guard_half_;
         // Final fit with the inverse, its residual, and the noise from batch projections.
         st = finish_channel(rec, y, P, nb, B, ch, slot);
         if (st != GYROCAL_OK) return st;

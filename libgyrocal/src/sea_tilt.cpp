@@ -137,8 +137,8 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
     auto intermod = [&](double f) {
         for (int a = 0; a < n_yaw; ++a)
             for (int k = 0; k < n_all; ++k)
-                if (std::fabs(f - std::fabs(yaw[a] + tilt_all[k])) < match_ ||
-                    std::fabs(f - std::fabs(yaw[a] - tilt_all[k])) < match_)
+                if (std::fabs(f - std::fabs(yaw[a] + tilt_all[k])) < guard_ ||
+                    std::fabs(f - std::fabs(yaw[a] - tilt_all[k])) < guard_)
                     return true;
         return false;
     };
@@ -151,7 +151,7 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
     // second order) are no tilt.
     auto heading = [&](double f) {
         for (int a = 0; a < n_yaw; ++a)
-            if (std::fabs(f - yaw[a]) < match_ || std::fabs(f - 2.0 * yaw[a]) < match_) return true;
+            if (std::fabs(f - yaw[a]) < guard_ || std::fabs(f - 2.0 * yaw[a]) < guard_) return true;
         return false;
     };
     // A yaw line's dither sidebands (f_K +- f0, f_K +- 2 f0) carry the vertical rate seen
@@ -166,11 +166,11 @@ void SeaSolver::tilt_stage(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolut
     auto sideband = [&](const Cand &c) {
         for (int a = 0; a < n_yaw; ++a)
             for (int s = -2; s <= 2; ++s) {
-                if (s == 0 || !(std::fabs(c.f - std::fabs(yaw[a] + s * f0)) < match_)) continue;
+                if (s == 0 || !(std::fabs(c.f - std::fabs(yaw[a] + s * f0)) < guard_)) continue;
                 const double mirror = std::fabs(yaw[a] - s * f0);
                 for (int k = 0; k < n_cand; ++k) {
                     const Cand &m = cand[k];
-                    if (&m == &c || m.ch != c.ch || !(std::fabs(m.f - mirror) < match_)) continue;
+                    if (&m == &c || m.ch != c.ch || !(std::fabs(m.f - mirror) < guard_)) continue;
                     if (m.amp2 <= kSidebandPair * c.amp2 && c.amp2 <= kSidebandPair * m.amp2) return true;
                 }
             }

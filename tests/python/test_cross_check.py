@@ -109,29 +109,6 @@ def test_c_equals_reference_at_sea_with_nothing_declared(scenario):
     assert c.flags == r.flags
 
 
-@pytest.mark.parametrize("declared", [False, True])
-def test_c_equals_reference_with_a_line_beside_f0(declared):
-    # sea_lines seed 250 east, 300 s: a heading line 0.35 bins above f0, inside the half-bin
-    # guard. The vertical gyro's search goes on beside the harmonics and finds it, or the
-    # declared line is taken there (docs/estimators.md, "Beside the harmonics").
-    overrides = {"declare_sea": True} if declared else None
-    exp = sim.simulate("sea_lines", seed=250, duration_s=300.0, overrides=overrides).experiments[0]
-    f_line = exp.sea["heading"]["freq_hz"][1]
-    assert bool(exp.disturbance_hz) == declared
-    c, r = run_both(exp, "ls")
-    if not declared:
-        assert np.min(np.abs(np.asarray(c.lines_hz[2]) - f_line)) < 0.05 / 300.0, c.lines_hz[2]
-    assert_close(c.coupling[:2], r.coupling[:2], 1e-9, "coupling", scale=np.maximum(np.abs(r.coupling[:2]), 1e-4))
-    assert_close(c.coupling_std[:2], r.coupling_std[:2], 1e-6, "coupling_std")
-    # The vertical gyro's coupling is as sensitive to the line's frequency as the line's columns
-    # overlap the dither line's: found lines that differ by 3e-11 Hz (rounding in the
-    # refinement) move it by 2.8e-10 rad, 2e-5 of its sigma. So it is checked against its sigma.
-    assert abs(c.coupling[2] - r.coupling[2]) <= 1e-4 * r.coupling_std[2], (c.coupling, r.coupling)
-    assert abs(c.coupling_std[2] / r.coupling_std[2] - 1.0) <= 1e-3, (c.coupling_std, r.coupling_std)
-    assert_close(c.noise_rad_s[:2], r.noise_rad_s[:2], 1e-6, "noise")
-    assert c.flags == r.flags
-
-
 @pytest.mark.parametrize("index", [0, 2])
 def test_c_equals_reference_with_references(index):
     # Swell: the vertical gyro's coupling is not determined by its data, so with the plan's

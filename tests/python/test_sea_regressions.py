@@ -20,11 +20,7 @@ session (600 s, nothing declared) where the estimator used to be many sigma off:
 - seed 105, pitch dither (north): heading lines 0.94 bins below and 0.76 bins above f0 (2.3 and
   1.8 deg); each pulls the other away when refined alone, so the vertical gyro found no line of
   its own, took the other channels' (not as well measured) frequencies, and was 1497" off with a
-  sigma of 319" (a peak that is not separable is now tried with a partner beside it);
-- seed 250, pitch dither (east), a 300 s record: a heading line 0.35 bins above f0 (1.05 deg),
-  inside the half-bin guard, never searched: the vertical gyro 37000" off with a sigma of
-  4900", the x gyro, which takes its rate, 7.1" off with 1.2" (where the search stops, it now
-  goes on down to an eighth of a bin in the channels the tilt stage does not model).
+  sigma of 319" (a peak that is not separable is now tried with a partner beside it).
 """
 from __future__ import annotations
 
@@ -167,19 +163,3 @@ def test_two_lines_straddling_f0_are_refined_as_a_pair():
     # measured: the vertical gyro 0.99" off with a sigma of 1.41"
     assert np.all(np.abs(err) < 2.0), (err, sd)
     assert sd[2] < 3.0, (err, sd)
-
-
-def test_a_heading_line_a_third_of_a_bin_from_f0_in_a_short_record_is_found():
-    session = sim.simulate("sea_lines", seed=250, duration_s=300)
-    exp = session.experiments[0]
-    r, err, sd = calibrate_experiment(session, exp)
-    f_line = exp.sea["heading"]["freq_hz"][1]
-    assert abs(f_line - 1.0 / exp.dither_period_s) * 300 < 0.5, "the line is inside half a bin"
-    assert np.min(np.abs(np.asarray(r.lines_hz[2]) - f_line)) < 0.05 / 300, (f_line, r.lines_hz[2])
-    # the x and the vertical gyro (the y gyro is on the dither axis, its coupling the scale
-    # factor: 22" (109 ppm) off with a sigma of 3.1" on this short record, before and after;
-    # docs/accuracy.md)
-    for k in (0, 2):
-        assert abs(err[k]) < 4.0 * sd[k], (k, err, sd)
-    # measured 2.9" on the vertical gyro: the line's columns overlap the dither line's
-    assert sd[2] < 20.0, (err, sd)

@@ -44,14 +44,6 @@ constexpr double kPairWalk = 0.05;
 constexpr double kPairChi2 = 20.090235029663233;
 constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
-// Lines are searched down to kHarmonicGuardBins Rayleigh bins (kHarmonicGuardBins / T_rec)
-// from the dither line and its modelled and next two harmonics; then, in a channel the tilt
-// stage does not model, down to kNearGuardBins: half the padded periodogram's coarsest fine
-// bin (docs/estimators.md, "Line search"). The tilt stage takes two frequencies within
-// kSameLineBins Rayleigh bins for one line.
-constexpr double kHarmonicGuardBins = 0.5;
-constexpr double kNearGuardBins = 0.5 / kZeroPad;
-constexpr double kSameLineBins = 0.5;
 // The common columns are evaluated at the dither frequency the dither angle measures, found
 // by this many passes from the configured one (fixed, so C and the reference agree).
 constexpr int kDitherFrequencyPasses = 3;
@@ -206,8 +198,8 @@ private:
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
     // lines[0..n_lines) other than lines[skip].
     bool kept(double f, const double *lines, int n_lines, int skip = -1) const;
-    // f within guard_dc_ of 0 Hz or `guard` of a harmonic h f0, 1 <= h <= H + 2, Hz
-    bool near_harmonic(double f, double f0, double guard) const;
+    // f within guard_dc_ of 0 Hz or guard_ of a harmonic h f0, 1 <= h <= H + 2, Hz
+    bool near_harmonic(double f, double f0) const;
     double noise_floor(const double *x);
 
     const EstimatorSetup *setup_ = nullptr;
@@ -217,12 +209,7 @@ private:
     int pc_ = 0;          // common columns (the dither angle's fit)
     int pg_ = 0;          // the gyro channels' common columns, pc_ - 2 (gyro_columns)
     double f_ref_ = 0.0;  // Hz: the frequency of the common columns (common_columns)
-    // Hz: guard_ (the spacing rule's now: guard_half_, or guard_near_ once a channel's search
-    // goes beside the harmonics, near_) and guard_dc_ as near_harmonic; match_ the tolerance
-    // within which the tilt stage takes two frequencies for one line (half a Rayleigh bin).
-    double f_top_ = 0.0, T_rec_ = 0.0, df_fine_ = 0.0, guard_ = 0.0, guard_dc_ = 0.0, match_ = 0.0, excl_ = 0.0, ubar_ = 0.0;
-    double guard_half_ = 0.0, guard_near_ = 0.0;
-    bool near_ = false;
+    double f_top_ = 0.0, T_rec_ = 0.0, df_fine_ = 0.0, guard_ = 0.0, guard_dc_ = 0.0, excl_ = 0.0, ubar_ = 0.0;
 
     // Per block of the current solve.
     std::vector<double> tau_, u_, L_, v_, vf_, Lg_, h_, theta_, e_, s_, y_, vx_;  // vf_: w L of every block
@@ -245,8 +232,7 @@ private:
     Fft fft_;
     std::vector<std::complex<double>> spec_;
     std::vector<double> power_, freqs_, scratch_;
-    // The searchable bins before any line: with guard_half_, and with guard_near_ (near_).
-    std::vector<unsigned char> base_mask_, near_mask_;
+    std::vector<unsigned char> base_mask_, mask_;
     std::vector<int64_t> idx_;
     size_t nfft_ = 0;
 };

@@ -25,14 +25,6 @@ MAX_SEA_REGRESSORS = 160
 GOLDEN_STEPS = 20
 #: Zero-padding factor of the line-search periodogram.
 ZERO_PAD = 4
-#: Lines are searched down to HARMONIC_GUARD_BINS Rayleigh bins (HARMONIC_GUARD_BINS / T_rec)
-#: from the dither line and its modelled and next two harmonics; then, in a channel the tilt
-#: stage does not model, down to NEAR_GUARD_BINS: half the padded periodogram's coarsest fine
-#: bin (docs, "Line search"). The tilt stage takes two frequencies within SAME_LINE_BINS
-#: Rayleigh bins for one line.
-HARMONIC_GUARD_BINS = 0.5
-NEAR_GUARD_BINS = 0.5 / ZERO_PAD
-SAME_LINE_BINS = 0.5
 #: Passes that move the common columns to the dither frequency the dither angle measures.
 DITHER_FREQUENCY_PASSES = 3
 #: Smaller steps (relative to f0) are not taken.
@@ -400,19 +392,11 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     nfft = 1 << int(math.ceil(math.log2(ZERO_PAD * n_grid)))
     freqs = np.arange(nfft // 2 + 1) / (nfft * D * dt)
     df_fine = 1.0 / (nfft * D * dt)
-    # half a Rayleigh bin from the dither line and its harmonics, then (beside them, near) an
-    # eighth, more room at 0 Hz; the tilt stage takes two frequencies within half a bin for one
-    # line (docs). guard is the spacing rule's now.
+    # half a Rayleigh bin from the dither line and its harmonics, more room at 0 Hz (docs)
     guard_dc = max(0.05 * f0, 2.0 / T_rec)
-    guard_half = HARMONIC_GUARD_BINS / T_rec
-    guard_near = NEAR_GUARD_BINS / T_rec
-    guard, near = guard_half, False
-    match = SAME_LINE_BINS / T_rec
+    guard = 0.5 / T_rec
     excl = max(0.01 * f0, 1.0 / T_rec)
-    base_mask = (freqs > 0) & (freqs < f_top) & ~_near_harmonic(freqs, f0, guard_half, guard_dc,
-                                                                config.harmonics)
-    near_mask = (freqs > 0) & (freqs < f_top) & ~_near_harmonic(freqs, f0, guard_near, guard_dc,
-                                                                config.harmonics)
+    base_mask = (freqs > 0) & (freqs < f_top) & ~_near_harmonic(freqs, f0, guard, guard_dc, config.harmonics)
 
     def periodogram(x, weight=v):
         spec = np.zeros(nfft)
@@ -438,7 +422,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     def searchable(lines, passed=()):
         # the searchable bins given the lines so far and the peaks passed over (docs, "Line
         # search", steps 3 and 7)
-        mask = (near_mask if near else base_mask).copy()
+        mask = base_mask.copy()
         for g in lines:
             mask &= ~_collides(freqs, g, excl)
         for g in passed:
@@ -612,8 +596,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         Pb = Xb.shape[1]
         lent_at.append([(j, Pg + c) for c, j in enumerate(cand) if isinstance(j, tuple)])
         lines = []
-        for f in declared:      # down to an eighth of a bin, in every channel (docs)
-            if _kept(f, config, f_top, lines, excl, guard_near, guard_dc):
+        for f in declared:
+            if _kept(f, config, f_top, lines, excl, guard, guard_dc):
                 lines.append(f)
         n_declared = len(lines)
 
@@ -692,15 +676,6 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         just_added = False
         passed = []         # peaks not separable, searched past (step 7)
         bar = 0.0           # their largest I / mu: a later peak must be more significant
-        # where the search would stop, it goes on beside the harmonics (guard_near), with the
-        # passed peaks tried again, but not in a horizontal gyro the tilt stage models (docs)
-        near_allowed = not (config.kinematic_regressors and nch == VERTICAL + 1
-                            and floor_ch[VERTICAL] > 0 and i < VERTICAL)
-        n_at_near = -1      # the lines when the search went beside the harmonics
-
-        def goes_near():
-            return near_allowed and not near
-
         while True:
             try:
                 fit = _Wls(X, v)
@@ -723,24 +698,15 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             P = periodogram(e)
             idx = searchable(lines, passed)
             if idx.size < 8:
-                if goes_near():
-                    guard, near, n_at_near, passed, bar = guard_near, True, len(lines), [], 0.0
-                    continue
                 break
             k = int(idx[np.argmax(P[idx])])
             fk = freqs[k]
             mu = background(P, idx, fk)
             eta = math.log((idx.size / ZERO_PAD) / config.line_false_alarm)
             if not P[k] > eta * mu or not P[k] > bar * mu:
-                if goes_near():
-                    guard, near, n_at_near, passed, bar = guard_near, True, len(lines), [], 0.0
-                    continue
                 break
             f_hat = _golden_max(lambda f: line_power(sres, f), fk - df_fine, fk + df_fine)
             if not _kept(f_hat, config, f_top, lines, excl, guard, guard_dc):
-                if goes_near():
-                    guard, near, n_at_near, passed, bar = guard_near, True, len(lines), [], 0.0
-                    continue
                 break
             before = list(lines)
             lines.append(f_hat)
@@ -771,17 +737,11 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                         just_added = True
                         continue
                     if len(passed) >= MAX_PASSED or not mu > 0.0:
-                        if goes_near():
-                            guard, near, n_at_near, passed, bar = guard_near, True, len(lines), [], 0.0
-                            continue
                         break
                     passed.append(f_hat)
                     bar = max(bar, P[k] / mu)
                     continue
             just_added = True
-        # nothing found beside the harmonics: the spacing rule the lines were found with
-        if near and len(lines) == n_at_near:
-            guard = guard_half
         # joint refinement of every found line; should it fail, the frequencies before it stay
         if len(lines) > n_declared:
             saved = list(lines)
@@ -793,7 +753,6 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             fit = _Wls(X, v)
             beta = fit.solve(y)
             e = np.where(bt.good, y - X @ beta, 0.0)
-        guard, near = guard_half, False
         found = lines[n_declared:]
         finals.append((X, fit, beta, e, found))
         channels.append(read(X, fit, beta, e, found))
@@ -825,7 +784,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         def floor_of(x):
             return float(np.median(periodogram(filled(x), vf)[upper]))
 
-        tilted = tilt_stage(config, bt.good, tau, u, v, Xg, bt.g, ubar, match, floor_ch, designs,
+        tilted = tilt_stage(config, bt.good, tau, u, v, Xg, bt.g, ubar, guard, floor_ch, designs,
                             finals, line_block, floor_of, read)
         for i, (X, fit, beta, e, found, ch) in tilted.items():
             finals[i] = (X, fit, beta, e, found)

@@ -60,7 +60,7 @@ class ChannelDesign:
 
 
 def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np.ndarray,
-               v: np.ndarray, Xg: np.ndarray, g: np.ndarray, ubar: float, match: float,
+               v: np.ndarray, Xg: np.ndarray, g: np.ndarray, ubar: float, guard: float,
                floor_ch: list, designs: list, finals: list,
                line_block: Callable[[float, bool], np.ndarray],
                floor_of: Callable[[np.ndarray], float],
@@ -115,12 +115,12 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
     tilt_all: list[float] = []
 
     def intermod(f):
-        return any(abs(f - abs(fa + ft)) < match or abs(f - abs(fa - ft)) < match
+        return any(abs(f - abs(fa + ft)) < guard or abs(f - abs(fa - ft)) < guard
                    for fa in vert for ft in tilt_all)
 
     def heading(f):
         # a vertical line or its second harmonic (the earth rate turning with the heading): no tilt
-        return any(abs(f - fa) < match or abs(f - 2.0 * fa) < match for fa in vert)
+        return any(abs(f - fa) < guard or abs(f - 2.0 * fa) < guard for fa in vert)
 
     n_tilt = [0, 0]
     cols = [np.zeros(len(v)), np.zeros(len(v))]
@@ -131,11 +131,11 @@ def tilt_stage(config: EstimatorConfig, good: np.ndarray, tau: np.ndarray, u: np
         amp2, f, j = cand[k][0], cand[k][1], cand[k][6]
         for fa in vert:
             for s_ in (-2, -1, 1, 2):
-                if not abs(f - abs(fa + s_ * f0)) < match:
+                if not abs(f - abs(fa + s_ * f0)) < guard:
                     continue
                 mirror = abs(fa - s_ * f0)
                 for q, m in enumerate(cand):
-                    if q != k and m[6] == j and abs(m[1] - mirror) < match \
+                    if q != k and m[6] == j and abs(m[1] - mirror) < guard \
                             and m[0] <= SIDEBAND_PAIR * amp2 and amp2 <= SIDEBAND_PAIR * m[0]:
                         return True
         return False
