@@ -53,15 +53,20 @@ def run(scenario: str, first: int, end: int, priors: bool, duration_s: float | N
     return records
 
 
+def off_axis(records: list[dict]):
+    """(channel, error, sigma) in rad of every coupling but the dither-axis channel's, whose
+    coupling is 1 + a scale factor."""
+    for rec in records:
+        for k in range(3):
+            if abs(rec["truth"][k]) <= 0.5:
+                yield k, rec["c"][k] - rec["truth"][k], rec["sd"][k]
+
+
 def summary(records: list[dict]) -> dict:
     """``{"horizontal": {...}, "vertical": {...}}`` statistics in arcsec."""
     groups: dict = {"horizontal": [], "vertical": []}
-    for rec in records:
-        for k in range(3):
-            if abs(rec["truth"][k]) > 0.5:
-                continue        # the dither-axis channel: its coupling is 1 + a scale factor
-            e = (rec["c"][k] - rec["truth"][k]) * ARCSEC
-            groups["vertical" if k == 2 else "horizontal"].append((e, rec["sd"][k] * ARCSEC))
+    for k, e, sd in off_axis(records):
+        groups["vertical" if k == 2 else "horizontal"].append((e * ARCSEC, sd * ARCSEC))
     out = {}
     for name, pairs in groups.items():
         if not pairs:
@@ -75,8 +80,7 @@ def summary(records: list[dict]) -> dict:
 
 def z_scores(records: list[dict]) -> np.ndarray:
     """error / sigma of every off-axis coupling (the dither-axis channel left out)."""
-    return np.array([(rec["c"][k] - rec["truth"][k]) / rec["sd"][k]
-                     for rec in records for k in range(3) if abs(rec["truth"][k]) <= 0.5])
+    return np.array([e / sd for _, e, sd in off_axis(records)])
 
 
 def compare(before: list[dict], after: list[dict]) -> None:
