@@ -381,19 +381,19 @@ double SeaSolver::noise_floor(const double *x) {
 // a line out costs nothing: over whole periods it is orthogonal to the dither line. Higher
 // harmonics stay searchable: a line found there has no column near f0 or the harmonics, and
 // guarding them made the search stop early on their leakage (docs, "Line search").
-bool SeaSolver::near_harmonic(double f, double f0) const {
+bool SeaSolver::near_harmonic(double f, double f0, double guard) const {
     if (!(f >= guard_dc_)) return true;
     const double top = setup_->cfg.harmonics + 2.0;
     const double h = std::nearbyint(f / f0);
     for (double k = std::fmax(1.0, h - 1.0); k <= std::fmin(h + 1.0, top); k += 1.0)
-        if (!(std::fabs(f - k * f0) >= guard_)) return true;
+        if (!(std::fabs(f - k * f0) >= guard)) return true;
     return false;
 }
 
-bool SeaSolver::kept(double f, const double *lines, int n_lines, int skip) const {
+bool SeaSolver::kept(double f, const double *lines, int n_lines, int skip, double guard) const {
     const double f0 = 1.0 / setup_->cfg.dither_period_s;
     if (!(f > 0.0 && f < f_top_)) return false;
-    if (near_harmonic(f, f0)) return false;
+    if (near_harmonic(f, f0, guard)) return false;
     for (int l = 0; l < n_lines; ++l)
         if (l != skip && std::fabs(f - lines[l]) < excl_) return false;
     return true;
@@ -701,11 +701,12 @@ gyrocal_status SeaSolver::solve(const SeaRecord &rec, int64_t K, SeaSolution &ou
     // shows. Near 0 Hz the drift polynomial needs more room.
     guard_dc_ = std::fmax(0.05 * f0, 2.0 / T_rec_);
     guard_ = 0.5 / T_rec_;
+    guard_declared_ = kDeclaredGuardBins / T_rec_;
     excl_ = std::fmax(0.01 * f0, 1.0 / T_rec_);
     for (size_t q = 0; q < nbins; ++q) {
         const double f = static_cast<double>(q) / (static_cast<double>(nfft_ * static_cast<size_t>(D)) * dt);
         freqs_[q] = f;
-        base_mask_[q] = (f > 0.0 && f < f_top_ && !near_harmonic(f, f0)) ? 1 : 0;
+        base_mask_[q] = (f > 0.0 && f < f_top_ && !near_harmonic(f, f0, guard_)) ? 1 : 0;
     }
 
     // White-noise floors (the median periodogram over the upper half of the block-rate band,
@@ -791,8 +792,14 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
         }
         double lines[kMaxSeaLines];
         int n_lines = 0;
+        // A declared line is taken down to an eighth of a bin from the harmonics: its frequency
+        // is the caller's, not a peak that the dither line's leakage can place (sea_lines seed
+        // 250 east, 300 s, declared: a heading line 0.35 bins from f0 was dropped, and the
+        // vertical gyro was 37000" off with a sigma of 4900"). Closer, its columns are the
+        // dither line's. Its refinement keeps guard_: a step into it is not taken.
         for (int j = 0; j < cfg.n_disturbances; ++j)
-            if (kept(cfg.disturbance_hz[j], lines, n_lines)) lines[n_lines++] = cfg.disturbance_hz[j];
+            if (kept(cfg.disturbance_hz[j], lines, n_lines, -1, guard_declared_))
+                lines[n_lines++] = cfg.disturbance_hz[j];
         const int n_declared = n_lines;
         int P = Pb + kLineColumns * n_lines;
         // A line's columns and their products with every column of the design (both halves

@@ -109,6 +109,29 @@ def test_c_equals_reference_at_sea_with_nothing_declared(scenario):
     assert c.flags == r.flags
 
 
+@pytest.mark.parametrize("declared", [True])
+def test_c_equals_reference_with_a_line_beside_f0(declared):
+    # sea_lines seed 250 east, 300 s: a heading line 0.33 bins above f0 (of the 280 s the
+    # estimator reads), inside the search's half-bin guard. Undeclared, the vertical gyro's
+    # line beside f0 is found and kept; declared, it is held to an eighth of a bin.
+    overrides = {"declare_sea": True} if declared else None
+    exp = sim.simulate("sea_lines", seed=250, duration_s=300.0, overrides=overrides).experiments[0]
+    f_line = exp.sea["heading"]["freq_hz"][1]
+    assert abs(f_line - 1.0 / exp.dither_period_s) * 300.0 < 0.5
+    assert bool(exp.disturbance_hz) == declared
+    c, r = run_both(exp, "ls")
+    if not declared:
+        assert np.min(np.abs(np.asarray(c.lines_hz[2]) - f_line)) < 0.05 / 300.0, c.lines_hz[2]
+    assert_close(c.coupling[:2], r.coupling[:2], 1e-9, "coupling", scale=np.maximum(np.abs(r.coupling[:2]), 1e-4))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
+    # The vertical gyro's coupling is as sensitive to rounding as the line's columns overlap
+    # the dither line's (measured: up to 3e-9 relative, 8e-8 of its sigma), so it is checked
+    # against its sigma.
+    assert abs(c.coupling[2] - r.coupling[2]) <= 1e-6 * r.coupling_std[2], (c.coupling, r.coupling)
+    assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
+    assert c.flags == r.flags
+
+
 @pytest.mark.parametrize("index", [0, 2])
 def test_c_equals_reference_with_references(index):
     # Swell: the vertical gyro's coupling is not determined by its data, so with the plan's

@@ -20,7 +20,11 @@ session (600 s, nothing declared) where the estimator used to be many sigma off:
 - seed 105, pitch dither (north): heading lines 0.94 bins below and 0.76 bins above f0 (2.3 and
   1.8 deg); each pulls the other away when refined alone, so the vertical gyro found no line of
   its own, took the other channels' (not as well measured) frequencies, and was 1497" off with a
-  sigma of 319" (a peak that is not separable is now tried with a partner beside it).
+  sigma of 319" (a peak that is not separable is now tried with a partner beside it);
+- seed 250, pitch dither (east), a 300 s record with the sea declared: a heading line 0.35 bins
+  above f0 was dropped by the search's half-bin guard although the caller gave its frequency:
+  the vertical gyro 37000" off with a sigma of 4900", the x gyro, which takes its rate, 7.1"
+  off with 1.2" (a declared line is now kept down to an eighth of a bin).
 """
 from __future__ import annotations
 
@@ -163,3 +167,25 @@ def test_two_lines_straddling_f0_are_refined_as_a_pair():
     # measured: the vertical gyro 0.99" off with a sigma of 1.41"
     assert np.all(np.abs(err) < 2.0), (err, sd)
     assert sd[2] < 3.0, (err, sd)
+
+
+def test_a_declared_line_a_third_of_a_bin_from_f0_is_modelled():
+    session = sim.simulate("sea_lines", seed=250, duration_s=300, overrides={"declare_sea": True})
+    exp = session.experiments[0]
+    f0 = 1.0 / exp.dither_period_s
+    assert min(abs(f - f0) for f in exp.disturbance_hz) * 300 < 0.5, "a line inside half a bin"
+    est = gyrocal.DitherEstimator(sample_rate_hz=session.sample_rate_hz,
+                                  dither_amplitude_rad=math.radians(exp.dither_amplitude_deg),
+                                  dither_period_s=exp.dither_period_s,
+                                  disturbance_hz=exp.disturbance_hz)
+    est.push(exp.t, exp.dither, exp.gyro)
+    r = est.result()
+    err = (r.coupling - session.true_coupling(exp)) / ARCSEC
+    sd = r.coupling_std / ARCSEC
+    # the x and the vertical gyro (the y gyro is on the dither axis, its coupling the scale
+    # factor, 6 sigma off on this short record with the line and without it: docs/accuracy.md)
+    for k in (0, 2):
+        assert abs(err[k]) < 4.0 * sd[k], (k, err, sd)
+    # measured 1.7" on the vertical gyro: the line's columns overlap the dither line's
+    assert sd[2] < 10.0, (err, sd)
+

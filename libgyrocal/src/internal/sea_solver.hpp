@@ -44,6 +44,10 @@ constexpr double kPairWalk = 0.05;
 constexpr double kPairChi2 = 20.090235029663233;
 constexpr int kGoldenSteps = 20;
 constexpr int kZeroPad = 4;
+// A declared line is kept down to this many Rayleigh bins (1/T_rec) from a harmonic, where the
+// search stops at half a bin (docs/estimators.md, "Line search"): half the padded
+// periodogram's fine bin.
+constexpr double kDeclaredGuardBins = 0.5 / kZeroPad;
 // The common columns are evaluated at the dither frequency the dither angle measures, found
 // by this many passes from the configured one (fixed, so C and the reference agree).
 constexpr int kDitherFrequencyPasses = 3;
@@ -197,9 +201,13 @@ private:
     double pair_partner(double f_hat, double eta, size_t count);
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
     // lines[0..n_lines) other than lines[skip].
-    bool kept(double f, const double *lines, int n_lines, int skip = -1) const;
-    // f within guard_dc_ of 0 Hz or guard_ of a harmonic h f0, 1 <= h <= H + 2, Hz
-    bool near_harmonic(double f, double f0) const;
+    // A declared line is held to `guard` (Hz) from the harmonics, a found one to guard_.
+    bool kept(double f, const double *lines, int n_lines, int skip = -1) const {
+        return kept(f, lines, n_lines, skip, guard_);
+    }
+    bool kept(double f, const double *lines, int n_lines, int skip, double guard) const;
+    // f within guard_dc_ of 0 Hz or guard (Hz) of a harmonic h f0, 1 <= h <= H + 2, Hz
+    bool near_harmonic(double f, double f0, double guard) const;
     double noise_floor(const double *x);
 
     const EstimatorSetup *setup_ = nullptr;
@@ -209,7 +217,7 @@ private:
     int pc_ = 0;          // common columns (the dither angle's fit)
     int pg_ = 0;          // the gyro channels' common columns, pc_ - 2 (gyro_columns)
     double f_ref_ = 0.0;  // Hz: the frequency of the common columns (common_columns)
-    double f_top_ = 0.0, T_rec_ = 0.0, df_fine_ = 0.0, guard_ = 0.0, guard_dc_ = 0.0, excl_ = 0.0, ubar_ = 0.0;
+    double f_top_ = 0.0, T_rec_ = 0.0, df_fine_ = 0.0, guard_ = 0.0, guard_declared_ = 0.0, guard_dc_ = 0.0, excl_ = 0.0, ubar_ = 0.0;
 
     // Per block of the current solve.
     std::vector<double> tau_, u_, L_, v_, vf_, Lg_, h_, theta_, e_, s_, y_, vx_;  // vf_: w L of every block

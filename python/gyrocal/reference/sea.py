@@ -25,6 +25,9 @@ MAX_SEA_REGRESSORS = 160
 GOLDEN_STEPS = 20
 #: Zero-padding factor of the line-search periodogram.
 ZERO_PAD = 4
+#: A declared line is kept down to this many Rayleigh bins (1/T_rec) from a harmonic, where the
+#: search stops at half a bin (docs, "Line search"): half the padded periodogram's fine bin.
+DECLARED_GUARD_BINS = 0.5 / ZERO_PAD
 #: Passes that move the common columns to the dither frequency the dither angle measures.
 DITHER_FREQUENCY_PASSES = 3
 #: Smaller steps (relative to f0) are not taken.
@@ -596,8 +599,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         Pb = Xb.shape[1]
         lent_at.append([(j, Pg + c) for c, j in enumerate(cand) if isinstance(j, tuple)])
         lines = []
-        for f in declared:
-            if _kept(f, config, f_top, lines, excl, guard, guard_dc):
+        for f in declared:      # down to an eighth of a bin from the harmonics (docs)
+            if _kept(f, config, f_top, lines, excl, DECLARED_GUARD_BINS / T_rec, guard_dc):
                 lines.append(f)
         n_declared = len(lines)
 
