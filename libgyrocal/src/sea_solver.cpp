@@ -374,6 +374,33 @@ double SeaSolver::noise_floor(const double *x) {
     return median_of(scratch_.data(), m);
 }
 
+// The least weighted RSS on a grid of kBesideStepBins over the ring on both sides of f0, each
+// point fitted with the line's columns at P (the residual's periodogram cannot place such a
+// line: the dither columns take most of it, and on sea_lines seed 250 east, read over 280 s, its
+// largest ring bin lay on the other side of f0, from where the line walked into the dither line).
+double SeaSolver::beside_f0_frequency(const SeaRecord &rec, const double *y, int P, const double *lines,
+                                      int n_lines) {
+    const double f0 = 1.0 / setup_->cfg.dither_period_s;
+    double f_hat = NAN, rss_best = INFINITY;
+    ErrorSlot quiet;
+    for (int side = -1; side <= 1; side += 2)
+        for (double d = kDeclaredGuardBins; d < 0.5; d += kBesideStepBins) {
+            const double f = f0 + side * d / T_rec_;
+            if (!kept(f, lines, n_lines, -1, guard_declared_)) continue;
+            line_columns(P, f);
+            set_column_products(P, kLineColumns, P + kLineColumns);
+            if (wls(P + kLineColumns, y, beta_.data(), false, quiet) != GYROCAL_OK) continue;
+            const double rss = weighted_rss(rec, y, P + kLineColumns);
+            if (rss < rss_best) rss_best = rss, f_hat = f;
+        }
+    return f_hat;
+}
+
+double SeaSolver::coupling_of(const SeaChannel &ch, double kr, double ki, double &var) {
+    var = kr * kr * ch.cov[0][0] + 2.0 * kr * ki * ch.cov[0][1] + ki * ki * ch.cov[1][1];
+    return kr * ch.pc + ki * ch.ps;
+}
+
 // The harmonics h f0 up to H + 2 are guarded, not only the modelled h <= H: a line at (H+1) f0
 // or (H+2) f0 has dither-sideband columns (times theta, theta^2) on the modelled harmonics, and
 // through the dither angle's own harmonics on f0 (a noise-free record took the earth rate's 4th
@@ -755,6 +782,14 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
     gyrocal_status st = GYROCAL_OK;
     int64_t n_good = 0;
     for (int64_t b = 0; b < n_; ++b) n_good += rec_good_[static_cast<size_t>(b)] ? 1 : 0;
+    // The coupling's direction in the dither phasor (pc, ps), as the references read it.
+    const bool have_kappa = std::abs(out.theta) > 0.0;
+    double kr = 0.0, ki = 0.0;
+    if (have_kappa) {
+        const double f_m = out.f_ref + (out.theta_slope / out.theta).imag() / (2.0 * M_PI * T0);
+        const std::complex<double> kappa = 1.0 / (std::complex<double>(0.0, 2.0 * M_PI * f_m) * out.theta);
+        kr = kappa.real(), ki = kappa.imag();
+    }
     for (int i = 0; i < nch_; ++i) {
         SeaChannel &ch = out.ch[i];
         ch.tilt_shift[0] = ch.tilt_shift[1] = ch.tilt_sys[0] = ch.tilt_sys[1] = 0.0;
@@ -813,6 +848,7 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
         // would break the spacing rule is not taken: a declared line keeps its frequency, a
         // found one is not separable (GYROCAL_E_INSUFFICIENT_DATA: the caller drops it). A line
         // walking onto the dither line is taking the dither response for ship motion.
+        int beside = -1;  // the line beside f0, held to guard_declared_ from the harmonics
         auto refine = [&](int first, ErrorSlot &where) -> gyrocal_status {
             for (int pass = 0; pass < kRefinePasses; ++pass) {
                 const gyrocal_status s2 = wls(P, y, beta, false, where);
@@ -825,7 +861,7 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                     if (std::abs(xl) > 0.0) {
                         const double step = (x1 / xl).imag() / (2.0 * M_PI * T0);
                         const double f_new = lines[l] + std::max(-df_fine_, std::min(df_fine_, step));
-                        if (kept(f_new, lines, n_lines, l)) {
+                        if (kept(f_new, lines, n_lines, l, l == beside ? guard_declared_ : guard_)) {
                             moved = std::max(moved, std::abs(f_new - lines[l]));
                             lines[l] = f_new;
                         } else if (l >= n_declared)
@@ -988,6 +1024,53 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             std::memcpy(saved, lines, sizeof(double) * static_cast<size_t>(n_lines));
             ErrorSlot quiet;
             if (refine(n_declared, quiet) != GYROCAL_OK) restore_lines(saved, n_lines);
+        }
+        // A line beside f0, closer than the search's half bin (docs/estimators.md, "A line beside
+        // f0"): not in a horizontal gyro the tilt stage models (its lines there are the yaw seen
+        // through the tilt, which the tilt column takes out) nor on the dither axis.
+        const bool tilt_models =
+            kin && nch_ == GYROCAL_MAX_CHANNELS && floor_[nch_ + kVertical] > 0.0 && i < kVertical;
+        if (!tilt_models && have_kappa && n_lines - n_declared < cfg.max_lines &&
+            P + kLineColumns <= kMaxSeaRegressors && floor_[nch_ + i] > 0.0) {
+            st = wls(P, y, beta, false, slot);
+            if (st != GYROCAL_OK) return st;
+            // Not on the dither axis, whose coupling (its scale factor, near 1) such a line
+            // moves where there is none (sea_lines seed 250 north, 300 s, a line declared 0.35
+            // bins above f0: the x gyro's scale factor 25" (121 ppm) off with a sigma of 4.6").
+            if (std::fabs(kr * beta[0] + ki * beta[1]) < kDitherAxisCoupling) {
+                const double f_hat = beside_f0_frequency(rec, y, P, lines, n_lines);
+                if (std::isfinite(f_hat)) {
+                    // The channel without the line, then with it (every found line refined
+                    // again, this one down to an eighth of a bin from f0): the coupling and its
+                    // variance of each.
+                    st = finish_channel(rec, y, P, nb, B, ch, slot);
+                    if (st != GYROCAL_OK) return st;
+                    double v_out = 0.0;
+                    const double c_out = coupling_of(ch, kr, ki, v_out);
+                    double saved[kMaxSeaLines];
+                    const int n_saved = n_lines;
+                    std::memcpy(saved, lines, sizeof(double) * static_cast<size_t>(n_lines));
+                    lines[n_lines++] = f_hat;
+                    P += kLineColumns;
+                    add_line(n_lines - 1);
+                    ErrorSlot quiet;
+                    beside = n_lines - 1;
+                    bool keep = refine(n_declared, quiet) == GYROCAL_OK &&
+                                finish_channel(rec, y, P, nb, B, ch, quiet) == GYROCAL_OK;
+                    if (keep) {
+                        double v_in = 0.0;
+                        const double c_in = coupling_of(ch, kr, ki, v_in);
+                        // Kept where it makes the coupling better determined, or moves it by more
+                        // than kBesideZ sigma of the difference, whose variance is v_in - v_out
+                        // where no line is there (Hausman): leaving out a line costs bias, which
+                        // sigma does not show, and modelling one costs variance, which it does.
+                        const double dc = c_in - c_out;
+                        keep = std::isfinite(c_in) && std::isfinite(v_in) &&
+                               (v_in < v_out || dc * dc > kBesideZ * kBesideZ * (v_in - v_out));
+                    }
+                    if (!keep) restore_lines(saved, n_saved), beside = -1;
+                }
+            }
         }
         // Final fit with the inverse, its residual, and the noise from batch projections.
         st = finish_channel(rec, y, P, nb, B, ch, slot);

@@ -109,7 +109,7 @@ def test_c_equals_reference_at_sea_with_nothing_declared(scenario):
     assert c.flags == r.flags
 
 
-@pytest.mark.parametrize("declared", [True])
+@pytest.mark.parametrize("declared", [False, True])
 def test_c_equals_reference_with_a_line_beside_f0(declared):
     # sea_lines seed 250 east, 300 s: a heading line 0.33 bins above f0 (of the 280 s the
     # estimator reads), inside the search's half-bin guard. Undeclared, the vertical gyro's

@@ -24,7 +24,9 @@ session (600 s, nothing declared) where the estimator used to be many sigma off:
 - seed 250, pitch dither (east), a 300 s record with the sea declared: a heading line 0.35 bins
   above f0 was dropped by the search's half-bin guard although the caller gave its frequency:
   the vertical gyro 37000" off with a sigma of 4900", the x gyro, which takes its rate, 7.1"
-  off with 1.2" (a declared line is now kept down to an eighth of a bin).
+  off with 1.2" (a declared line is now kept down to an eighth of a bin); with nothing
+  declared the same, the line never searched (a line beside f0 is now fitted where the search
+  stops, and kept if it moves the coupling by more than 4 sigma of the difference).
 """
 from __future__ import annotations
 
@@ -189,3 +191,30 @@ def test_a_declared_line_a_third_of_a_bin_from_f0_is_modelled():
     # measured 1.7" on the vertical gyro: the line's columns overlap the dither line's
     assert sd[2] < 10.0, (err, sd)
 
+
+def test_a_heading_line_a_third_of_a_bin_from_f0_in_a_short_record_is_found():
+    session = sim.simulate("sea_lines", seed=250, duration_s=300)
+    exp = session.experiments[0]
+    r, err, sd = calibrate_experiment(session, exp)
+    f_line = exp.sea["heading"]["freq_hz"][1]
+    assert abs(f_line - 1.0 / exp.dither_period_s) * 300 < 0.5, "the line is inside half a bin"
+    assert np.min(np.abs(np.asarray(r.lines_hz[2]) - f_line)) < 0.05 / 300, (f_line, r.lines_hz[2])
+    # the x and the vertical gyro (the y gyro is on the dither axis: see above)
+    for k in (0, 2):
+        assert abs(err[k]) < 4.0 * sd[k], (k, err, sd)
+    assert sd[2] < 20.0, (err, sd)
+
+
+def test_a_heading_line_half_a_bin_below_f0_beside_a_found_line_is_modelled():
+    # sea_lines seed 269 east, 600 s, lines allowed within 0.2 mHz of f0: a heading line 0.50
+    # bins below f0 (just inside the guard), and the search's line 0.62 bins above it, placed by
+    # the missing one. Before: the vertical gyro 843" off with a sigma of 3382" (honest, useless);
+    # the line beside f0 refined alone: 862" with 285"; with every found line: -1.2" with 1.7".
+    session = sim.simulate("sea_lines", seed=269, duration_s=600, overrides={"sea_harmonic_guard": 0.004})
+    exp = session.experiments[0]
+    f0 = 1.0 / exp.dither_period_s
+    f_line = exp.sea["heading"]["freq_hz"]
+    assert min(abs(f - f0) for f in f_line) * 580 < 0.5, "a line inside half a bin"
+    _, err, sd = calibrate_experiment(session, exp)
+    assert abs(err[2]) < 4.0 * sd[2], (err, sd)
+    assert sd[2] < 10.0, (err, sd)

@@ -48,6 +48,14 @@ constexpr int kZeroPad = 4;
 // search stops at half a bin (docs/estimators.md, "Line search"): half the padded
 // periodogram's fine bin.
 constexpr double kDeclaredGuardBins = 0.5 / kZeroPad;
+// A line beside f0 (closer than the search's half bin, down to kDeclaredGuardBins) is kept if
+// it moves the coupling by more than kBesideZ sigma of the difference (docs/estimators.md, "A
+// line beside f0"). No such line is looked for in a channel whose coupling is above
+// kDitherAxisCoupling (the dither axis gyro's scale factor).
+constexpr double kBesideZ = 4.0;
+// Its frequency is searched on a grid of this step (Rayleigh bins) over the ring.
+constexpr double kBesideStepBins = 0.0625;
+constexpr double kDitherAxisCoupling = 0.5;
 // The common columns are evaluated at the dither frequency the dither angle measures, found
 // by this many passes from the configured one (fixed, so C and the reference agree).
 constexpr int kDitherFrequencyPasses = 3;
@@ -199,6 +207,12 @@ private:
     // periodogram of the last residual_periodogram call (count searchable bins) and compacts
     // idx_ to the bins f_hat's line leaves searchable.
     double pair_partner(double f_hat, double eta, size_t count);
+    // The frequency (Hz) of a line beside f0 for a channel with design columns [0, P) and lines
+    // lines[0..n_lines) (docs/estimators.md, "A line beside f0", step 1), NaN if none is allowed.
+    // Uses the columns from P on, beta_ and e_.
+    double beside_f0_frequency(const SeaRecord &rec, const double *y, int P, const double *lines, int n_lines);
+    // The coupling kr pc + ki ps of a channel's dither phasor, and its variance (var).
+    static double coupling_of(const SeaChannel &ch, double kr, double ki, double &var);
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
     // lines[0..n_lines) other than lines[skip].
     // A declared line is held to `guard` (Hz) from the harmonics, a found one to guard_.

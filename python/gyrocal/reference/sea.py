@@ -28,6 +28,14 @@ ZERO_PAD = 4
 #: A declared line is kept down to this many Rayleigh bins (1/T_rec) from a harmonic, where the
 #: search stops at half a bin (docs, "Line search"): half the padded periodogram's fine bin.
 DECLARED_GUARD_BINS = 0.5 / ZERO_PAD
+#: A line beside f0 (closer than the search's half bin, down to DECLARED_GUARD_BINS) is kept if it
+#: moves the coupling by more than BESIDE_Z sigma of the difference (docs, "A line beside f0");
+#: none is looked for in a channel whose coupling is above DITHER_AXIS_COUPLING (the dither-axis
+#: gyro's scale factor).
+BESIDE_Z = 4.0
+#: Its frequency is searched on a grid of this step (Rayleigh bins) over the ring.
+BESIDE_STEP_BINS = 0.0625
+DITHER_AXIS_COUPLING = 0.5
 #: Passes that move the common columns to the dither frequency the dither angle measures.
 DITHER_FREQUENCY_PASSES = 3
 #: Smaller steps (relative to f0) are not taken.
@@ -260,6 +268,13 @@ def _acquire_dither_frequency(config: EstimatorConfig, s: np.ndarray, tau: np.nd
     return f_c if abs(f_c - f0) > df else f0
 
 
+def _coupling_and_variance(ch, kr: float, ki: float) -> tuple[float, float]:
+    """The coupling kr pc + ki ps of a channel's dither phasor pc - i ps, and its variance."""
+    pc, ps = ch.phasor.real, -ch.phasor.imag
+    a = np.array([kr, ki])
+    return kr * pc + ki * ps, float(a @ ch.cov_pc_ps @ a)
+
+
 def _collides(f, g: float, excl: float):
     """True where a line at f would repeat the line at g (within excl)."""
     return np.abs(np.asarray(f, dtype=float) - g) < excl
@@ -364,6 +379,12 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     # with the dither angle's own slope (Theta(u) = Theta + X1 (u - ubar)), two of them, whose
     # coefficients are the centre phasor (docs, "Data": the gyro columns)
     Xg = gyro_columns(Xc, u, ubar, X1 / Theta if abs(Theta) > 0 else 0j)
+    # the coupling's direction in the dither phasor (pc, ps), as the references read it
+    kr = ki = 0.0
+    if abs(Theta) > 0:
+        kappa_c = 1.0 / (1j * 2.0 * math.pi * (f_ref + (X1 / Theta).imag / (2.0 * math.pi * config.dither_period_s))
+                         * Theta)
+        kr, ki = kappa_c.real, kappa_c.imag
     gcommon = _Wls(Xg, v)
     Pc = Xc.shape[1]
     Pg = Xg.shape[1]
@@ -607,7 +628,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         def design():
             return np.column_stack([Xb] + [line_columns(config, bt, f) for f in lines])
 
-        def refine(X, first):
+        def refine(X, first, beside=-1):
             # lines[first:] take their frequency from their own slope phasor, as the dither
             # line does (docs): f += Im(X1 / X) / (2 pi T0), at most one fine bin a pass
             # (X: the current design, a fresh array of its own, updated in place)
@@ -623,7 +644,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                         f_new = lines[l] + max(-df_fine, min(df_fine, step))
                         # a step that breaks the spacing rule is not taken: a declared line
                         # keeps its frequency, a found one is not separable (dropped)
-                        if _kept(f_new, config, f_top, lines, excl, guard, guard_dc, skip=l):
+                        spacing = DECLARED_GUARD_BINS / T_rec if l == beside else guard
+                        if _kept(f_new, config, f_top, lines, excl, spacing, guard_dc, skip=l):
                             moved = max(moved, abs(f_new - lines[l]))
                             lines[l] = f_new
                         elif l >= n_declared:
@@ -756,6 +778,50 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             fit = _Wls(X, v)
             beta = fit.solve(y)
             e = np.where(bt.good, y - X @ beta, 0.0)
+        # a line beside f0, closer than the search's half bin (docs, "A line beside f0"): not in
+        # a horizontal gyro the tilt stage models, nor on the dither axis
+        tilt_models = (config.kinematic_regressors and nch == VERTICAL + 1 and floor_ch[VERTICAL] > 0
+                       and i < VERTICAL)
+        if (not tilt_models and abs(Theta) > 0 and len(lines) - n_declared < config.max_lines
+                and X.shape[1] + LINE_COLUMNS <= MAX_SEA_REGRESSORS and floor_ch[i] > 0
+                and abs(kr * beta[0] + ki * beta[1]) < DITHER_AXIS_COUPLING):
+            # its frequency: the least weighted RSS on a grid over the ring, both sides of f0
+            f_hat, rss_best = None, math.inf
+            for side in (-1, 1):
+                d = DECLARED_GUARD_BINS
+                while d < 0.5:
+                    f = f0 + side * d / T_rec
+                    d += BESIDE_STEP_BINS
+                    if not _kept(f, config, f_top, lines, excl, DECLARED_GUARD_BINS / T_rec, guard_dc):
+                        continue
+                    try:
+                        rss = rss_of(np.column_stack([X, line_columns(config, bt, f)]))
+                    except np.linalg.LinAlgError:
+                        continue
+                    if rss < rss_best:
+                        f_hat, rss_best = f, rss
+            if f_hat is not None:
+                out = read(X, fit, beta, e, lines[n_declared:])
+                c_out, v_out = _coupling_and_variance(out, kr, ki)
+                saved = list(lines)
+                lines.append(f_hat)
+                try:
+                    # every found line refined again, this one down to an eighth of a bin
+                    X2 = refine(design(), n_declared, beside=len(lines) - 1)
+                    fit2 = _Wls(X2, v)
+                    beta2 = fit2.solve(y)
+                    e2 = np.where(bt.good, y - X2 @ beta2, 0.0)
+                    c_in, v_in = _coupling_and_variance(read(X2, fit2, beta2, e2, lines[n_declared:]), kr, ki)
+                    # kept where it makes the coupling better determined, or moves it by more
+                    # than BESIDE_Z sigma of the difference (Hausman)
+                    keep = (math.isfinite(c_in) and math.isfinite(v_in)
+                            and (v_in < v_out or (c_in - c_out) ** 2 > BESIDE_Z ** 2 * (v_in - v_out)))
+                except (InsufficientDataError, np.linalg.LinAlgError):
+                    keep = False
+                if keep:
+                    X, fit, beta, e = X2, fit2, beta2, e2
+                else:
+                    lines[:] = saved
         found = lines[n_declared:]
         finals.append((X, fit, beta, e, found))
         channels.append(read(X, fit, beta, e, found))
