@@ -484,10 +484,11 @@ gyrocal_status gyrocal_estimator_result(gyrocal_estimator *e, gyrocal_dither_res
                     qs2[GYROCAL_MAX_CHANNELS];
                 if (ss.n_lent > 0) read(ss.lent, c2, q2, cs2, qs2);
                 for (int c = 0; c < cfg.channels; ++c) {
-                    // The second pass where it halves the coupling's variance (docs/estimators.md,
-                    // "Lent columns"); the bias stays the first pass's (a rate column carries the
-                    // other's).
-                    const bool second = ss.n_lent > 0 && cs2[c] < r->coupling_std[c] * M_SQRT1_2;
+                    // The second pass where it halves the coupling's variance, or where only it
+                    // kept a line beside f0 (docs/estimators.md, "Lent columns"); the bias stays
+                    // the first pass's (a rate column carries the other's).
+                    const bool second = ss.n_lent > 0 && (cs2[c] < r->coupling_std[c] * M_SQRT1_2 ||
+                                                          (ss.lent[c].beside && !ss.ch[c].beside));
                     const gyrocal::SeaChannel &ch = second ? ss.lent[c] : ss.ch[c];
                     if (second)
                         r->coupling[c] = c2[c], r->quadrature[c] = q2[c], r->coupling_std[c] = cs2[c],

@@ -793,6 +793,7 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
     for (int i = 0; i < nch_; ++i) {
         SeaChannel &ch = out.ch[i];
         ch.tilt_shift[0] = ch.tilt_shift[1] = ch.tilt_sys[0] = ch.tilt_sys[1] = 0.0;
+        ch.beside = 0;
         const double *y = rec.g[i].data();
         // Base design: common columns, then the kinematic columns of the other channels, less
         // any that would add more white noise to this channel than half its own (a noisy,
@@ -1026,11 +1027,8 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
             if (refine(n_declared, quiet) != GYROCAL_OK) restore_lines(saved, n_lines);
         }
         // A line beside f0, closer than the search's half bin (docs/estimators.md, "A line beside
-        // f0"): not in a horizontal gyro the tilt stage models (its lines there are the yaw seen
-        // through the tilt, which the tilt column takes out) nor on the dither axis.
-        const bool tilt_models =
-            kin && nch_ == GYROCAL_MAX_CHANNELS && floor_[nch_ + kVertical] > 0.0 && i < kVertical;
-        if (!tilt_models && have_kappa && n_lines - n_declared < cfg.max_lines &&
+        // f0"), in every channel off the dither axis.
+        if (have_kappa && n_lines - n_declared < cfg.max_lines &&
             P + kLineColumns <= kMaxSeaRegressors && floor_[nch_ + i] > 0.0) {
             st = wls(P, y, beta, false, slot);
             if (st != GYROCAL_OK) return st;
@@ -1068,7 +1066,10 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
                         keep = std::isfinite(c_in) && std::isfinite(v_in) &&
                                (v_in < v_out || dc * dc > kBesideZ * kBesideZ * (v_in - v_out));
                     }
-                    if (!keep) restore_lines(saved, n_saved), beside = -1;
+                    if (keep)
+                        ch.beside = 1;
+                    else
+                        restore_lines(saved, n_saved), beside = -1;
                 }
             }
         }

@@ -132,6 +132,17 @@ def test_c_equals_reference_with_a_line_beside_f0(declared):
     assert c.flags == r.flags
 
 
+def test_c_equals_reference_with_a_line_beside_f0_in_the_second_pass_only():
+    # sea_lines seed 264, azimuth dither, 300 s: a pitch line 0.37 bins below f0 that the x
+    # gyro's test keeps in the second pass only, which the read-out then takes.
+    exp = sim.simulate("sea_lines", seed=264, duration_s=300.0).experiments[2]
+    c, r = run_both(exp, "ls")
+    assert_close(c.coupling, r.coupling, 1e-9, "coupling", scale=np.maximum(np.abs(r.coupling), 1e-4))
+    assert_close(c.coupling_std, r.coupling_std, 1e-6, "coupling_std")
+    assert_close(c.noise_rad_s, r.noise_rad_s, 1e-6, "noise")
+    assert c.flags == r.flags
+
+
 @pytest.mark.parametrize("index", [0, 2])
 def test_c_equals_reference_with_references(index):
     # Swell: the vertical gyro's coupling is not determined by its data, so with the plan's

@@ -218,3 +218,18 @@ def test_a_heading_line_half_a_bin_below_f0_beside_a_found_line_is_modelled():
     _, err, sd = calibrate_experiment(session, exp)
     assert abs(err[2]) < 4.0 * sd[2], (err, sd)
     assert sd[2] < 10.0, (err, sd)
+
+
+def test_a_pitch_line_beside_f0_under_azimuth_dither_is_modelled_in_the_horizontal_gyro():
+    # sea_lines seed 264, azimuth dither, a 300 s record: a pitch line 0.37 bins below f0
+    # (4.2 deg), which the x gyro sees directly. The test beside f0 was not run in a gyro the
+    # tilt stage models; run there, it kept the line in the second pass only, and the read-out
+    # took the first (it takes the second where it halves the variance). Before: 3.4" off with
+    # a sigma of 0.45"; now 0.27" with 1.05".
+    session = sim.simulate("sea_lines", seed=264, duration_s=300)
+    exp = session.experiments[2]
+    f0 = 1.0 / exp.dither_period_s
+    assert min(abs(f - f0) for f in exp.sea["pitch"]["freq_hz"]) * 300 < 0.5, "a line inside half a bin"
+    _, err, sd = calibrate_experiment(session, exp)
+    for k in (0, 1):        # the vertical gyro is on the dither axis
+        assert abs(err[k]) < 4.0 * sd[k], (k, err, sd)

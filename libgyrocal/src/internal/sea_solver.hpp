@@ -81,6 +81,9 @@ struct SeaChannel {
     double sigma2 = 0.0;        // white-equivalent per-sample noise variance at f0, (rad/s)^2
     double bias = 0.0;          // polynomial part at the centre, rad/s
     int n_lines = 0;            // lines found (declared ones not counted)
+    // 1 where the test beside f0 kept a line (docs/estimators.md, "A line beside f0"): the read-out
+    // takes the second pass where only it found one.
+    int beside = 0;
     double lines_hz[GYROCAL_MAX_FOUND_LINES] = {0};
     int n_regressors = 0;
     // Where the tilt stage could not fit its column (sea_tilt.cpp): the column's part at f0,

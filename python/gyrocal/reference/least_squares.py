@@ -363,14 +363,16 @@ def estimate_ls(config: EstimatorConfig, t, dither, gyro) -> EstimatorResult:
         coupling, quadrature, c_std, q_std = compose_references(
             config, sea.channels, sea.channels, kappa, w_m, coupling, quadrature, c_std, q_std)
     if sea is not None and sea.lent is not None:
-        # the second pass where it halves the coupling's variance (docs, "Lent columns"); the
-        # bias stays the first pass's (a rate column carries the other's)
+        # the second pass where it halves the coupling's variance, or where only it kept a line
+        # beside f0 (docs, "Lent columns"); the bias stays the first pass's (a rate column
+        # carries the other's)
         rho2 = np.array([c.phasor for c in sea.lent]) * kappa
         cov2 = np.array([c.cov_pc_ps for c in sea.lent])
         c2, q2, cs2, qs2 = compose_references(
             config, sea.lent, sea.channels, kappa, w_m, rho2.real, -rho2.imag,
             np.sqrt(np.einsum("i,sij,j->s", jc, cov2, jc)), np.sqrt(np.einsum("i,sij,j->s", jq, cov2, jq)))
-        second = cs2 < c_std * SQRT1_2
+        only_second = np.array([b.beside and not a.beside for a, b in zip(sea.channels, sea.lent)])
+        second = (cs2 < c_std * SQRT1_2) | only_second
         coupling = np.where(second, c2, coupling)
         quadrature = np.where(second, q2, quadrature)
         c_std = np.where(second, cs2, c_std)

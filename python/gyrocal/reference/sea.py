@@ -318,6 +318,9 @@ class ChannelFit:
     cov1: np.ndarray | None = None
     # the tilt column not modelled (sea_tilt): its (p_c, p_s) taken out, and a systematic
     tilt: tuple = ((0.0, 0.0), (0.0, 0.0))
+    # the test beside f0 kept a line (docs, "A line beside f0"): the read-out takes the second
+    # pass where only it found one
+    beside: bool = False
 
 
 @dataclass
@@ -590,6 +593,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
 
     n_good = int(np.count_nonzero(bt.good))
     channels = []
+    beside = []     # per channel: the test beside f0 kept a line
     lent_at = []    # per channel: ((lender, 0 rate | 1 angle), column) of its lent columns
     finals = []
     stage2 = {}
@@ -778,11 +782,10 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
             fit = _Wls(X, v)
             beta = fit.solve(y)
             e = np.where(bt.good, y - X @ beta, 0.0)
-        # a line beside f0, closer than the search's half bin (docs, "A line beside f0"): not in
-        # a horizontal gyro the tilt stage models, nor on the dither axis
-        tilt_models = (config.kinematic_regressors and nch == VERTICAL + 1 and floor_ch[VERTICAL] > 0
-                       and i < VERTICAL)
-        if (not tilt_models and abs(Theta) > 0 and len(lines) - n_declared < config.max_lines
+        # a line beside f0, closer than the search's half bin (docs, "A line beside f0"), in every
+        # channel off the dither axis
+        kept_beside = False
+        if (abs(Theta) > 0 and len(lines) - n_declared < config.max_lines
                 and X.shape[1] + LINE_COLUMNS <= MAX_SEA_REGRESSORS and floor_ch[i] > 0
                 and abs(kr * beta[0] + ki * beta[1]) < DITHER_AXIS_COUPLING):
             # its frequency: the least weighted RSS on a grid over the ring, both sides of f0
@@ -820,8 +823,10 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
                     keep = False
                 if keep:
                     X, fit, beta, e = X2, fit2, beta2, e2
+                    kept_beside = True
                 else:
                     lines[:] = saved
+        beside.append(kept_beside)
         found = lines[n_declared:]
         finals.append((X, fit, beta, e, found))
         channels.append(read(X, fit, beta, e, found))
@@ -864,6 +869,8 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     # and the angle it measures (the rate's running integral), each less its dither line; the
     # coupling is composed from them in the read-out (estimate_ls). A better-determined
     # channel would only carry its own error at f0 into the others.
+    for ch, b in zip(channels, beside):
+        ch.beside = b
     amp = abs(Theta)
     if lent is not None:
         # the second pass: the lent columns' coefficients, composed as the references' are
@@ -921,6 +928,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
         ch = read(X2, fit2, beta2, e2, found, channels[i].tilt)
         ch.phasor1, ch.cov1 = channels[i].phasor, channels[i].cov_pc_ps
         ch.bias = channels[i].bias     # the channel's own bias (a column carries the other's)
+        ch.beside = channels[i].beside
         for c, (j, k) in enumerate(cand):
             r = ch.refs.setdefault(j, [0.0, 0.0, ref_cols[j][2]])
             r[k] = float(beta2[P + c])
