@@ -81,15 +81,13 @@ bool SeaSolver::lend_columns(const SeaRecord &rec, int j, double *rate, double *
 gyrocal_status SeaSolver::references(const SeaRecord &rec, int64_t nb, int64_t B, SeaSolution &out) {
     const auto &cfg = setup_->cfg;
     const double T0 = cfg.dither_period_s;
-    if (!(std::abs(out.theta) > 0.0)) return GYROCAL_OK;
-    const double f_m = out.f_ref + (out.theta_slope / out.theta).imag() / (2.0 * M_PI * T0);
-    const std::complex<double> kappa = 1.0 / (std::complex<double>(0.0, 2.0 * M_PI * f_m) * out.theta);
-    const double kr = kappa.real(), ki = kappa.imag();
+    double kr, ki;
+    if (!coupling_direction(out, T0, kr, ki)) return GYROCAL_OK;
     int refs[GYROCAL_MAX_CHANNELS], n_refs = 0;
     for (int j = 0; j < nch_; ++j) {
-        const SeaChannel &c = out.ch[j];
-        const double sd =
-            std::sqrt(std::fmax(kr * kr * c.cov[0][0] + 2.0 * kr * ki * c.cov[0][1] + ki * ki * c.cov[1][1], 0.0));
+        double var = 0.0;
+        coupling_of(out.ch[j], kr, ki, var);
+        const double sd = std::sqrt(std::fmax(var, 0.0));
         if (cfg.coupling_prior_std[j] > 0.0 && floor_[nch_ + j] > 0.0 && sd > cfg.coupling_prior_std[j])
             refs[n_refs++] = j;
     }

@@ -396,6 +396,15 @@ double SeaSolver::beside_f0_frequency(const SeaRecord &rec, const double *y, int
     return f_hat;
 }
 
+bool SeaSolver::coupling_direction(const SeaSolution &out, double T0, double &kr, double &ki) {
+    kr = ki = 0.0;
+    if (!(std::abs(out.theta) > 0.0)) return false;
+    const double f_m = out.f_ref + (out.theta_slope / out.theta).imag() / (2.0 * M_PI * T0);
+    const std::complex<double> kappa = 1.0 / (std::complex<double>(0.0, 2.0 * M_PI * f_m) * out.theta);
+    kr = kappa.real(), ki = kappa.imag();
+    return true;
+}
+
 double SeaSolver::coupling_of(const SeaChannel &ch, double kr, double ki, double &var) {
     var = kr * kr * ch.cov[0][0] + 2.0 * kr * ki * ch.cov[0][1] + ki * ki * ch.cov[1][1];
     return kr * ch.pc + ki * ch.ps;
@@ -783,13 +792,8 @@ gyrocal_status SeaSolver::fit_channels(const SeaRecord &rec, int64_t nb, int64_t
     int64_t n_good = 0;
     for (int64_t b = 0; b < n_; ++b) n_good += rec_good_[static_cast<size_t>(b)] ? 1 : 0;
     // The coupling's direction in the dither phasor (pc, ps), as the references read it.
-    const bool have_kappa = std::abs(out.theta) > 0.0;
-    double kr = 0.0, ki = 0.0;
-    if (have_kappa) {
-        const double f_m = out.f_ref + (out.theta_slope / out.theta).imag() / (2.0 * M_PI * T0);
-        const std::complex<double> kappa = 1.0 / (std::complex<double>(0.0, 2.0 * M_PI * f_m) * out.theta);
-        kr = kappa.real(), ki = kappa.imag();
-    }
+    double kr, ki;
+    const bool have_kappa = coupling_direction(out, T0, kr, ki);
     for (int i = 0; i < nch_; ++i) {
         SeaChannel &ch = out.ch[i];
         ch.tilt_shift[0] = ch.tilt_shift[1] = ch.tilt_sys[0] = ch.tilt_sys[1] = 0.0;

@@ -216,6 +216,9 @@ private:
     double beside_f0_frequency(const SeaRecord &rec, const double *y, int P, const double *lines, int n_lines);
     // The coupling kr pc + ki ps of a channel's dither phasor, and its variance (var).
     static double coupling_of(const SeaChannel &ch, double kr, double ki, double &var);
+    // The coupling's direction kappa = kr + i ki = 1/(i 2 pi f_m Theta) in the dither phasor
+    // (pc, ps), from the dither angle's phasor in out; false (kr = ki = 0) where it is zero.
+    static bool coupling_direction(const SeaSolution &out, double T0, double &kr, double &ki);
     // The spacing rule of a line at f (docs/estimators.md, "Line search"), against
     // lines[0..n_lines) other than lines[skip].
     // A declared line is held to `guard` (Hz) from the harmonics, a found one to guard_.

@@ -882,9 +882,7 @@ def fit_sea(config: EstimatorConfig, bounds: np.ndarray, bad: np.ndarray, dither
     refs = []
     lenders = []
     if config.coupling_prior_std and amp > 0:
-        f_m = f_ref + (X1 / Theta).imag / (2.0 * math.pi * config.dither_period_s)
-        kappa = 1.0 / (1j * 2.0 * math.pi * f_m * Theta)
-        jc = np.array([kappa.real, kappa.imag])
+        jc = np.array([kr, ki])     # the coupling's direction (above)
         for j in range(nch):
             sd = math.sqrt(max(float(jc @ channels[j].cov_pc_ps @ jc), 0.0))
             if config.coupling_prior_std[j] > 0 and floor_ch[j] > 0 and sd > config.coupling_prior_std[j]:
